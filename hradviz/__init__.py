@@ -1,0 +1,1 @@
+"""hradviz: see how an importance-driven radiosity solution refines."""

@@ -1,0 +1,122 @@
+"""User settings (a frozen dataclass) and every numerical tolerance, in one place."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Geometric and numerical thresholds that are not user choices.
+
+    Attributes
+    ----------
+    planarity : float
+        Largest distance of a polygon vertex from its best-fit plane, as a
+        fraction of the polygon's diameter.
+    min_face_area : float
+        Smallest face area kept, as a fraction of the scene's bounding-box
+        diagonal squared.
+    merge_distance : float
+        Vertices closer than this fraction of the diagonal are merged.
+    ray_offset : float
+        Ray origins and ends are moved off the surface by this fraction of the
+        scene diagonal: large enough that a float32 coordinate of the largest
+        magnitude in the scene still lands off the surface, small enough that
+        contact shadows survive.
+    solve_rtol : float
+        Relative residual to which the linear systems are solved by default.
+    sample_shrink : float
+        Ray ends are drawn on their element shrunk about its centroid by this
+        fraction, so that none lies on an edge shared with a neighbour.
+    max_coordinate : float, m
+        Largest coordinate magnitude a scene may have, so that products of up
+        to four coordinates (squared areas) stay finite in float64.
+    parallel : float
+        Smallest sine of the angle between a camera's up vector and its view
+        direction.
+    """
+
+    planarity: float = 1e-4
+    min_face_area: float = 1e-12
+    merge_distance: float = 1e-7
+    ray_offset: float = 1e-5
+    solve_rtol: float = 1e-6
+    sample_shrink: float = 1e-4
+    max_coordinate: float = 1e50
+    parallel: float = 1e-9
+
+
+TOLERANCES = Tolerances()
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """What a user chooses about a solve.
+
+    Attributes
+    ----------
+    method : str
+        "uniform" (every root split to ``level``, all leaf pairs linked),
+        "hr" (Hanrahan et al. 1991, BF refinement) or "importance"
+        (Smits et al. 1992).
+    tol : float or None
+        Link refinement threshold, dimensionless; None takes the method's
+        default (``DEFAULT_TOL``). For "hr" a link is refined while
+        ``A_i rho_i F_ij B_j > tol * (emitted power)``.
+    level : int
+        Subdivision level of every root for "uniform".
+    rays_per_link : int
+        Visibility rays per link, spread over the receiver's quadrature cells.
+    quadrature_level : int
+        Receiver points per link are ``4**quadrature_level`` cell centroids.
+    min_area : float or None, m^2
+        Elements smaller than this are not split; None means
+        ``min_area_fraction`` of the scene's total area.
+    min_area_fraction : float
+    max_links : int or None
+        Refinement stops, with a message, before the links exceed this; None
+        derives it from ``memory_budget_mb``.
+    memory_budget_mb : float
+        Default budget for the link and element arrays and their temporaries.
+    seed : int
+        Seed of the visibility jitter: the same seed gives the same numbers.
+    max_iterations : int
+        Cap on the transport iterations (gather + push-pull) per solve.
+    solve_rtol : float
+        Relative residual of the linear solves.
+    max_passes : int
+        Cap on refinement passes.
+    link_chunk : int
+        Links evaluated per batch (bounds the temporaries).
+    threads : int
+        Threads for the embree batches.
+    progress : bool
+        A progress bar on stderr.
+    """
+
+    method: str = "hr"
+    tol: float | None = None
+    level: int = 2
+    rays_per_link: int = 16
+    quadrature_level: int = 1
+    min_area: float | None = None
+    min_area_fraction: float = 1e-5
+    max_links: int | None = None
+    memory_budget_mb: float = 4096.0
+    seed: int = 0
+    max_iterations: int = 2000
+    solve_rtol: float = TOLERANCES.solve_rtol
+    max_passes: int = 40
+    link_chunk: int = 32768
+    threads: int = 2
+    progress: bool = False
+
+
+# Defaults chosen on the Cornell box: every surface mean within 2% of a
+# converged reference (benchmarks/bench_solver.py measures it).
+DEFAULT_TOL = {"hr": 2e-4, "importance": 1e-3, "uniform": None}
+
+# Bytes held per link: the Links arrays (2 int64 + 4 float64) and the sparse
+# transport matrix entry (float64 + int32 index), with a margin for the
+# per-pass copies made while links are replaced.
+BYTES_PER_LINK = 160

@@ -1,0 +1,43 @@
+"""Errors the user can act on: bad input, exhausted budgets, non-finite results."""
+from __future__ import annotations
+
+
+class SceneError(ValueError):
+    """A scene file that cannot be used as written.
+
+    The message is one line naming the file, the table (surface or importance
+    source) and the field, so the command line can print it as it is.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file at fault.
+    message : str
+        What is wrong, in words a user can act on.
+    where : str, optional
+        The table at fault, e.g. ``"surface 'floor'"`` or ``"importance 'cam'"``.
+    field : str, optional
+        The key at fault, e.g. ``"reflectance"``.
+
+    Examples
+    --------
+    >>> str(SceneError("a.toml", "must be in [0, 1)", "surface 'floor'", "reflectance"))
+    "a.toml: surface 'floor': field 'reflectance': must be in [0, 1)"
+    """
+
+    def __init__(self, path, message, where=None, field=None):
+        self.path, self.where, self.field = str(path), where, field
+        parts = [self.path]
+        if where is not None:
+            parts.append(where)
+        if field is not None:
+            parts.append(f"field {field!r}")
+        super().__init__(": ".join(parts + [message]))
+
+
+class NonFiniteError(FloatingPointError):
+    """A NaN or infinity reached the solution; the message names the element or link."""
+
+
+class BudgetError(MemoryError):
+    """A solve that would exceed its link budget before it could start."""

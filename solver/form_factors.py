@@ -1,0 +1,134 @@
+"""Closed-form point-to-polygon form factors (Lambert's contour integral).
+
+For a differential area at x with unit normal n and a polygon with vertices
+v_k ordered by the right-hand rule about its front normal,
+
+    F(x) = -1/(2 pi) * sum_k  n . (unit(r_k x r_k+1) * angle(r_k, r_k+1)),  r_k = v_k - x,
+
+exact when the polygon lies wholly above the tangent plane of x; the polygon is
+therefore clipped to that half-space first (Sutherland-Hodgman, one plane).
+The sign convention makes F > 0 when the polygon's front faces x; a negative
+value means x sees its back, and a one-sided polygon gives nothing there.
+Unlike the point-to-disk approximation this stays bounded (F <= 1) for
+adjacent and touching elements.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def clip_above_plane(poly, point, normal):
+    """Clip convex polygons to the open half-space in front of a plane.
+
+    Parameters
+    ----------
+    poly : (L, k, 3) float64, m
+        Convex polygons; repeated vertices are allowed.
+    point : (L, 3) float64, m
+        A point of each clipping plane.
+    normal : (L, 3) float64
+        Unit normal of each plane; the kept side is where it points.
+
+    Returns
+    -------
+    (L, 2k, 3) float64, m
+        The clipped polygons; dropped rows repeat the previous kept vertex
+        (zero-length edges), a polygon wholly behind collapses to one point.
+    """
+    d = np.einsum("lkj,lj->lk", poly - point[:, None, :], normal)
+    nxt, d_next = np.roll(poly, -1, axis=1), np.roll(d, -1, axis=1)
+    keep, crosses = d > 0, (d > 0) != (d_next > 0)
+    denom = np.where(crosses, d - d_next, 1.0)
+    cut = poly + (d / denom)[..., None] * (nxt - poly)
+    rows = 2 * poly.shape[1]
+    out = np.stack([poly, cut], axis=2).reshape(len(poly), rows, 3)
+    valid = np.stack([keep, crosses], axis=2).reshape(len(poly), rows)
+    index = np.where(valid, np.arange(valid.shape[1]), -1)
+    filled = np.maximum.accumulate(index, axis=1)
+    # a leading dropped row takes the last kept vertex: the polygon is cyclic
+    filled = np.where(filled < 0, index.max(axis=1, keepdims=True), filled)
+    return np.take_along_axis(out, np.maximum(filled, 0)[..., None], axis=1)
+
+
+def point_to_polygon(x, n, poly):
+    """Signed form factor from differential areas to whole polygons.
+
+    Parameters
+    ----------
+    x : (L, m, 3) float64, m
+        Receiver points, ``m`` per polygon.
+    n : (L, 3) float64
+        Unit receiver normal, one per polygon row.
+    poly : (L, k, 3) float64, m
+        Source polygons, already clipped to the receiver's front half-space.
+
+    Returns
+    -------
+    (L, m) float64
+        Form factor dA(x) -> polygon; negative where x sees the polygon's back.
+    """
+    r = poly[:, None, :, :] - x[:, :, None, :]
+    r /= np.sqrt(np.einsum("lmkj,lmkj->lmk", r, r))[..., None]
+    r_next = np.roll(r, -1, axis=2)
+    # n . (r x r') and |r x r'| component by component: np.cross is slower here
+    a, b = [r[..., j] for j in range(3)], [r_next[..., j] for j in range(3)]
+    c = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+    sin = np.sqrt(c[0] ** 2 + c[1] ** 2 + c[2] ** 2)
+    cos = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    normal = [n[:, None, None, j] for j in range(3)]
+    projected = c[0] * normal[0] + c[1] * normal[1] + c[2] * normal[2]
+    scale = np.divide(np.arctan2(sin, cos), sin, out=np.zeros_like(sin), where=sin > 1e-300)
+    return -(projected * scale).sum(axis=2) / (2.0 * np.pi)
+
+
+def clip_to_front(poly, point, normal):
+    """``clip_above_plane`` where a polygon crosses the plane; the rest padded.
+
+    Parameters
+    ----------
+    poly : (L, k, 3) float64, m
+    point : (L, 3) float64, m
+    normal : (L, 3) float64
+
+    Returns
+    -------
+    clipped : (L, 2k, 3) float64, m
+        Rows that lie wholly in front keep their k vertices first and repeat
+        the last one (zero-length edges, zero-area fan triangles).
+    straddles : (L,) bool
+        Where the plane cut the polygon (or it lies wholly behind).
+    """
+    height = np.einsum("lkj,lj->lk", poly - point[:, None, :], normal)
+    straddles = (height <= 0).any(axis=1)
+    k = poly.shape[1]
+    clipped = np.concatenate([poly, np.repeat(poly[:, -1:, :], k, axis=1)], axis=1)
+    clipped[straddles] = clip_above_plane(poly[straddles], point[straddles], normal[straddles])
+    return clipped, straddles
+
+
+def point_factors(x, n_receiver, clipped, straddles):
+    """One-sided form factors from receiver points to source polygons.
+
+    Parameters
+    ----------
+    x : (L, m, 3) float64, m
+        Receiver points (on one planar receiver per row).
+    n_receiver : (L, 3) float64
+        Receiver unit normals.
+    clipped, straddles
+        The sources clipped to the receivers' front half-spaces (``clip_to_front``).
+
+    Returns
+    -------
+    (L, m) float64
+        ``max(0, F)``: the receiver takes light only on its front side (the
+        clip) from the source's front side (the clamp).
+    """
+    F = np.empty(x.shape[:2])
+    k = clipped.shape[1] // 2
+    s = straddles
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # unclipped rows need only their first k vertices: half the edges
+        F[~s] = point_to_polygon(x[~s], n_receiver[~s], clipped[~s, :k])
+        F[s] = point_to_polygon(x[s], n_receiver[s], clipped[s])
+    return np.maximum(np.nan_to_num(F, nan=0.0), 0.0)

@@ -1,0 +1,157 @@
+"""Planar convex polygons of 3 or 4 vertices as whole arrays.
+
+A polygon is four rows of vertices; a triangle repeats its last vertex, so that
+every formula below (Newell's area, the contour integral of the form factor)
+sees a zero-length fourth edge and needs no branch.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def newell(poly):
+    """Twice the vector area of planar polygons.
+
+    Parameters
+    ----------
+    poly : (..., k, 3) float64, m
+
+    Returns
+    -------
+    (..., 3) float64, m^2
+        Normal times twice the area (right-hand rule on the vertex order).
+    """
+    return np.cross(poly, np.roll(poly, -1, axis=-2)).sum(axis=-2)
+
+
+def area_normal(poly):
+    """Area and unit normal of planar polygons.
+
+    Parameters
+    ----------
+    poly : (..., k, 3) float64, m
+
+    Returns
+    -------
+    area : (...,) float64, m^2
+    normal : (..., 3) float64
+        Unit normal by the right-hand rule; zero for a degenerate polygon.
+    """
+    twice = newell(poly)
+    norm = np.linalg.norm(twice, axis=-1)
+    normal = twice / np.where(norm > 0, norm, 1.0)[..., None]
+    return 0.5 * norm, normal
+
+
+def centroid(poly):
+    """Area centroid of convex polygons (fan of triangles from the first vertex).
+
+    Parameters
+    ----------
+    poly : (..., k, 3) float64, m
+
+    Returns
+    -------
+    (..., 3) float64, m
+        The vertex mean where the polygon has no area.
+    """
+    v0 = poly[..., :1, :]
+    a, b = poly[..., 1:-1, :], poly[..., 2:, :]
+    fan = np.linalg.norm(np.cross(a - v0, b - v0), axis=-1)[..., None]
+    total = fan.sum(axis=-2)
+    mean = (fan * (v0 + a + b)).sum(axis=-2) / (3.0 * np.where(total > 0, total, 1.0))
+    return np.where(total > 0, mean, poly.mean(axis=-2))
+
+
+def subdivide(poly, is_tri):
+    """Split polygons four ways: triangles at edge midpoints, quads bilinearly.
+
+    Children keep the parent's orientation and tile it exactly.
+
+    Parameters
+    ----------
+    poly : (n, 4, 3) float64, m
+    is_tri : (n,) bool
+
+    Returns
+    -------
+    (n, 4, 4, 3) float64, m
+        Four children per polygon, each padded to four rows.
+    """
+    v0, v1, v2, v3 = (poly[:, k, :] for k in range(4))
+    m01, m12, m23, m30 = (v0 + v1) / 2, (v1 + v2) / 2, (v2 + v3) / 2, (v3 + v0) / 2
+    m20, c = (v2 + v0) / 2, poly.mean(axis=1)
+    quads = np.stack([np.stack(q, axis=1) for q in (
+        (v0, m01, c, m30), (m01, v1, m12, c), (c, m12, v2, m23), (m30, c, m23, v3))], axis=1)
+    tris = np.stack([np.stack(t, axis=1) for t in (
+        (v0, m01, m20, m20), (m01, v1, m12, m12), (m20, m12, v2, v2), (m01, m12, m20, m20))],
+        axis=1)
+    return np.where(is_tri[:, None, None, None], tris, quads)
+
+
+def quadrature(poly, is_tri, level):
+    """Composite midpoint rule: centroids of the ``4**level`` sub-polygons.
+
+    Parameters
+    ----------
+    poly : (n, 4, 3) float64, m
+    is_tri : (n,) bool
+    level : int
+        0 is the centroid alone; each level splits every cell four ways.
+
+    Returns
+    -------
+    points : (n, 4**level, 3) float64, m
+    weights : (n, 4**level) float64
+        Cell area over polygon area; each row sums to 1.
+    cells : (n, 4**level, 4, 3) float64, m
+        The cells themselves (visibility rays start inside them).
+    """
+    n = len(poly)
+    cells = poly[:, None]
+    for _ in range(level):
+        k = cells.shape[1]
+        flat = subdivide(cells.reshape(n * k, 4, 3), np.repeat(is_tri, k))
+        cells = flat.reshape(n, 4 * k, 4, 3)
+    area, _ = area_normal(cells)
+    total = area.sum(axis=1, keepdims=True)
+    return centroid(cells), area / np.where(total > 0, total, 1.0), cells
+
+
+def random_points(poly, count, rng, shrink=0.0, dtype=np.float64):
+    """Uniform random points on convex polygons.
+
+    Parameters
+    ----------
+    poly : (n, k, 3) float64, m
+        Convex polygons; repeated vertices (zero-area fan triangles) are allowed.
+    count : int
+        Points per polygon.
+    rng : numpy.random.Generator
+    shrink : float
+        Each fan triangle is shrunk about its centroid by this fraction, so
+        that no ray starts on a shared edge, where float32 rounding could put
+        it inside the neighbour.
+    dtype : numpy dtype
+        float32 for ray ends, which embree takes in float32 anyway.
+
+    Returns
+    -------
+    (n, count, 3) dtype, m
+    """
+    n = len(poly)
+    v0 = poly[:, 0, :]
+    edges = poly[:, 1:, :] - v0[:, None, :]
+    fan = np.linalg.norm(np.cross(edges[:, :-1], edges[:, 1:]), axis=-1)
+    cumulative = np.cumsum(fan, axis=1)
+    u, v, pick = rng.random((3, n, count), dtype=dtype)
+    flip = u + v > 1
+    u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
+    u, v = (1 - shrink) * u + shrink / 3, (1 - shrink) * v + shrink / 3
+    # fan triangle t = (v0, v_t+1, v_t+2), picked with its share of the area
+    t = (pick[..., None] * cumulative[:, None, -1:] > cumulative[:, None, :]).sum(axis=2)
+    t = np.minimum(t, fan.shape[1] - 1)
+    e = edges.astype(dtype)
+    rows = np.arange(n)[:, None]
+    return (v0.astype(dtype)[:, None, :] + u[..., None] * e[rows, t]
+            + v[..., None] * e[rows, t + 1])

@@ -1,0 +1,170 @@
+"""The element hierarchy: rows of parallel arrays, roots first, children in blocks of four.
+
+Each input face is a root. A split appends the four children of every element
+split in that pass as one block, so refinement is array code. Elements are
+rows; ``first_child`` and ``n_children`` (not a fixed four) leave room for
+clusters of roots above them.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from . import geometry
+
+
+@dataclass
+class Hierarchy:
+    """All elements ever created; the leaves carry the solution.
+
+    Attributes
+    ----------
+    vertices : (n, 4, 3) float64, m
+        Triangles repeat their last vertex.
+    is_tri : (n,) bool
+    parent : (n,) int64
+        -1 for roots.
+    first_child : (n,) int64
+        -1 for leaves.
+    n_children : (n,) int64
+    level : (n,) int64
+        0 for roots.
+    surface : (n,) int64
+        Index of the scene surface the element lies on.
+    area : (n,) float64, m^2
+    normal : (n, 3) float64
+    centroid : (n, 3) float64, m
+    """
+
+    vertices: np.ndarray
+    is_tri: np.ndarray
+    parent: np.ndarray
+    first_child: np.ndarray
+    n_children: np.ndarray
+    level: np.ndarray
+    surface: np.ndarray
+    area: np.ndarray
+    normal: np.ndarray
+    centroid: np.ndarray
+
+    @classmethod
+    def from_roots(cls, vertices, is_tri, surface):
+        """Roots only.
+
+        Parameters
+        ----------
+        vertices : (r, 4, 3) float64, m
+        is_tri : (r,) bool
+        surface : (r,) int64
+        """
+        n = len(vertices)
+        area, normal = geometry.area_normal(vertices)
+        minus = np.full(n, -1, dtype=np.int64)
+        return cls(vertices, is_tri, minus, minus.copy(), np.zeros(n, np.int64),
+                   np.zeros(n, np.int64), np.asarray(surface, np.int64), area, normal,
+                   geometry.centroid(vertices))
+
+    def __len__(self):
+        return len(self.area)
+
+    @property
+    def leaves(self):
+        """(n_leaves,) int64: indices of the elements without children."""
+        return np.flatnonzero(self.first_child < 0)
+
+    def split(self, ids):
+        """Give four children to each leaf in ``ids`` (others are left as they are).
+
+        Parameters
+        ----------
+        ids : (s,) int64
+            Elements to split; duplicates and elements already split are ignored.
+
+        Returns
+        -------
+        (n,) int64
+            ``first_child`` of every element after the split.
+        """
+        ids = np.unique(ids)
+        ids = ids[self.first_child[ids] < 0]
+        if len(ids) == 0:
+            return self.first_child
+        start = len(self)
+        children = geometry.subdivide(self.vertices[ids], self.is_tri[ids]).reshape(-1, 4, 3)
+        area, normal = geometry.area_normal(children)
+        k = len(children)
+        self.first_child[ids] = start + 4 * np.arange(len(ids))
+        self.n_children[ids] = 4
+        self.vertices = np.concatenate([self.vertices, children])
+        self.is_tri = np.concatenate([self.is_tri, np.repeat(self.is_tri[ids], 4)])
+        self.parent = np.concatenate([self.parent, np.repeat(ids, 4)])
+        self.first_child = np.concatenate([self.first_child, np.full(k, -1, np.int64)])
+        self.n_children = np.concatenate([self.n_children, np.zeros(k, np.int64)])
+        self.level = np.concatenate([self.level, np.repeat(self.level[ids] + 1, 4)])
+        self.surface = np.concatenate([self.surface, np.repeat(self.surface[ids], 4)])
+        self.area = np.concatenate([self.area, area])
+        self.normal = np.concatenate([self.normal, normal])
+        self.centroid = np.concatenate([self.centroid, geometry.centroid(children)])
+        return self.first_child
+
+    def children(self, ids):
+        """(len(ids), 4) int64: the children of split elements, row by row."""
+        return self.first_child[ids][:, None] + np.arange(4)
+
+    def push_matrix(self):
+        """Sparse ancestry of the leaves.
+
+        Returns
+        -------
+        leaves : (n_leaves,) int64
+        P : (n_leaves, n) scipy.sparse.csr_matrix
+            ``P[l, a] = 1`` when element ``a`` is leaf ``l`` or one of its
+            ancestors: ``P @ x`` pushes per-element values down to the leaves,
+            and ``P.T @ (area * y)`` gathers area-weighted sums up.
+        """
+        leaves = self.leaves
+        rows, cols = [], []
+        node, row = leaves, np.arange(len(leaves))
+        while len(node):
+            rows.append(row)
+            cols.append(node)
+            up = self.parent[node]
+            row, node = row[up >= 0], up[up >= 0]
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(leaves), len(self)))
+        return leaves, P
+
+
+def roots_from_scene(scene):
+    """Root elements and occluder triangles of a prepared scene.
+
+    A two-sided surface contributes each face twice, the second reversed, so
+    that every element has one front: the two sides carry their own radiosity.
+
+    Parameters
+    ----------
+    scene : Scene
+
+    Returns
+    -------
+    h : Hierarchy
+        Roots only, in surface order (the reversed copies after the fronts).
+    triangles : (t, 3, 3) float64, m
+        Every input face as triangles, once, for the embree scene.
+    """
+    verts, tris, surf, occluders = [], [], [], []
+    for index, s in enumerate(scene.surfaces):
+        is_tri = s.faces[:, 3] == s.faces[:, 2]
+        orders = [s.faces]
+        if s.two_sided:
+            orders.append(np.where(is_tri[:, None], s.faces[:, [0, 2, 1, 1]], s.faces[:, [0, 3, 2, 1]]))
+        for faces in orders:
+            verts.append(s.vertices[faces])
+            tris.append(is_tri)
+            surf.append(np.full(len(faces), index))
+        quads = s.faces[~is_tri]
+        occluders += [s.vertices[s.faces[:, :3]], s.vertices[quads[:, [0, 2, 3]]]]
+    h = Hierarchy.from_roots(np.concatenate(verts), np.concatenate(tris), np.concatenate(surf))
+    return h, np.concatenate(occluders)

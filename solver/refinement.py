@@ -1,0 +1,157 @@
+"""Link refinement: the error oracle, the choice of the element to split, re-linking.
+
+Every pass tests all links at once, splits every chosen element once, and
+re-links their children in one batch (one embree call per chunk of links).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .links import Links, evaluate_batches
+
+
+def form_factor_error(links, oracle):
+    """The form-factor error dF of each link.
+
+    Parameters
+    ----------
+    links : Links
+    oracle : str
+        "bound": the unoccluded F where visibility is partial, else F
+        (Hanrahan et al. 1991: the link's whole transfer is in doubt);
+        "spread": the spread of the visible point factors over the receiver's
+        cells, plus the smaller of the seen and the hidden part of the
+        unoccluded factor where visibility is partial (a shadow boundary may
+        cross the link anywhere).
+
+    Returns
+    -------
+    (L,) float64
+    """
+    partial = (links.V > 0) & (links.V < 1)
+    if oracle == "bound":
+        return np.where(partial, links.F0, links.F)
+    hidden = np.minimum(links.F, links.F0 - links.F)
+    return links.spread + np.where(partial, hidden, 0.0)
+
+
+def link_error(h, links, B, rho_surface, importance=None, oracle="bound"):
+    """e_ij = A_i I_i rho_i dF_ij B_j per link, averaged over the colour channels.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+    B : (n, c) float64, W/m^2
+        Radiosity of every element (pulled from the leaves).
+    rho_surface : (s, c) float64
+    importance : (n, c) float64 or None
+        Importance of every element; None is importance 1 everywhere
+        (plain hierarchical radiosity, then e is a power in W).
+    oracle : str
+        See ``form_factor_error``.
+
+    Returns
+    -------
+    (L,) float64
+    """
+    r, s = links.receiver, links.source
+    weight = rho_surface[h.surface[r]] * B[s]
+    if importance is not None:
+        weight = weight * importance[r]
+    return h.area[r] * form_factor_error(links, oracle) * weight.mean(axis=1)
+
+
+@dataclass
+class RefinePass:
+    """What one pass did: counts for the progress bar and the stats."""
+
+    refined: int
+    split: int
+    at_min_area: int
+    budget_reached: bool
+
+
+def choose_split(h, links, min_area):
+    """Which end of each link to split: the larger, unless it is at the minimum area.
+
+    Returns
+    -------
+    split_receiver : (L,) bool
+    possible : (L,) bool
+        False where neither end may be split.
+    """
+    can = h.area / 4.0 >= min_area
+    r_ok, s_ok = can[links.receiver], can[links.source]
+    larger_r = h.area[links.receiver] >= h.area[links.source]
+    split_receiver = np.where(r_ok & s_ok, larger_r, r_ok)
+    return split_receiver, r_ok | s_ok
+
+
+def refine(h, links, error, threshold, occluders, rng, config, min_area, max_links):
+    """Replace every link whose error exceeds ``threshold`` by links to the children.
+
+    Receivers are kept at the leaves: when a receiver is split, every link it
+    holds moves to its four children, not only the one that asked. Each leaf
+    then gathers its whole hemisphere at its own quadrature points, so the
+    form factors of a leaf sum to exactly the covered solid angle (1 in a
+    closed scene). Links held at an ancestor would be integrated over the
+    ancestor's points instead; their row sums miss 1 by the variation of the
+    point factor across the ancestor, an error a reflectance of 0.99
+    amplifies a hundredfold (DESIGN.md section 6, the furnace).
+
+    Parameters
+    ----------
+    h : Hierarchy
+        Grown in place by the splits.
+    links : Links
+    error : (L,) float64
+    threshold : float
+    occluders : Occluders
+    rng : numpy.random.Generator
+    config : SolverConfig
+    min_area : float, m^2
+    max_links : int
+        When refining every candidate would exceed it, the largest errors
+        are refined first and the pass reports ``budget_reached``.
+
+    Returns
+    -------
+    links : Links
+    report : RefinePass
+    """
+    split_receiver, possible = choose_split(h, links, min_area)
+    over = error > threshold
+    chosen = np.flatnonzero(over & possible)
+    order = chosen[np.argsort(error[chosen])[::-1]]
+    # each split receiver takes all its links down: count them before choosing
+    moved = np.bincount(links.receiver, minlength=len(h))
+    first = np.zeros(len(order), bool)
+    by_r = np.where(split_receiver[order], links.receiver[order], -1)
+    first[np.unique(by_r, return_index=True)[1]] = True
+    cost = np.where(split_receiver[order], 3 * moved[links.receiver[order]] * first, 3)
+    room = max(0, max_links - len(links))
+    budget_reached = cost.sum() > room
+    if budget_reached:
+        order = order[np.cumsum(cost) <= room]
+    receivers = np.unique(links.receiver[order[split_receiver[order]]])
+    by_receiver = np.isin(links.receiver, receivers)
+    by_source = np.zeros(len(links), bool)
+    by_source[order[~split_receiver[order]]] = True
+    by_source &= ~by_receiver
+    n_before = len(h)
+    h.split(np.concatenate([receivers, links.source[by_source]]))
+    receiver, source = np.concatenate(
+        [_to_children(h, links.receiver[by_receiver], links.source[by_receiver]),
+         _to_children(h, links.source[by_source], links.receiver[by_source])[::-1]], axis=1)
+    new = evaluate_batches(h, receiver, source, occluders, rng, config)
+    report = RefinePass(int(by_receiver.sum() + by_source.sum()), (len(h) - n_before) // 4,
+                        int((over & ~possible).sum()), bool(budget_reached))
+    return Links.concat([links.take(~(by_receiver | by_source)), new]), report
+
+
+def _to_children(h, split, other):
+    """(2, 4k) int64: each split element's four children paired with the other end."""
+    return np.stack([h.children(split).ravel(), np.repeat(other, 4)])

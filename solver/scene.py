@@ -1,0 +1,108 @@
+"""The scene as the solver sees it: surfaces with materials and planar faces, importance sources.
+
+All geometry is in metres (the loader converts from the scene's ``unit``);
+emission is radiant exitance in W/m^2, reflectance is dimensionless.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Surface:
+    """One named surface: a material and a set of planar faces.
+
+    Attributes
+    ----------
+    name : str
+    rho : (3,) float64
+        RGB reflectance in [0, 1).
+    E : (3,) float64, W/m^2
+        RGB emission (radiant exitance), >= 0.
+    two_sided : bool
+        False: only the front side (right-hand rule on the vertex order)
+        reflects and emits.
+    vertices : (m, 3) float64, m
+    faces : (k, 4) int64
+        Indices into ``vertices``; triangles repeat their last vertex
+        (``faces[:, 3] == faces[:, 2]``), quads are planar and convex.
+    remesh : float or None, m
+        Target edge length of an isotropic remesh requested in the scene.
+    """
+
+    name: str
+    rho: np.ndarray
+    E: np.ndarray
+    two_sided: bool
+    vertices: np.ndarray
+    faces: np.ndarray
+    remesh: float | None = None
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera; pixel (0, 0) is the top left, aspect = width / height."""
+
+    name: str
+    eye: np.ndarray
+    target: np.ndarray
+    up: np.ndarray
+    fov: float
+    resolution: tuple[int, int]
+
+
+@dataclass(frozen=True)
+class CameraPath:
+    """Keyframes ``(eye, target)`` interpolated smoothly over ``frames`` frames."""
+
+    name: str
+    eyes: np.ndarray
+    targets: np.ndarray
+    up: np.ndarray
+    fov: float
+    resolution: tuple[int, int]
+    frames: int
+
+
+@dataclass(frozen=True)
+class ViewVolume:
+    """An audience: viewers anywhere in the box ``[lo, hi]``, optionally looking into a cone."""
+
+    name: str
+    lo: np.ndarray
+    hi: np.ndarray
+    direction: np.ndarray | None
+    half_angle: float | None
+    samples: int
+
+
+@dataclass(frozen=True)
+class ObjectImportance:
+    """Uniform importance per unit area on the named surfaces."""
+
+    name: str
+    surfaces: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A loaded, validated scene.
+
+    Attributes
+    ----------
+    name : str
+    path : str
+        The file it was read from ("" for scenes built in code).
+    surfaces : tuple of Surface
+    importance : tuple of Camera, CameraPath, ViewVolume or ObjectImportance
+    combine : str
+        How several importance sources combine per element: "max" or "sum".
+    """
+
+    name: str
+    surfaces: tuple[Surface, ...]
+    path: str = ""
+    importance: tuple = field(default_factory=tuple)
+    combine: str = "max"

@@ -1,0 +1,924 @@
+"""Read a scene file into a validated :class:`solver.scene.Scene`.
+
+Two formats, chosen by the file's extension:
+
+``.toml``
+    ``[scene]`` (``name``; ``unit`` = "m" | "cm" | "mm" | "in" | "ft", default "m";
+    ``combine`` = "max" | "sum", default "max"), one ``[[surface]]`` table per surface
+    (``name``, ``reflectance``, ``emission``, ``two_sided``, exactly one of ``polygons``
+    and ``mesh``, optional ``transform`` {``scale``, ``rotate``, ``translate``} and
+    ``remesh``) and ``[[importance]]`` tables of ``type`` "camera", "path", "volume" or
+    "object". Geometry, eyes, targets and volume corners are converted to metres.
+``.obj``
+    An OBJ with its MTL: one surface per material, named after it, ``Kd`` its
+    reflectance and ``Ke`` its emission (W/m^2); coordinates are in metres.
+
+Every problem is one :class:`~solver.errors.SceneError` naming the file, the table and
+the field. Inline polygons are validated strictly (finite, planar, of non-zero area, not
+crossing themselves). Faces read from mesh files may be degenerate: they are kept, for
+:func:`solver.prepare.prepare_scene` to remove and report. No face is ever dropped here;
+faces that are not triangles or planar convex quads are ear-clipped into triangles that
+keep the polygon's orientation.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, replace
+from itertools import combinations
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pyvista as pv
+from vtkmodules.util.numpy_support import vtk_to_numpy
+from vtkmodules.vtkCommonCore import vtkObject
+
+from .config import TOLERANCES
+from .errors import SceneError
+from .geometry import area_normal
+from .scene import Camera, CameraPath, ObjectImportance, Scene, Surface, ViewVolume
+
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
+"""Metres per scene unit."""
+
+MESH_FORMATS = (".obj", ".ply", ".stl")
+"""Extensions of the mesh files a surface's ``mesh`` may name."""
+
+IN_CODE = "<code>"
+"""The file name in errors about surfaces built by :func:`make_surface`."""
+
+SURFACE_KEYS = ("name", "reflectance", "emission", "two_sided", "polygons", "mesh",
+                "transform", "remesh")
+
+
+# --- Polygons and their faces --------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Polygons:
+    """Polygons as vertex-index lists packed end to end (the layout VTK uses too).
+
+    Attributes
+    ----------
+    offsets : (p + 1,) int64
+        Polygon ``i`` is ``connectivity[offsets[i]:offsets[i + 1]]``.
+    connectivity : (c,) int64
+        Vertex indices, each polygon's in its order (right-hand rule: front side).
+    """
+
+    offsets: np.ndarray
+    connectivity: np.ndarray
+
+    @classmethod
+    def from_lists(cls, lists):
+        """Pack a sequence of index sequences (e.g. pymeshlab's polygonal_face_list())."""
+        sizes = np.array([len(p) for p in lists], dtype=np.int64)
+        flat = np.concatenate(lists) if len(lists) else np.empty(0)
+        return cls(np.concatenate([[0], np.cumsum(sizes)]), flat.astype(np.int64))
+
+    @property
+    def sizes(self):
+        """(p,) int64: the number of vertices of each polygon."""
+        return np.diff(self.offsets)
+
+    def of_size(self, n):
+        """The polygons of ``n`` vertices: their numbers (q,) and indices (q, n), int64."""
+        rows = np.flatnonzero(self.sizes == n)
+        return rows, self.connectivity[self.offsets[rows, None] + np.arange(n)]
+
+    def reversed(self):
+        """The same polygons with their vertex order (so their front side) reversed."""
+        sizes = self.sizes
+        owner = np.repeat(np.arange(len(sizes)), sizes)
+        mirror = self.offsets[owner] + self.offsets[owner + 1] - 1
+        return Polygons(self.offsets, self.connectivity[mirror - np.arange(len(owner))])
+
+
+def bounding_diagonal(vertex_arrays):
+    """Length of the diagonal of the bounding box of all the given vertices.
+
+    Parameters
+    ----------
+    vertex_arrays : iterable of (m_i, 3) float64, m
+
+    Returns
+    -------
+    float, m
+    """
+    points = np.concatenate(list(vertex_arrays))
+    return float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
+
+
+def polygon_faces(vertices, polygons, min_area, strict, error):
+    """Faces of polygons: triangles and planar convex quads as they are, the rest ear-clipped.
+
+    Parameters
+    ----------
+    vertices : (m, 3) float64, m
+    polygons : Polygons
+        Indices into ``vertices``.
+    min_area : float, m^2
+        Polygons of this area or less are degenerate.
+    strict : bool
+        True (inline polygons): a degenerate or non-planar polygon is an error.
+        False (faces of mesh files): a non-planar polygon is triangulated and a
+        degenerate one is kept as a fan of (near) zero-area triangles, which
+        :func:`solver.prepare.prepare_scene` removes and reports.
+    error : callable (int, str) -> Exception
+        Builds the exception to raise for polygon number ``int``.
+
+    Returns
+    -------
+    (k, 4) int64
+        Indices into ``vertices``, in polygon order; triangles repeat their last
+        index; the triangles of a polygon keep its orientation.
+
+    Raises
+    ------
+    Exception
+        From ``error``, in either mode, for a polygon of fewer than 3 vertices or
+        one that crosses itself (in the plane of its normal).
+    """
+    blocks = [_faces_of_size(vertices, polygons, n, min_area, strict, error)
+              for n in np.unique(polygons.sizes)]
+    owners = np.concatenate([np.empty(0, np.int64)] + [owner for owner, _ in blocks])
+    faces = np.concatenate([np.empty((0, 4), np.int64)] + [face for _, face in blocks])
+    return faces[np.argsort(owners, kind="stable")]
+
+
+@dataclass(frozen=True)
+class _Shape:
+    """Measures of q polygons of n vertices each.
+
+    Attributes
+    ----------
+    centred : (q, n, 3) float64, m
+        The vertices about each polygon's vertex mean.
+    area : (q,) float64, m^2
+    normal : (q, 3) float64
+        Unit, by the right-hand rule; zero when degenerate.
+    bend : (q,) float64
+        Largest distance of a vertex off the polygon's plane over its diameter.
+    convex : (q,) bool
+        Every corner turns left about ``normal``.
+    """
+
+    centred: np.ndarray
+    area: np.ndarray
+    normal: np.ndarray
+    bend: np.ndarray
+    convex: np.ndarray
+
+    @classmethod
+    def of(cls, points):
+        """Measure polygons given as their vertices, (q, n, 3) float64, m."""
+        centred = points - points.mean(axis=1, keepdims=True)
+        area, normal = area_normal(centred)
+        n = points.shape[1]
+        # One pair of vertices at a time: a (q, n, n, 3) array would not fit for big meshes.
+        diameter = np.zeros(len(points))
+        for i, j in combinations(range(n), 2):
+            diameter = np.maximum(diameter, np.linalg.norm(centred[:, i] - centred[:, j], axis=1))
+        off = np.abs(np.einsum("qni,qi->qn", centred, normal)).max(axis=1)
+        edge = np.roll(centred, -1, axis=1) - centred
+        turn = np.einsum("qni,qi->qn", np.cross(np.roll(edge, 1, axis=1), edge), normal)
+        return cls(centred, area, normal, off / np.where(diameter > 0, diameter, 1.0),
+                   (turn > 0).all(axis=1))
+
+
+def _faces_of_size(vertices, polygons, n, min_area, strict, error):
+    """Faces (k, 4) int64 of the polygons of ``n`` vertices, and the polygon (k,) of each."""
+    rows, index = polygons.of_size(n)
+    if n < 3:
+        raise error(rows[0], "has fewer than 3 vertices")
+    shape = _Shape.of(vertices[index])
+    tiny = shape.area <= min_area
+    flat = shape.bend <= TOLERANCES.planarity
+    if strict and tiny.any():
+        j = np.argmax(tiny)
+        raise error(rows[j], f"has zero area ({shape.area[j]:.3g} m^2; faces need more than "
+                             f"{min_area:.3g} m^2 in this scene)")
+    if strict and not flat.all():
+        j = np.argmin(flat)
+        raise error(rows[j], f"is not planar: a vertex is {shape.bend[j]:.3g} of its diameter "
+                             f"off its plane (tolerance {TOLERANCES.planarity:g})")
+    kept = (n == 3) | ((n == 4) & shape.convex & flat)
+    fan = tiny & ~kept
+    blocks = [_fan(rows[fan], index[fan])]
+    if n <= 4:
+        blocks.append((rows[kept], _as_faces(index[kept])))
+    blocks += [_clip(rows[j], index[j], shape.centred[j], shape.normal[j], error)
+               for j in np.flatnonzero(~kept & ~fan)]
+    return np.concatenate([b[0] for b in blocks]), np.concatenate([b[1] for b in blocks])
+
+
+def _as_faces(index):
+    """(k, 3) triangles or (k, 4) quads of int64 indices as (k, 4) faces."""
+    return index if index.shape[1] == 4 else np.concatenate([index, index[:, 2:]], axis=1)
+
+
+def _fan(rows, index):
+    """Fan triangles of degenerate polygons (q, n): their polygon (k,) and faces (k, 4)."""
+    n = index.shape[1]
+    k = np.arange(1, n - 1)
+    triangles = np.stack(np.broadcast_arrays(index[:, :1], index[:, k], index[:, k + 1]), -1)
+    return np.repeat(rows, n - 2), _as_faces(triangles.reshape(-1, 3))
+
+
+def _clip(row, index, centred, normal, error):
+    """Ear-clipped triangles of one polygon: its number (k,) and faces (k, 4)."""
+    local = _ear_clip(centred, normal)
+    if local is None:
+        raise error(row, "crosses itself or is degenerate, so it cannot be triangulated")
+    return np.full(len(local), row), _as_faces(index[local])
+
+
+def _ear_clip(points, normal):
+    """Triangulate a polygon in the plane of its normal; None if it is not simple.
+
+    Parameters
+    ----------
+    points : (n, 3) float64, m
+        About the polygon's centre (for precision).
+    normal : (3,) float64
+        Unit normal by the right-hand rule.
+
+    Returns
+    -------
+    (t, 3) int64 or None
+        Indices into ``points``, counter-clockwise about ``normal``.
+    """
+    xy = points @ _plane_basis(normal).T
+    # A repeated vertex is a zero-length edge: skip it, or no corner next to it is an ear.
+    ring = list(np.flatnonzero(np.any(points != np.roll(points, 1, axis=0), axis=1)))
+    if not _simple(xy[ring]):
+        return None
+    eps = TOLERANCES.min_face_area * (xy ** 2).sum(axis=1).max()
+    triangles = []
+    while len(ring) > 3:
+        ear = _best_ear(xy[ring], eps)
+        if ear is None:
+            return None
+        triangles.append([ring[ear - 1], ring[ear], ring[(ear + 1) % len(ring)]])
+        del ring[ear]
+    return np.array(triangles + [ring], dtype=np.int64)
+
+
+def _simple(p):
+    """Whether a 2D ring (r, 2) has no two non-adjacent edges that cross or touch."""
+    q = np.roll(p, -1, axis=0)
+    edge = (q - p)[:, None]
+    # [i, j]: the ends of edge j lie on both sides of (or on) the line through edge i.
+    sides = [np.sign(_cross2(edge, ends[None] - p[:, None])) for ends in (p, q)]
+    straddles = sides[0] * sides[1] <= 0
+    lo, hi = np.minimum(p, q), np.maximum(p, q)
+    # Needed for collinear edges only, which straddle each other's lines wherever they are.
+    boxes_meet = ((lo[:, None] <= hi[None]) & (lo[None] <= hi[:, None])).all(axis=-1)
+    step = _ring_steps(len(p))
+    apart = (step > 1) & (step < len(p) - 1)
+    return not (straddles & straddles.T & boxes_meet & apart).any()
+
+
+def _best_ear(p, eps):
+    """The corner of a 2D ring (r, 2) that is the best-shaped ear, or None if none is.
+
+    An ear is a corner turning left (twice its area above ``eps``) whose triangle holds
+    no other vertex, even on its boundary (which keeps collinear vertices out of ears).
+    """
+    a, c = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
+    corners = ((a, p), (p, c), (c, a))
+    inside = np.logical_and.reduce(
+        [_cross2((v - u)[:, None], p[None] - u[:, None]) >= -eps for u, v in corners])
+    step = _ring_steps(len(p))
+    own = (step <= 1) | (step == len(p) - 1)
+    twice = _cross2(p - a, c - p)
+    valid = (twice > eps) & ~(inside & ~own).any(axis=1)
+    if not valid.any():
+        return None
+    quality = twice / sum(((v - u) ** 2).sum(axis=1) for u, v in corners)
+    return int(np.argmax(np.where(valid, quality, -np.inf)))
+
+
+def _ring_steps(r):
+    """(r, r) int64: how many steps forward along a ring of r vertices j is from i."""
+    return (np.arange(r)[None] - np.arange(r)[:, None]) % r
+
+
+def _cross2(u, v):
+    """z of the cross product of 2D vectors (..., 2)."""
+    return u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+
+
+def _plane_basis(normal):
+    """(2, 3) float64: rows u, v with (u, v, normal) right-handed orthonormal."""
+    u = np.cross(normal, np.eye(3)[np.argmin(np.abs(normal))])
+    u /= np.linalg.norm(u)
+    return np.stack([u, np.cross(normal, u)])
+
+
+# --- Values of TOML fields -------------------------------------------------------------
+
+
+class _Invalid(ValueError):
+    """A value that does not fit its field; the caller names the file, table and field."""
+
+
+_REQUIRED = object()
+_KINDS = ((bool, "a boolean"), (int, "an integer"), (float, "a float"), (str, "a string"),
+          (list, "an array"), (dict, "a table"))
+
+
+def _kind(value):
+    """The TOML name of a value's type, for messages."""
+    return next((name for kind, name in _KINDS if isinstance(value, kind)), "a date or time")
+
+
+def _real(value):
+    """A finite number (an integer or a float, not a boolean) as a float."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise _Invalid(f"must be a number, not {_kind(value)}")
+    try:
+        number = float(value)
+    except OverflowError:
+        raise _Invalid("is too large") from None
+    if not math.isfinite(number):
+        raise _Invalid("must be finite")
+    return number
+
+
+def _typed(kind, description):
+    """A parser accepting values of Python type ``kind`` (booleans only if ``kind`` is bool)."""
+    def read(value):
+        if not isinstance(value, kind) or (isinstance(value, bool) and kind is not bool):
+            raise _Invalid(f"must be {description}, not {_kind(value)}")
+        return value
+    return read
+
+
+_integer = _typed(int, "an integer")
+_flag = _typed(bool, "true or false")
+_table = _typed(dict, "a table")
+
+
+def _text(value):
+    """A non-empty string."""
+    if not _typed(str, "a string")(value):
+        raise _Invalid("must not be empty")
+    return value
+
+
+def _items(parse, label, length=None, least=0):
+    """A parser of arrays whose items ``parse`` reads; messages name the item."""
+    def read(value):
+        if not isinstance(value, list):
+            raise _Invalid(f"must be an array, not {_kind(value)}")
+        if length is not None and len(value) != length:
+            raise _Invalid(f"must have {length} items, not {len(value)}")
+        if len(value) < least:
+            raise _Invalid(f"must have at least {least} items, not {len(value)}")
+        out = []
+        for i, item in enumerate(value):
+            try:
+                out.append(parse(item))
+            except _Invalid as error:
+                raise _Invalid(f"{label} {i}: {error}") from None
+        return out
+    return read
+
+
+def _checked(parse, test, message):
+    """``parse``, then ``test`` on the result (true, or all true, when it is good)."""
+    def read(value):
+        result = parse(value)
+        if not np.all(test(result)):
+            raise _Invalid(message)
+        return result
+    return read
+
+
+def _choice(*options):
+    """A parser accepting one of the strings ``options``."""
+    def read(value):
+        if not isinstance(value, str) or value not in options:
+            raise _Invalid(f"must be one of {', '.join(map(repr, options))}")
+        return value
+    return read
+
+
+def _vector(value):
+    """A 3-vector within ±max_coordinate: (3,) float64."""
+    vector = np.array(_items(_real, "component", length=3)(value))
+    if not (np.abs(vector) <= TOLERANCES.max_coordinate).all():
+        raise _Invalid(f"components must be within ±{TOLERANCES.max_coordinate:g}")
+    return vector
+
+
+def _triple(value):
+    """A number (for all three) or an array of three: (3,) float64."""
+    if isinstance(value, list):
+        return np.array(_items(_real, "component", length=3)(value))
+    return np.full(3, _real(value))
+
+
+_reflectance = _checked(_triple, lambda c: (c >= 0) & (c < 1), "each component must be in [0, 1)")
+_emission = _checked(_triple, lambda c: c >= 0, "each component must be >= 0 (W/m^2)")
+_scale = _checked(_triple, lambda s: s != 0, "each component must be nonzero")
+_positive = _checked(_real, lambda x: x > 0, "must be > 0")
+_direction = _checked(_vector, lambda v: np.any(v != 0), "must be nonzero")
+_fov = _checked(_real, lambda x: 0 < x < 180, "must be in (0, 180) degrees")
+_half_angle = _checked(_real, lambda x: 0 < x <= 180, "must be in (0, 180] degrees")
+_resolution = _checked(_items(_integer, "item", length=2), lambda r: min(r) > 0,
+                       "width and height must be > 0")
+_frames = _checked(_integer, lambda n: n >= 2, "must be >= 2")
+_samples = _checked(_integer, lambda n: n > 0, "must be > 0")
+_polygon_list = _items(_items(_vector, "vertex", least=3), "polygon", least=1)
+
+
+@dataclass(frozen=True)
+class _Table:
+    """A TOML table being read, and where it is, for error messages."""
+
+    path: Path | str
+    where: str | None
+    data: dict
+    prefix: str = ""
+
+    def error(self, key, message):
+        """The SceneError about field ``key`` of this table."""
+        return SceneError(self.path, message, self.where, self.prefix + key)
+
+    def only(self, *allowed):
+        """Raise a SceneError for the first key not in ``allowed``."""
+        for key in self.data:
+            if key not in allowed:
+                raise self.error(key, f"unknown key; expected one of: {', '.join(allowed)}")
+
+    def get(self, key, parse, default=_REQUIRED):
+        """The value of ``key`` read by ``parse``, or ``default`` when absent."""
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise self.error(key, "required but missing")
+            return default
+        try:
+            return parse(self.data[key])
+        except _Invalid as error:
+            raise self.error(key, str(error)) from None
+
+    def table(self, key, where=None):
+        """The sub-table ``key``: a required one called ``where``, or (by default) an
+        optional one of this table, empty when absent, its fields named ``key.field``."""
+        if where is not None:
+            return _Table(self.path, where, self.get(key, _table))
+        return _Table(self.path, self.where, self.get(key, _table, {}), f"{self.prefix}{key}.")
+
+
+def _is_file(path):
+    """Whether ``path`` names an existing file (False for names the OS refuses)."""
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):
+        return False
+
+
+# --- Surfaces ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Draft:
+    """A surface as read, before the scene's size (which sets the zero-area threshold) is known."""
+
+    path: Path | str
+    where: str
+    field: str
+    name: str
+    rho: np.ndarray
+    E: np.ndarray
+    two_sided: bool
+    remesh: float | None
+    vertices: np.ndarray
+    polygons: Polygons
+    strict: bool
+    label: Callable[[int], str]
+
+    def error(self, index, message):
+        """The SceneError about polygon ``index``."""
+        return SceneError(self.path, f"{self.label(index)} {message}", self.where, self.field)
+
+    def build(self, min_area):
+        """The validated Surface; ``min_area`` (m^2) is the zero-area threshold."""
+        faces = polygon_faces(self.vertices, self.polygons, min_area, self.strict, self.error)
+        return Surface(name=self.name, rho=self.rho, E=self.E, two_sided=self.two_sided,
+                       vertices=self.vertices, faces=faces, remesh=self.remesh)
+
+
+def _build(drafts):
+    """The Surfaces of a scene's drafts, with the scene-wide zero-area threshold."""
+    diagonal = bounding_diagonal(draft.vertices for draft in drafts)
+    return tuple(draft.build(TOLERANCES.min_face_area * diagonal ** 2) for draft in drafts)
+
+
+def _surface_draft(table, unit):
+    """Read one ``[[surface]]`` table; geometry is converted to metres by ``unit``."""
+    name = table.get("name", _text)
+    table = replace(table, where=f"surface {name!r}")
+    table.only(*SURFACE_KEYS)
+    given = [key for key in ("polygons", "mesh") if key in table.data]
+    if len(given) != 1:
+        raise table.error("polygons", "give exactly one of 'polygons' and 'mesh'")
+    field = given[0]
+    if field == "polygons":
+        vertices, polygons = _inline(table.get("polygons", _polygon_list))
+    else:
+        vertices, polygons = _mesh_file(table)
+    linear, shift, mirrored = _placement(table.table("transform"))
+    with np.errstate(over="ignore", invalid="ignore"):
+        vertices = (vertices @ linear.T + shift) * unit
+    if not (np.abs(vertices) <= TOLERANCES.max_coordinate).all():
+        raise table.error(field, "coordinates must be finite and within "
+                                 f"±{TOLERANCES.max_coordinate:g} m after transform and unit")
+    remesh = table.get("remesh", _positive, None)
+    label = "polygon" if field == "polygons" else "face"
+    return _Draft(
+        table.path, table.where, field, name, table.get("reflectance", _reflectance),
+        table.get("emission", _emission, np.zeros(3)), table.get("two_sided", _flag, False),
+        None if remesh is None else remesh * unit, vertices,
+        polygons.reversed() if mirrored else polygons, field == "polygons",
+        lambda i: f"{label} {i}")
+
+
+def _inline(polygons):
+    """Vertices (m, 3) shared where equal, and Polygons, of a list of (n_i, 3) vertex lists."""
+    points = np.array([vertex for polygon in polygons for vertex in polygon])
+    vertices, inverse = np.unique(points, axis=0, return_inverse=True)
+    sizes = [len(polygon) for polygon in polygons]
+    return vertices, Polygons(np.concatenate([[0], np.cumsum(sizes)]), inverse.reshape(-1))
+
+
+def _placement(table):
+    """The ``transform`` table as x -> linear @ x + shift, and whether it mirrors.
+
+    Returns
+    -------
+    linear : (3, 3) float64
+        Rotation about x, then y, then z (degrees) after the scale.
+    shift : (3,) float64, scene units
+    mirrored : bool
+        An odd number of negative scale factors: vertex orders are then reversed so
+        that the front side is the mirror image of the front side.
+    """
+    table.only("scale", "rotate", "translate")
+    scale = table.get("scale", _scale, np.ones(3))
+    rx, ry, rz = np.radians(table.get("rotate", _vector, np.zeros(3)))
+    linear = _rotation(2, rz) @ _rotation(1, ry) @ _rotation(0, rx) @ np.diag(scale)
+    return linear, table.get("translate", _vector, np.zeros(3)), np.prod(np.sign(scale)) < 0
+
+
+def _rotation(axis, angle):
+    """(3, 3) rotation by ``angle`` radians about coordinate ``axis`` (right-hand rule)."""
+    i, j = (axis + 1) % 3, (axis + 2) % 3
+    rotation = np.eye(3)
+    rotation[i, i] = rotation[j, j] = np.cos(angle)
+    rotation[j, i] = np.sin(angle)
+    rotation[i, j] = -rotation[j, i]
+    return rotation
+
+
+def _mesh_file(table):
+    """Vertices (m, 3) float64 (scene units) and Polygons of the file named by ``mesh``."""
+    name = table.get("mesh", _text)
+    file = Path(table.path).parent / name
+    if file.suffix.lower() not in MESH_FORMATS:
+        raise table.error("mesh", f"{name!r} is not one of the formats {', '.join(MESH_FORMATS)}")
+    if not _is_file(file):
+        raise table.error("mesh", f"{name!r} does not exist (relative to the scene file)")
+    data = _read_polydata(file)
+    if data is None or data.GetNumberOfPolys() == 0:
+        raise table.error("mesh", f"{name!r} cannot be read as a mesh, or has no faces")
+    if data.GetNumberOfStrips():
+        raise table.error("mesh", f"{name!r} has triangle strips; save it with plain faces")
+    cells = data.GetPolys()
+    polygons = Polygons(vtk_to_numpy(cells.GetOffsetsArray()).astype(np.int64),
+                        vtk_to_numpy(cells.GetConnectivityArray()).astype(np.int64))
+    vertices = np.asarray(data.points, dtype=np.float64).reshape(-1, 3)
+    wrong = (polygons.connectivity < 0) | (polygons.connectivity >= len(vertices))
+    if wrong.any():
+        face = np.searchsorted(polygons.offsets, np.argmax(wrong), side="right") - 1
+        raise table.error("mesh", f"{name!r}: face {face} refers to a vertex it does not have")
+    return vertices, polygons
+
+
+def _read_polydata(file):
+    """The mesh in ``file`` as pyvista PolyData, or None if VTK cannot read it."""
+    shown = vtkObject.GetGlobalWarningDisplay()
+    # VTK prints a bad file's errors over several lines; the caller raises one SceneError.
+    vtkObject.GlobalWarningDisplayOff()
+    try:
+        data = pv.read(file)
+    except Exception:  # VTK readers fail with assorted types; each means "cannot read"
+        return None
+    finally:
+        vtkObject.SetGlobalWarningDisplay(shown)
+    return data if isinstance(data, pv.PolyData) else None
+
+
+def make_surface(name, polygons, rho, E=0.0, two_sided=False, remesh=None):
+    """A validated Surface from polygons given in code, checked as inline TOML polygons are.
+
+    Parameters
+    ----------
+    name : str
+    polygons : sequence of (n_i, 3) array_like, float, m
+        Planar polygons of 3 or more vertices; front side by the right-hand rule.
+        Polygons of more than 4 vertices and non-convex quads are triangulated.
+    rho : float or (3,) array_like
+        Reflectance, each in [0, 1).
+    E : float or (3,) array_like, W/m^2
+        Emission (radiant exitance), each >= 0.
+    two_sided : bool
+    remesh : float, optional, m
+        Target edge length of an isotropic remesh by ``prepare_scene``.
+
+    Returns
+    -------
+    Surface
+        Equal vertices shared; the zero-area threshold is relative to this
+        surface's own bounding box.
+
+    Raises
+    ------
+    SceneError
+        Naming ``<code>``, the surface and the field.
+
+    Examples
+    --------
+    >>> floor = make_surface("floor", [[(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0)]], 0.5)
+    >>> floor.faces.tolist(), floor.rho.tolist()
+    ([[0, 2, 3, 1]], [0.5, 0.5, 0.5])
+    """
+    data = {"name": name, "polygons": [np.asarray(p, dtype=float).tolist() for p in polygons],
+            "reflectance": np.asarray(rho, dtype=float).tolist(),
+            "emission": np.asarray(E, dtype=float).tolist(), "two_sided": two_sided}
+    if remesh is not None:
+        data["remesh"] = remesh
+    draft = _surface_draft(_Table(IN_CODE, "surface", data), unit=1.0)
+    return _build([draft])[0]
+
+
+# --- Importance sources -------------------------------------------------------------------
+
+
+def _unit(vector):
+    """A nonzero (3,) vector scaled to length 1 (first to its largest component, so that
+    no square under- or overflows)."""
+    vector = vector / np.abs(vector).max()
+    return vector / np.linalg.norm(vector)
+
+
+def _check_view(target_table, up_table, eye, target, up):
+    """Raise if the view direction target - eye (m) is zero or parallel to ``up``."""
+    view = target - eye
+    if not view.any():
+        raise target_table.error("target", "must differ from 'eye'")
+    sine = np.linalg.norm(np.cross(_unit(up), _unit(view)))
+    if sine < TOLERANCES.parallel:
+        raise up_table.error("up", "must not be parallel to target - eye")
+
+
+def _camera(table, name, unit, surfaces):
+    eye, target = table.get("eye", _vector) * unit, table.get("target", _vector) * unit
+    up = table.get("up", _direction)
+    _check_view(table, table, eye, target, up)
+    return Camera(name, eye, target, up, table.get("fov", _fov),
+                  tuple(table.get("resolution", _resolution)))
+
+
+def _camera_path(table, name, unit, surfaces):
+    keyframes = table.get("keyframes", _items(_table, "keyframe", least=2))
+    up = table.get("up", _direction)
+    eyes, targets = [], []
+    for i, data in enumerate(keyframes):
+        key = _Table(table.path, table.where, data, f"keyframes[{i}].")
+        key.only("eye", "target")
+        eyes.append(key.get("eye", _vector) * unit)
+        targets.append(key.get("target", _vector) * unit)
+        _check_view(key, table, eyes[-1], targets[-1], up)
+    return CameraPath(name, np.array(eyes), np.array(targets), up, table.get("fov", _fov),
+                      tuple(table.get("resolution", _resolution)), table.get("frames", _frames))
+
+
+def _volume(table, name, unit, surfaces):
+    lo, hi = table.get("min", _vector) * unit, table.get("max", _vector) * unit
+    if not (lo < hi).all():
+        raise table.error("max", "must exceed 'min' in every component")
+    cone = {"direction", "half_angle"} & table.data.keys()
+    if len(cone) == 1:
+        raise table.error(cone.pop(), "needs both 'direction' and 'half_angle', or neither")
+    direction = table.get("direction", _direction, None)
+    if direction is not None:
+        direction = _unit(direction)
+    return ViewVolume(name, lo, hi, direction, table.get("half_angle", _half_angle, None),
+                      table.get("samples", _samples, 4096))
+
+
+def _object(table, name, unit, surfaces):
+    names = table.get("surfaces", _items(_text, "item", least=1))
+    unknown = [n for n in names if n not in surfaces]
+    if unknown:
+        raise table.error("surfaces", f"the scene has no surface {unknown[0]!r}")
+    return ObjectImportance(name, tuple(dict.fromkeys(names)))
+
+
+_SOURCES = {
+    "camera": (_camera, ("eye", "target", "up", "fov", "resolution")),
+    "path": (_camera_path, ("keyframes", "up", "fov", "resolution", "frames")),
+    "volume": (_volume, ("min", "max", "direction", "half_angle", "samples")),
+    "object": (_object, ("surfaces",)),
+}
+
+
+def _importance(path, index, data, unit, surfaces):
+    """Read one ``[[importance]]`` table (number ``index``) into its dataclass."""
+    table = _Table(path, f"importance #{index}", data)
+    kind = table.get("type", _choice(*_SOURCES))
+    name = table.get("name", _text, f"{kind}{index}")
+    table = replace(table, where=f"importance {name!r}")
+    read, keys = _SOURCES[kind]
+    table.only("type", "name", *keys)
+    return read(table, name, unit, surfaces)
+
+
+def _check_unique(path, names, kind):
+    """Raise a SceneError naming the first name used twice."""
+    seen = set()
+    for name in names:
+        if name in seen:
+            raise SceneError(path, "is used twice; names must be unique", f"{kind} {name!r}",
+                             "name")
+        seen.add(name)
+
+
+# --- Scene files ----------------------------------------------------------------------------
+
+
+def load_scene(path):
+    """Read and validate a scene file (``.toml`` or ``.obj`` with its MTL).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    Scene
+        Geometry in metres, faces (k, 4) int64 per surface (see the module
+        docstring for the formats).
+
+    Raises
+    ------
+    SceneError
+        One line naming the file, the surface or importance source, and the field.
+    """
+    path = Path(path)
+    reader = {".toml": _toml_scene, ".obj": _obj_scene}.get(path.suffix.lower())
+    if reader is None:
+        raise SceneError(path, f"unknown scene format {path.suffix!r}; expected .toml or .obj")
+    if not _is_file(path):
+        raise SceneError(path, "no such file")
+    return reader(path)
+
+
+def _toml_scene(path):
+    try:
+        with open(path, "rb") as file:
+            top = _Table(path, None, tomllib.load(file))
+    except tomllib.TOMLDecodeError as error:
+        raise SceneError(path, f"malformed TOML: {error}") from None
+    except UnicodeDecodeError as error:
+        raise SceneError(path, f"not UTF-8 text: {error}") from None
+    top.only("scene", "surface", "importance")
+    header = top.table("scene", where="[scene]")
+    header.only("name", "unit", "combine")
+    name = header.get("name", _text)
+    unit = UNITS[header.get("unit", _choice(*UNITS), "m")]
+    drafts = [_surface_draft(_Table(path, f"surface #{i}", data), unit)
+              for i, data in enumerate(top.get("surface", _items(_table, "surface", least=1)))]
+    names = [draft.name for draft in drafts]
+    _check_unique(path, names, "surface")
+    tables = top.get("importance", _items(_table, "importance"), [])
+    sources = tuple(_importance(path, i, data, unit, set(names)) for i, data in enumerate(tables))
+    _check_unique(path, [source.name for source in sources], "importance")
+    return Scene(name=name, surfaces=_build(drafts), path=str(path),
+                 importance=sources, combine=header.get("combine", _choice("max", "sum"), "max"))
+
+
+def _obj_statements(path):
+    """(line number, words) of each statement of an OBJ or MTL file, comments left out."""
+    with open(path, encoding="utf-8", errors="replace") as file:
+        for number, line in enumerate(file, 1):
+            words = line.split("#", 1)[0].split()
+            if words:
+                yield number, words
+
+
+def _obj_scene(path):
+    """One surface per material of an OBJ file (metres), Kd and Ke from its MTL files."""
+    vertices, groups, libraries = [], {}, []
+    material = None
+    for number, (key, *args) in _obj_statements(path):
+        try:
+            if key == "v":
+                vertices.append(_obj_numbers(args[:3], (3,)))
+            elif key == "f":
+                if material is None:
+                    raise SceneError(path, f"line {number}: a face before any 'usemtl'",
+                                     field="usemtl")
+                faces, lines = groups.setdefault(material, ([], []))
+                faces.append(_items(_obj_index(len(vertices)), "vertex", least=3)(args))
+                lines.append(number)
+            elif key == "usemtl":
+                material = " ".join(args)
+            elif key == "mtllib":
+                libraries.append((" ".join(args), number))
+        except _Invalid as error:
+            raise SceneError(path, f"line {number}: {error}", field=key) from None
+    if not groups:
+        raise SceneError(path, "has no faces", field="f")
+    materials = _obj_materials(path, libraries)
+    vertices = np.array(vertices).reshape(-1, 3)
+    drafts = [_obj_draft(path, vertices, name, *groups[name], *materials.get(name, (None, {})))
+              for name in groups]
+    return Scene(name=path.stem, surfaces=_build(drafts), path=str(path))
+
+
+def _obj_numbers(words, counts):
+    """The finite numbers of a statement, as many as one of ``counts``: (n,) float64."""
+    try:
+        values = np.array([float(word) for word in words])
+    except ValueError:
+        values = np.empty(0)
+    if len(values) not in counts or not np.isfinite(values).all():
+        raise _Invalid(f"expected {' or '.join(map(str, counts))} finite numbers")
+    return values
+
+
+def _obj_index(count):
+    """A parser of ``f`` items (``v``, ``v/vt``, ``v//vn``, ``v/vt/vn``) into 0-based indices
+    of the ``count`` vertices defined so far (negative ones count back from the last)."""
+    def read(word):
+        try:
+            index = int(word.split("/")[0])
+        except ValueError:
+            index = 0
+        index = index - 1 if index > 0 else count + index
+        if not 0 <= index < count:
+            raise _Invalid(f"{word!r} is not one of the {count} vertices defined so far")
+        return index
+    return read
+
+
+def _obj_materials(path, libraries):
+    """Material name -> (MTL file, {key: (words, line)}) for the ``Kd`` and ``Ke`` of each."""
+    if not libraries:
+        raise SceneError(path, "no 'mtllib' line; reflectance (Kd) and emission (Ke) come "
+                               "from an MTL file", field="mtllib")
+    materials = {}
+    for name, number in libraries:
+        mtl = path.parent / name
+        if not _is_file(mtl):
+            raise SceneError(path, f"line {number}: MTL file {name!r} not found", field="mtllib")
+        current = None
+        for line, (key, *args) in _obj_statements(mtl):
+            if key == "newmtl":
+                current = materials[" ".join(args)] = (mtl, {})
+            elif key in ("Kd", "Ke") and current is not None:
+                current[1][key] = (args, line)
+    return materials
+
+
+def _obj_draft(path, vertices, name, faces, lines, mtl, entries):
+    """The draft surface of material ``name``: its faces (index lists) and their line numbers."""
+    where = f"surface {name!r}"
+    if mtl is None:
+        raise SceneError(path, f"line {lines[0]}: material {name!r} is not defined in any "
+                               "MTL file that 'mtllib' names", where, "usemtl")
+    polygons = Polygons.from_lists(faces)
+    used, local = np.unique(polygons.connectivity, return_inverse=True)
+    return _Draft(path, where, "f", name, _mtl_colour(mtl, where, entries, "Kd", _reflectance),
+                  _mtl_colour(mtl, where, entries, "Ke", _emission, np.zeros(3)), False, None,
+                  vertices[used], Polygons(polygons.offsets, local.reshape(-1)), False,
+                  lambda i: f"the face on line {lines[i]}")
+
+
+def _mtl_colour(mtl, where, entries, key, parse, default=_REQUIRED):
+    """The colour ``key`` (1 or 3 numbers) of one material, read by ``parse``."""
+    if key not in entries:
+        if default is _REQUIRED:
+            raise SceneError(mtl, "required but missing", where, key)
+        return default
+    words, line = entries[key]
+    try:
+        values = _obj_numbers(words, (1, 3))
+        return parse(values.tolist() if len(values) == 3 else values.item())
+    except _Invalid as error:
+        raise SceneError(mtl, f"line {line}: {error}", where, key) from None

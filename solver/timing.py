@@ -1,0 +1,42 @@
+"""Wall time per phase and peak memory, for stats.json and the benchmarks."""
+from __future__ import annotations
+
+import resource
+import time
+from collections import defaultdict
+from contextlib import contextmanager
+
+
+class PhaseTimer:
+    """Accumulates wall seconds per named phase.
+
+    Examples
+    --------
+    >>> timer = PhaseTimer()
+    >>> with timer("solve"):
+    ...     pass
+    >>> sorted(timer.seconds)
+    ['solve']
+    """
+
+    def __init__(self):
+        self.seconds = defaultdict(float)
+        self.start = time.perf_counter()
+
+    @contextmanager
+    def __call__(self, phase):
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.seconds[phase] += time.perf_counter() - t0
+
+    def report(self):
+        """{"total": s, phase: s, ...} rounded to milliseconds."""
+        out = {"total": time.perf_counter() - self.start, **self.seconds}
+        return {k: round(v, 3) for k, v in out.items()}
+
+
+def peak_memory_mb():
+    """Peak resident memory of this process so far, MiB (Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0

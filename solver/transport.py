@@ -1,0 +1,177 @@
+"""Light transport on the hierarchy: gather over links, push-pull, and the adjoint.
+
+Unknowns live on the leaves. With P the leaf ancestry (push), R the
+area-weighted mean of leaves over each element (pull, R = A^-1 P^T A_leaf) and
+K the link matrix (K[i, j] = F_ij), one bounce is
+
+    B <- E + rho * P K R B            (gather at every level, push to the leaves)
+
+and importance, its adjoint under the area-weighted inner product
+(DESIGN.md section 1), flows the other way on the same links:
+
+    I <- S + P A^-1 K^T P^T (A rho I).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+# Krylov subspace kept between GMRES restarts: enough for reflectance 0.99
+# furnaces to converge without restarting stalls, small enough to be cheap.
+_RESTART = 40
+# Sinkhorn sweeps balancing the operator; each is two sparse products, and
+# the row and column sums agree to ~1e-6 well before this on the test scenes.
+_BALANCE_ITERATIONS = 30
+
+
+@dataclass
+class Transport:
+    """The operators of one link configuration.
+
+    Attributes
+    ----------
+    leaves : (n_l,) int64
+    P : (n_l, n) csr_matrix
+        Push (ancestry of the leaves).
+    K : (n, n) csr_matrix
+        Link form factors, ``K[receiver, source]``.
+    area : (n,) float64, m^2
+        Areas of all elements.
+    rho : (n_l, c) float64
+        Leaf reflectance per channel.
+    tau, sigma : (n_l,) float64
+        Receiver and source balancing of the hierarchical operator (``balance``).
+    """
+
+    leaves: np.ndarray
+    P: sp.csr_matrix
+    K: sp.csr_matrix
+    area: np.ndarray
+    rho: np.ndarray
+    tau: np.ndarray | None = None
+    sigma: np.ndarray | None = None
+
+    @classmethod
+    def build(cls, h, links, rho_surface, balance_iterations=_BALANCE_ITERATIONS):
+        """Operators for hierarchy ``h`` and its links.
+
+        Parameters
+        ----------
+        h : Hierarchy
+        links : Links
+        rho_surface : (s, c) float64
+            Reflectance of each scene surface.
+        balance_iterations : int
+            Sinkhorn sweeps of ``balance``; 0 leaves the operator as the links give it.
+        """
+        leaves, P = h.push_matrix()
+        n = len(h)
+        K = sp.csr_matrix((links.F, (links.receiver, links.source)), shape=(n, n))
+        T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]])
+        T.tau, T.sigma = T.balance(balance_iterations)
+        return T
+
+    @property
+    def leaf_area(self):
+        """(n_l,) float64, m^2."""
+        return self.area[self.leaves]
+
+    def _gather(self, x):
+        """Unbalanced ``P K R x`` for leaf values x, (n_l, ...) -> (n_l, ...)."""
+        pulled = (self.P.T @ (self.leaf_area.reshape(-1, *[1] * (x.ndim - 1)) * x))
+        return self.P @ (self.K @ (pulled / self.area.reshape(-1, *[1] * (x.ndim - 1))))
+
+    def _scatter(self, y):
+        """Unbalanced ``A^-1 (P K R)^T A y``: where the power sent from each leaf lands."""
+        shape = (-1, *[1] * (y.ndim - 1))
+        W = self.P.T @ (self.leaf_area.reshape(shape) * y)
+        return self.P @ ((self.K.T @ W) / self.area.reshape(shape))
+
+    def balance(self, iterations):
+        """Scalings that make each leaf's form factors sum to its coverage both ways.
+
+        With links at several levels of the hierarchy, a leaf's share of a link
+        held by an ancestor is a uniform split, so the power a leaf sends out
+        (the column sum, by reciprocity) misses the fraction of its own
+        hemisphere that its links cover (the row sum): a bright leaf under
+        the light sends too little, a corner leaf too much, and energy is not
+        conserved. Alternating row and column scalings (Sinkhorn) of the
+        operator make both sums equal the row coverage r of the links as built;
+        in a closed furnace r = 1 and the solution is E / (1 - rho) exactly.
+
+        Returns
+        -------
+        tau, sigma : (n_l,) float64
+            ``H = tau * P K R (sigma * B)``.
+        """
+        ones = np.ones(len(self.leaves))
+        r = self._gather(ones)
+        tau, sigma = ones.copy(), ones.copy()
+        covered = r > 0
+        for _ in range(iterations):
+            sent = self._scatter(tau) 
+            sigma = np.where(covered & (sent > 0), r / np.where(sent > 0, sent, 1.0), 0.0)
+            got = self._gather(sigma)
+            tau = np.where(covered & (got > 0), r / np.where(got > 0, got, 1.0), 0.0)
+        return tau, sigma
+
+    def pull(self, x):
+        """Area-weighted mean over each element of leaf values: (n_l, c) -> (n, c)."""
+        return (self.P.T @ (self.leaf_area[:, None] * x)) / self.area[:, None]
+
+    def irradiance(self, B):
+        """Irradiance H on the leaves from leaf radiosity B, both (n_l, c), W/m^2."""
+        return self.tau[:, None] * self._gather(self.sigma[:, None] * B)
+
+    def bounce(self, B):
+        """``rho * H(B)``: one gather and push-pull of radiosity."""
+        return self.rho * self.irradiance(B)
+
+    def bounce_adjoint(self, I):
+        """The adjoint of ``bounce`` under <x, y> = sum A x y: scatter importance."""
+        return self.sigma[:, None] * self._scatter(self.tau[:, None] * self.rho * I)
+
+
+def solve_fixed_point(bounce, b, x0, rtol, max_iterations):
+    """Solve ``x = b + bounce(x)`` by GMRES, one gather and push-pull per iteration.
+
+    Parameters
+    ----------
+    bounce : callable
+        (n, c) float64 -> (n, c) float64, linear.
+    b : (n, c) float64
+        The source term (emission, or direct importance).
+    x0 : (n, c) float64 or None
+        Warm start (the previous refinement pass's solution).
+    rtol : float
+        Relative residual ``|x - b - bounce(x)| / |b|`` to reach.
+    max_iterations : int
+        Cap on the bounces applied.
+
+    Returns
+    -------
+    x : (n, c) float64
+    iterations : int
+    residual : float
+        The relative residual reached, recomputed from ``x``.
+    """
+    shape, norm_b = b.shape, np.linalg.norm(b)
+    if norm_b == 0:
+        return np.zeros(shape), 0, 0.0
+    count = [0]
+
+    def matvec(v):
+        count[0] += 1
+        x = v.reshape(shape)
+        return (x - bounce(x)).ravel()
+
+    A = spla.LinearOperator((b.size, b.size), matvec=matvec, dtype=np.float64)
+    guess = None if x0 is None else x0.ravel()
+    x, _ = spla.gmres(A, b.ravel(), x0=guess, rtol=rtol, atol=0.0, restart=_RESTART,
+                      maxiter=max(1, max_iterations // _RESTART))
+    x = x.reshape(shape)
+    residual = np.linalg.norm(x - b - bounce(x)) / norm_b
+    return x, count[0], float(residual)
