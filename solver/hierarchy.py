@@ -137,6 +137,25 @@ class Hierarchy:
         return leaves, P
 
 
+@dataclass(frozen=True)
+class SceneTriangles:
+    """The input faces as triangles, for the embree scene, and the roots they belong to.
+
+    Attributes
+    ----------
+    triangles : (t, 3, 3) float64, m
+    front : (t,) int64
+        Root element whose front side the triangle is.
+    back : (t,) int64
+        Root element of the reversed copy (two-sided surfaces), else -1: the
+        back of a one-sided surface is opaque and black.
+    """
+
+    triangles: np.ndarray
+    front: np.ndarray
+    back: np.ndarray
+
+
 def roots_from_scene(scene):
     """Root elements and occluder triangles of a prepared scene.
 
@@ -150,21 +169,27 @@ def roots_from_scene(scene):
     Returns
     -------
     h : Hierarchy
-        Roots only, in surface order (the reversed copies after the fronts).
-    triangles : (t, 3, 3) float64, m
-        Every input face as triangles, once, for the embree scene.
+        Roots only, surface by surface (fronts, then the reversed copies).
+    triangles : SceneTriangles
+        Every input face once, as one or two triangles.
     """
-    verts, tris, surf, occluders = [], [], [], []
+    verts, tris, surf, occluders, front, back = [], [], [], [], [], []
+    start = 0
     for index, s in enumerate(scene.surfaces):
         is_tri = s.faces[:, 3] == s.faces[:, 2]
+        k = len(s.faces)
         orders = [s.faces]
         if s.two_sided:
             orders.append(np.where(is_tri[:, None], s.faces[:, [0, 2, 1, 1]], s.faces[:, [0, 3, 2, 1]]))
         for faces in orders:
             verts.append(s.vertices[faces])
             tris.append(is_tri)
-            surf.append(np.full(len(faces), index))
-        quads = s.faces[~is_tri]
-        occluders += [s.vertices[s.faces[:, :3]], s.vertices[quads[:, [0, 2, 3]]]]
+            surf.append(np.full(k, index))
+        quads = np.flatnonzero(~is_tri)
+        occluders += [s.vertices[s.faces[:, :3]], s.vertices[s.faces[quads][:, [0, 2, 3]]]]
+        face = np.concatenate([np.arange(k), quads])
+        front.append(start + face)
+        back.append(start + k + face if s.two_sided else np.full(len(face), -1))
+        start += k * len(orders)
     h = Hierarchy.from_roots(np.concatenate(verts), np.concatenate(tris), np.concatenate(surf))
-    return h, np.concatenate(occluders)
+    return h, SceneTriangles(np.concatenate(occluders), np.concatenate(front), np.concatenate(back))

@@ -33,6 +33,8 @@ class Solution:
         Reflectance.
     H : (n_l, 3) float64, W/m^2
         Irradiance gathered over the links.
+    coverage : (n_l,) float64
+        Fraction of each leaf's hemisphere its links cover (``Transport.coverage``).
     stats : dict
         What stats.json holds.
     fields : dict of str to (n_l, ...) ndarray
@@ -48,6 +50,7 @@ class Solution:
     E: np.ndarray
     rho: np.ndarray
     H: np.ndarray
+    coverage: np.ndarray
     stats: dict = field(default_factory=dict)
     fields: dict = field(default_factory=dict)
 
@@ -57,7 +60,7 @@ class Solution:
         h = state.h
         check_finite(B, T.leaves, h, "radiosity")
         sol = cls(scene, config, h, state.links, T.leaves, B, state.E[h.surface[T.leaves]],
-                  T.rho, T.irradiance(B))
+                  T.rho, T.irradiance(B), T.coverage())
         sol.stats = {
             "scene": scene.name, "method": config.method, "tol": config.tol,
             "seed": config.seed, "elements": len(h), "leaves": len(T.leaves),
@@ -67,6 +70,7 @@ class Solution:
             "time_s": state.timer.report(), "peak_memory_mb": round(peak_mb, 1),
             "emitted_power_w": sol.emitted_power().tolist(),
             "absorbed_power_w": sol.absorbed_power().tolist(),
+            "escaped_power_w": sol.escaped_power().tolist(),
             "surfaces": sol.surface_means(),
         }
         return sol
@@ -88,6 +92,15 @@ class Solution:
     def absorbed_power(self):
         """(3,) float64, W: sum of A (1 - rho) H over the leaves."""
         return (self.area[:, None] * (1.0 - self.rho) * self.H).sum(axis=0)
+
+    def escaped_power(self):
+        """(3,) float64, W: power leaving the leaves that no link carries, sum A B (1 - coverage).
+
+        It leaves through openings, or from the buried parts of leaves under
+        objects resting on them; emitted = absorbed + escaped is the discrete
+        energy balance the balanced operator keeps exactly.
+        """
+        return (self.area[:, None] * self.B * (1.0 - self.coverage[:, None])).sum(axis=0)
 
     def surface_means(self):
         """Per surface name: geometric ``area`` (m^2) and area-weighted mean ``radiosity``."""
@@ -174,6 +187,7 @@ def write_atomically(folder, writers):
             os.close(fd)
             staged[name] = Path(tmp)
             write(staged[name])
+            os.chmod(staged[name], 0o666 & ~_umask())
     except BaseException:
         for tmp in staged.values():
             tmp.unlink(missing_ok=True)
@@ -181,6 +195,13 @@ def write_atomically(folder, writers):
     for name, tmp in staged.items():
         os.replace(tmp, folder / name)
     return {name: folder / name for name in writers}
+
+
+def _umask():
+    """The process umask (mkstemp creates files 0600; outputs should be as usual)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def check_finite(values, leaves, h, what):

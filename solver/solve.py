@@ -167,7 +167,7 @@ def solve(scene, method="hr", tol=None, config=None, **settings):
     with timer("prepare"):
         prepared, _ = prepare_scene(scene)
         h, triangles = roots_from_scene(prepared)
-        occluders = Occluders(triangles, threads=config.threads)
+        occluders = Occluders(triangles.triangles, threads=config.threads)
     rho, E = materials(prepared)
     state = SolverState(config, h, occluders, np.random.default_rng(config.seed), rho, E, timer)
     min_area = config.min_area or config.min_area_fraction * float(h.area.sum())

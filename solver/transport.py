@@ -74,6 +74,14 @@ class Transport:
         T.tau, T.sigma = T.balance(balance_iterations)
         return T
 
+    def coverage(self):
+        """(n_l,) float64: how much of each leaf's hemisphere its links cover (row sums).
+
+        1 in a closed scene; what is missing leaves the scene (an opening, or
+        the buried part of a leaf under an object resting on it).
+        """
+        return self._gather(np.ones(len(self.leaves)))
+
     @property
     def leaf_area(self):
         """(n_l,) float64, m^2."""
@@ -107,12 +115,11 @@ class Transport:
         tau, sigma : (n_l,) float64
             ``H = tau * P K R (sigma * B)``.
         """
-        ones = np.ones(len(self.leaves))
-        r = self._gather(ones)
-        tau, sigma = ones.copy(), ones.copy()
+        r = self.coverage()
+        tau, sigma = np.ones_like(r), np.ones_like(r)
         covered = r > 0
         for _ in range(iterations):
-            sent = self._scatter(tau) 
+            sent = self._scatter(tau)
             sigma = np.where(covered & (sent > 0), r / np.where(sent > 0, sent, 1.0), 0.0)
             got = self._gather(sigma)
             tau = np.where(covered & (got > 0), r / np.where(got > 0, got, 1.0), 0.0)

@@ -83,18 +83,55 @@ class Occluders:
         direction /= np.where(far > 0, far, 1)[:, None]
         return self._run(a.reshape(-1, 3), direction, far)
 
+    def first_hits(self, origins, directions):
+        """The first surface along each ray (INTERSECT query).
+
+        Parameters
+        ----------
+        origins : (N, 3) float, m
+            Ray origins; moved off no surface here (give them an offset when
+            they lie on one: tnear is 0).
+        directions : (N, 3) float
+            Unit directions.
+
+        Returns
+        -------
+        prim : (N,) int64
+            Index of the triangle hit (into the ``triangles`` given to the
+            constructor), -1 for a miss.
+        t : (N,) float64, m
+            Distance to the hit along the ray; inf for a miss.
+        """
+        o = np.ascontiguousarray(np.reshape(origins, (-1, 3)), dtype=np.float32)
+        d = np.ascontiguousarray(np.reshape(directions, (-1, 3)), dtype=np.float32)
+        if len(o) == 0:
+            return np.empty(0, np.int64), np.empty(0, np.float64)
+        parts = self._map(lambda i: self.scene.run(o[i], d[i], query="INTERSECT", output=1),
+                          len(o))
+        prim = np.concatenate([p["primID"] for p in parts]).astype(np.int64)
+        t = np.concatenate([p["tfar"] for p in parts]).astype(np.float64)
+        return prim, np.where(prim >= 0, t, np.inf)
+
     def _run(self, origins, directions, far):
         """OCCLUDED query in float32, split over threads for large batches."""
-        self.rays += len(origins)
         o = np.ascontiguousarray(origins, dtype=np.float32)
         d = np.ascontiguousarray(directions, dtype=np.float32)
         t = np.ascontiguousarray(far, dtype=np.float32)
-        if len(o) < _THREAD_MIN_RAYS or self.threads < 2:
-            return self.scene.run(o, d, dists=t, query="OCCLUDED") == -1
-        parts = np.array_split(np.arange(len(o)), self.threads)
-        # the first call commits the scene; it must not race with the others
-        self.scene.run(o[:1], d[:1], dists=t[:1].copy(), query="OCCLUDED")
+        hits = self._map(lambda i: self.scene.run(o[i], d[i], dists=t[i], query="OCCLUDED"),
+                         len(o))
+        return np.concatenate(hits) == -1
+
+    def _map(self, query, n):
+        """Apply ``query`` (taking an index into the batch) to a batch of ``n`` rays.
+
+        One call for a small batch, else one call per thread on consecutive
+        parts; returns the list of the parts' results in order and counts the rays.
+        """
+        self.rays += n
+        if n < _THREAD_MIN_RAYS or self.threads < 2:
+            return [query(slice(None))]
+        # the first call commits the scene; it must not race with the others.
+        # An index array (not a slice) makes copies, so no input is overwritten.
+        query(np.arange(1))
         with ThreadPoolExecutor(self.threads) as pool:
-            hits = pool.map(lambda i: self.scene.run(o[i], d[i], dists=t[i], query="OCCLUDED"),
-                            parts)
-            return np.concatenate(list(hits)) == -1
+            return list(pool.map(query, np.array_split(np.arange(n), self.threads)))

@@ -1,0 +1,450 @@
+"""Direct importance S on the leaves, from cameras, camera paths, audience volumes and objects.
+
+Every source is normalised so that the sensor response <S, B> = sum_i A_i S_i B_i
+is the mean radiance (W/m^2/sr) the sensor sees, radiance being B / pi (DESIGN.md
+section 1): a ray that hits leaf i contributes 1 / (pi N A_i) to S_i, N the rays
+cast, misses and black back faces included (they see nothing, i.e. radiance 0).
+Fields are (n_leaves,) float64 in the order of ``Hierarchy.leaves``, in 1/(sr m^2),
+so that A S B is in W/m^2/sr.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import SceneError
+from .scene import Camera, CameraPath, ObjectImportance, ViewVolume
+
+
+def camera_rays(camera):
+    """Primary rays of a pinhole camera through its pixel centres.
+
+    Parameters
+    ----------
+    camera : Camera
+        ``fov`` is the vertical field of view in degrees; aspect = width / height.
+
+    Returns
+    -------
+    origins : (N, 3) float64, m
+        The eye, once per pixel; N = width * height.
+    directions : (N, 3) float64
+        Unit directions in row-major pixel order, pixel (0, 0) top left and
+        rows top to bottom, so that per-pixel values reshape to (height, width).
+    """
+    width, height = camera.resolution
+    eye = np.asarray(camera.eye, float)
+    forward = np.asarray(camera.target, float) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(camera.up, float))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    half = np.tan(np.radians(camera.fov) / 2)
+    x = (2 * (np.arange(width) + 0.5) / width - 1) * half * width / height
+    y = (1 - 2 * (np.arange(height) + 0.5) / height) * half
+    # rows are the slow index: y varies over rows, x within a row
+    d = forward + x[None, :, None] * right + y[:, None, None] * up
+    d = d.reshape(-1, 3)
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    return np.broadcast_to(eye, d.shape).copy(), d
+
+
+def _hermite(points, s):
+    """Catmull-Rom spline through ``points`` (k, 3) at keyframe parameters ``s`` (f,).
+
+    Hermite form with np.gradient tangents (central inside, one-sided at the
+    ends, i.e. uniform Catmull-Rom): at integer ``s`` the basis is exactly
+    (1, 0, 0, 0) or (0, 0, 1, 0), so keyframes are reproduced bit for bit.
+    """
+    if len(points) == 1:
+        return np.repeat(points, len(s), axis=0)
+    tangent = np.gradient(points, axis=0)
+    seg = np.minimum(np.floor(s).astype(np.int64), len(points) - 2)
+    t = (s - seg)[:, None]
+    h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
+    h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
+    return (h00 * points[seg] + h10 * tangent[seg]
+            + h01 * points[seg + 1] + h11 * tangent[seg + 1])
+
+
+def path_cameras(path):
+    """The ``frames`` cameras of an animation path.
+
+    Parameters
+    ----------
+    path : CameraPath
+        Keyframe eyes and targets (k, 3) float64, m.
+
+    Returns
+    -------
+    list of Camera
+        Eyes and targets on uniform Catmull-Rom splines through the keyframes,
+        frame 0 at the first keyframe and the last frame at the last, frames
+        spread evenly in keyframe parameter; named ``f"{path.name}[{i}]"``.
+    """
+    eyes, targets = np.asarray(path.eyes, float), np.asarray(path.targets, float)
+    k, frames = len(eyes), path.frames
+    # integer numerator first: frames that fall on a keyframe get an exact integer s
+    s = (np.arange(frames) * (k - 1)) / max(frames - 1, 1)
+    e, t = _hermite(eyes, s), _hermite(targets, s)
+    return [Camera(f"{path.name}[{i}]", e[i], t[i], path.up, path.fov, path.resolution)
+            for i in range(frames)]
+
+
+def _inside_depth(poly, normal, points):
+    """Smallest signed distance (m) of points to the edges of convex polygons.
+
+    Parameters
+    ----------
+    poly : (m, c, 4, 3) float64, m
+    normal : (m, 3) float64
+        Unit normal of the plane all c polygons of a row lie in.
+    points : (m, 3) float64, m
+
+    Returns
+    -------
+    (m, c) float64, m
+        Positive inside, negative outside; the off-plane part of a point is
+        ignored (the edge normals lie in the plane), which is the projection.
+    """
+    edges = np.roll(poly, -1, axis=-2) - poly
+    inward = np.cross(normal[:, None, None, :], edges)  # length |edge|: left of a CCW edge
+    length = np.linalg.norm(edges, axis=-1)
+    side = np.einsum("mcvj,mcvj->mcv", points[:, None, None, :] - poly, inward)
+    # a triangle's repeated vertex makes a zero-length edge that bounds nothing
+    dist = np.divide(side, length, out=np.full_like(side, np.inf), where=length > 0)
+    return dist.min(axis=-1)
+
+
+def locate(h, roots, points):
+    """The leaf under each point, descending from its root.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    roots : (n,) int64
+        Element each point lies on (any element, usually a root).
+    points : (n, 3) float64, m
+        On the planes of ``roots`` up to float32 ray rounding.
+
+    Returns
+    -------
+    (n,) int64
+        Leaf element ids. At each level the child with the largest minimum
+        edge distance is taken, so points on a shared edge or slightly outside
+        (rounding) still land on a neighbouring leaf rather than nowhere.
+    """
+    node = np.array(roots, dtype=np.int64)
+    points = np.asarray(points, float)
+    todo = np.flatnonzero(h.first_child[node] >= 0)
+    while len(todo):
+        kids = h.first_child[node[todo]][:, None] + np.arange(4)
+        depth = _inside_depth(h.vertices[kids], h.normal[node[todo]], points[todo])
+        node[todo] = kids[np.arange(len(todo)), depth.argmax(axis=1)]
+        todo = todo[h.first_child[node[todo]] >= 0]
+    return node
+
+
+def _trace(h, tris, occluders, origins, directions):
+    """Leaves seen along rays, and which rays hit anything at all.
+
+    Returns
+    -------
+    leaf : (N,) int64
+        Leaf element seen, -1 for a miss or the back of a one-sided surface.
+    hit : (N,) bool
+        The ray hit a triangle (front or back).
+    """
+    prim, t = occluders.first_hits(origins, directions)
+    hit = prim >= 0
+    tri = tris.triangles[prim[hit]]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    # a ray against the normal sees the front; else the reversed copy (or black)
+    front = np.einsum("ij,ij->i", directions[hit], normal) < 0
+    root = np.where(front, tris.front[prim[hit]], tris.back[prim[hit]])
+    leaf = np.full(len(prim), -1, np.int64)
+    seen = np.flatnonzero(hit)[root >= 0]
+    points = origins[seen] + t[seen, None] * directions[seen]
+    leaf[seen] = locate(h, root[root >= 0], points)
+    return leaf, hit
+
+
+def hit_leaves(h, tris, occluders, origins, directions):
+    """The leaf each ray sees first.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+        Built from ``tris.triangles``.
+    origins : (N, 3) float64, m
+    directions : (N, 3) float64
+        Unit directions.
+
+    Returns
+    -------
+    (N,) int64
+        Leaf element ids; -1 for a miss or the back of a one-sided surface.
+    """
+    return _trace(h, tris, occluders, np.asarray(origins, float),
+                  np.asarray(directions, float))[0]
+
+
+def _density(h, leaf, n_rays):
+    """S (n_leaves,) float64, 1/(sr m^2): rays per leaf over pi * n_rays * area."""
+    leaves = h.leaves
+    counts = np.bincount(np.searchsorted(leaves, leaf[leaf >= 0]), minlength=len(leaves))
+    return counts / (np.pi * n_rays * h.area[leaves])
+
+
+def _check_seen(scene, name, field, seen_front, seen_any):
+    """Raise a SceneError for a sensor that would give an all-zero field."""
+    if not seen_any:
+        message = "sees nothing: every ray misses the scene"
+    elif not seen_front:
+        message = "sees only the backs of one-sided surfaces"
+    else:
+        return
+    raise SceneError(scene.path, message, where=f"importance {name!r}", field=field)
+
+
+def camera_importance(camera, scene, h, tris, occluders):
+    """Direct importance of one pinhole camera: S_i = n_i / (pi N A_i).
+
+    Parameters
+    ----------
+    camera : Camera
+    scene : Scene
+        For error messages (its ``path``).
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+
+    Returns
+    -------
+    (n_leaves,) float64, 1/(sr m^2)
+        <S, B> is the mean radiance over the N pixels, misses counted as black.
+
+    Raises
+    ------
+    SceneError
+        The camera sees nothing, or only backs of one-sided surfaces.
+    """
+    leaf, hit = _trace(h, tris, occluders, *camera_rays(camera))
+    _check_seen(scene, camera.name, "target", (leaf >= 0).any(), hit.any())
+    return _density(h, leaf, len(leaf))
+
+
+def path_importance(path, scene, h, tris, occluders, combine="max"):
+    """Direct importance of an animation path: its frames' cameras combined per leaf.
+
+    Parameters
+    ----------
+    path : CameraPath
+    scene : Scene
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+    combine : {"max", "sum"}
+
+    Returns
+    -------
+    (n_leaves,) float64, 1/(sr m^2)
+
+    Raises
+    ------
+    SceneError
+        No frame sees the front of any surface (single frames may see nothing).
+    """
+    fields, front, anything = [], False, False
+    # frame by frame: memory stays at one image of rays
+    for camera in path_cameras(path):
+        leaf, hit = _trace(h, tris, occluders, *camera_rays(camera))
+        front, anything = front or (leaf >= 0).any(), anything or hit.any()
+        fields.append(_density(h, leaf, len(leaf)))
+    _check_seen(scene, path.name, "keyframes", front, anything)
+    return combine_sources(fields, combine)
+
+
+def _cone_directions(rng, n, axis, half_angle):
+    """(n, 3) float64 unit directions uniform in the cone of ``half_angle`` degrees about ``axis``.
+
+    Uniform in solid angle: cos(theta) uniform in [cos(half_angle), 1]; 180
+    degrees is the whole sphere.
+    """
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    helper = np.eye(3)[np.argmin(np.abs(axis))]  # the axis least parallel to ``axis``
+    u = np.cross(axis, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    cos_max = np.cos(np.radians(half_angle))
+    z = 1 - rng.random(n) * (1 - cos_max)
+    phi = 2 * np.pi * rng.random(n)
+    r = np.sqrt(np.clip(1 - z * z, 0, None))
+    return (z[:, None] * axis + (r * np.cos(phi))[:, None] * u
+            + (r * np.sin(phi))[:, None] * v)
+
+
+def volume_importance(volume, scene, h, tris, occluders, rng):
+    """Direct importance of an audience: random viewers in a box, one random direction each.
+
+    Parameters
+    ----------
+    volume : ViewVolume
+        ``samples`` viewers uniform in [lo, hi] (m); directions uniform on the
+        sphere, or in the cone of ``half_angle`` degrees about ``direction``.
+    scene : Scene
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+    rng : numpy.random.Generator
+        Seeded by the caller, so that a solve is reproducible.
+
+    Returns
+    -------
+    (n_leaves,) float64, 1/(sr m^2)
+        S_i = n_i / (pi N A_i), N = ``samples``.
+
+    Raises
+    ------
+    SceneError
+        No viewer sees the front of any surface.
+    """
+    n = volume.samples
+    lo, hi = np.asarray(volume.lo, float), np.asarray(volume.hi, float)
+    origins = lo + (hi - lo) * rng.random((n, 3))
+    if volume.direction is None:
+        directions = _cone_directions(rng, n, (0.0, 0.0, 1.0), 180.0)
+    else:
+        directions = _cone_directions(rng, n, volume.direction, volume.half_angle)
+    leaf, hit = _trace(h, tris, occluders, origins, directions)
+    _check_seen(scene, volume.name, "min", (leaf >= 0).any(), hit.any())
+    return _density(h, leaf, n)
+
+
+def object_importance(obj, scene, h):
+    """Uniform importance per unit area on the named surfaces.
+
+    Parameters
+    ----------
+    obj : ObjectImportance
+    scene : Scene
+    h : Hierarchy
+
+    Returns
+    -------
+    (n_leaves,) float64, 1/(sr m^2)
+        1 / (pi A_obj) on the leaves of the surfaces (both sides of two-sided
+        ones), A_obj their total leaf area (m^2); 0 elsewhere. <S, B> is the
+        mean radiance over the object.
+
+    Raises
+    ------
+    SceneError
+        A name that is no surface of the scene.
+    """
+    names = [s.name for s in scene.surfaces]
+    for name in obj.surfaces:
+        if name not in names:
+            raise SceneError(scene.path, f"the scene has no surface {name!r}",
+                             where=f"importance {obj.name!r}", field="surfaces")
+    leaves = h.leaves
+    on = np.isin(h.surface[leaves], [names.index(name) for name in obj.surfaces])
+    area = h.area[leaves]
+    return np.where(on, 1.0 / (np.pi * area[on].sum()), 0.0)
+
+
+def combine_sources(fields, how="max"):
+    """Combine several sources' S per leaf.
+
+    Parameters
+    ----------
+    fields : sequence of (n_leaves,) float64, 1/(sr m^2)
+    how : {"max", "sum"}
+        "max": a leaf seen by two sensors is not twice as important.
+
+    Returns
+    -------
+    (n_leaves,) float64, 1/(sr m^2)
+    """
+    if how not in ("max", "sum"):
+        raise ValueError(f"combine must be 'max' or 'sum', not {how!r}")
+    if len(fields) == 0:
+        raise ValueError("no importance fields to combine")
+    stack = np.asarray(fields, dtype=np.float64)
+    return stack.max(axis=0) if how == "max" else stack.sum(axis=0)
+
+
+def direct_importance(source, scene, h, tris, occluders, rng, combine="max"):
+    """Direct importance of one source, dispatching on its type.
+
+    Parameters
+    ----------
+    source : Camera, CameraPath, ViewVolume or ObjectImportance
+    scene : Scene
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+    rng : numpy.random.Generator
+        Used by volumes only.
+    combine : {"max", "sum"}
+        How a path's frames combine.
+
+    Returns
+    -------
+    (n_leaves,) float64, 1/(sr m^2)
+        Aligned with ``h.leaves``.
+    """
+    if isinstance(source, Camera):
+        return camera_importance(source, scene, h, tris, occluders)
+    if isinstance(source, CameraPath):
+        return path_importance(source, scene, h, tris, occluders, combine)
+    if isinstance(source, ViewVolume):
+        return volume_importance(source, scene, h, tris, occluders, rng)
+    if isinstance(source, ObjectImportance):
+        return object_importance(source, scene, h)
+    raise TypeError(f"not an importance source: {type(source).__name__}")
+
+
+def render_radiance(camera, h, tris, occluders, leaves, B):
+    """Radiance image by ray casting: B / pi of the leaf each pixel sees.
+
+    Parameters
+    ----------
+    camera : Camera
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+    leaves : (n_l,) int64
+        Leaf element ids, in the row order of ``B``.
+    B : (n_l, c) float64, W/m^2
+        Radiosity per leaf and channel.
+
+    Returns
+    -------
+    (height, width, c) float64, W/m^2/sr
+        0 where a pixel misses or sees the back of a one-sided surface.
+    """
+    B = np.asarray(B, float)
+    B = B[:, None] if B.ndim == 1 else B
+    leaf = hit_leaves(h, tris, occluders, *camera_rays(camera))
+    row = np.full(len(h), -1, np.int64)
+    row[np.asarray(leaves, np.int64)] = np.arange(len(B))
+    seen = row[np.where(leaf >= 0, leaf, 0)]
+    if ((leaf >= 0) & (seen < 0)).any():
+        raise ValueError("a pixel sees an element that is not in 'leaves'")
+    image = np.where((leaf >= 0)[:, None], B[np.maximum(seen, 0)] / np.pi, 0.0)
+    width, height = camera.resolution
+    return image.reshape(height, width, B.shape[1])
+
+
+def image_mean(camera, h, tris, occluders, leaves, B):
+    """Mean radiance over the pixels of ``render_radiance``.
+
+    Returns
+    -------
+    (c,) float64, W/m^2/sr
+        Equal to <S, B> for this camera's S, up to which leaf a pixel on a
+        shared edge is given.
+    """
+    return render_radiance(camera, h, tris, occluders, leaves, B).mean(axis=(0, 1))
