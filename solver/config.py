@@ -92,6 +92,13 @@ class SolverConfig:
         Threads for the embree batches.
     progress : bool
         A progress bar on stderr.
+    importance : tuple of str or None
+        Names of the scene's importance sources to use; None for all.
+    oracle : str
+        The form-factor error dF of a link in the importance error
+        ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
+        over the receiver's cells; Lischinski et al. 1994) or "bound" (F
+        itself, or the unoccluded F where visibility is partial).
     """
 
     method: str = "hr"
@@ -110,6 +117,8 @@ class SolverConfig:
     link_chunk: int = 32768
     threads: int = 2
     progress: bool = False
+    importance: tuple[str, ...] | None = None
+    oracle: str = "spread"
 
 
 # Defaults chosen on the Cornell box: every surface mean within 2% of a

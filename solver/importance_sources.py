@@ -9,6 +9,8 @@ so that A S B is in W/m^2/sr.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .errors import SceneError
@@ -153,6 +155,8 @@ def _trace(h, tris, occluders, origins, directions):
         Leaf element seen, -1 for a miss or the back of a one-sided surface.
     hit : (N,) bool
         The ray hit a triangle (front or back).
+    points : (k, 3) float64, m
+        Where the rays with ``leaf >= 0`` hit, in ray order.
     """
     prim, t = occluders.first_hits(origins, directions)
     hit = prim >= 0
@@ -165,7 +169,7 @@ def _trace(h, tris, occluders, origins, directions):
     seen = np.flatnonzero(hit)[root >= 0]
     points = origins[seen] + t[seen, None] * directions[seen]
     leaf[seen] = locate(h, root[root >= 0], points)
-    return leaf, hit
+    return leaf, hit, points
 
 
 def hit_leaves(h, tris, occluders, origins, directions):
@@ -188,6 +192,69 @@ def hit_leaves(h, tris, occluders, origins, directions):
     """
     return _trace(h, tris, occluders, np.asarray(origins, float),
                   np.asarray(directions, float))[0]
+
+
+@dataclass
+class Hits:
+    """Where a sensor's fixed rays first see a front, re-located as the leaves split.
+
+    A point's leaf after a split is a child of its leaf before, so each pass
+    descends from the last pass's leaves instead of from the roots.
+
+    Attributes
+    ----------
+    node : (k,) int64
+        Element containing each seen point (a leaf after ``density``).
+    points : (k, 3) float64, m
+    n_rays : int
+        All rays, misses included (they see black).
+    """
+
+    node: np.ndarray
+    points: np.ndarray
+    n_rays: int
+
+    def density(self, h):
+        """S (n_leaves,) float64, 1/(sr m^2), on the current leaves of ``h``."""
+        self.node = locate(h, self.node, self.points)
+        return _density(h, self.node, self.n_rays)
+
+
+def sensor_hits(source, scene, h, tris, occluders, rng):
+    """Trace the rays of a camera, path or volume once.
+
+    Parameters
+    ----------
+    source : Camera, CameraPath or ViewVolume
+    scene, h, tris, occluders
+        As for ``direct_importance``.
+    rng : numpy.random.Generator
+        The volume's viewers.
+
+    Returns
+    -------
+    list of Hits
+        One per camera (a path's frames in order).
+
+    Raises
+    ------
+    SceneError
+        Nothing seen, or only backs of one-sided surfaces.
+    """
+    if isinstance(source, Camera):
+        rays, field = [camera_rays(source)], "target"
+    elif isinstance(source, CameraPath):
+        rays, field = (camera_rays(c) for c in path_cameras(source)), "keyframes"
+    else:
+        rays, field = [volume_rays(source, rng)], "min"
+    hits, front, anything = [], False, False
+    # one camera at a time: memory stays at one image of rays
+    for origins, directions in rays:
+        leaf, hit, points = _trace(h, tris, occluders, origins, directions)
+        front, anything = front or (leaf >= 0).any(), anything or hit.any()
+        hits.append(Hits(leaf[leaf >= 0], points, len(leaf)))
+    _check_seen(scene, source.name, field, front, anything)
+    return hits
 
 
 def _density(h, leaf, n_rays):
@@ -230,9 +297,7 @@ def camera_importance(camera, scene, h, tris, occluders):
     SceneError
         The camera sees nothing, or only backs of one-sided surfaces.
     """
-    leaf, hit = _trace(h, tris, occluders, *camera_rays(camera))
-    _check_seen(scene, camera.name, "target", (leaf >= 0).any(), hit.any())
-    return _density(h, leaf, len(leaf))
+    return sensor_hits(camera, scene, h, tris, occluders, None)[0].density(h)
 
 
 def path_importance(path, scene, h, tris, occluders, combine="max"):
@@ -256,14 +321,8 @@ def path_importance(path, scene, h, tris, occluders, combine="max"):
     SceneError
         No frame sees the front of any surface (single frames may see nothing).
     """
-    fields, front, anything = [], False, False
-    # frame by frame: memory stays at one image of rays
-    for camera in path_cameras(path):
-        leaf, hit = _trace(h, tris, occluders, *camera_rays(camera))
-        front, anything = front or (leaf >= 0).any(), anything or hit.any()
-        fields.append(_density(h, leaf, len(leaf)))
-    _check_seen(scene, path.name, "keyframes", front, anything)
-    return combine_sources(fields, combine)
+    hits = sensor_hits(path, scene, h, tris, occluders, None)
+    return combine_sources([frame.density(h) for frame in hits], combine)
 
 
 def _cone_directions(rng, n, axis, half_angle):
@@ -310,16 +369,17 @@ def volume_importance(volume, scene, h, tris, occluders, rng):
     SceneError
         No viewer sees the front of any surface.
     """
+    return sensor_hits(volume, scene, h, tris, occluders, rng)[0].density(h)
+
+
+def volume_rays(volume, rng):
+    """``samples`` viewers uniform in the box, one direction each: (N, 3) origins, directions."""
     n = volume.samples
     lo, hi = np.asarray(volume.lo, float), np.asarray(volume.hi, float)
     origins = lo + (hi - lo) * rng.random((n, 3))
     if volume.direction is None:
-        directions = _cone_directions(rng, n, (0.0, 0.0, 1.0), 180.0)
-    else:
-        directions = _cone_directions(rng, n, volume.direction, volume.half_angle)
-    leaf, hit = _trace(h, tris, occluders, origins, directions)
-    _check_seen(scene, volume.name, "min", (leaf >= 0).any(), hit.any())
-    return _density(h, leaf, n)
+        return origins, _cone_directions(rng, n, (0.0, 0.0, 1.0), 180.0)
+    return origins, _cone_directions(rng, n, volume.direction, volume.half_angle)
 
 
 def object_importance(obj, scene, h):

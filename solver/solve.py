@@ -8,11 +8,13 @@ import numpy as np
 from tqdm import tqdm
 
 from .config import BYTES_PER_LINK, DEFAULT_TOL, SolverConfig
-from .errors import BudgetError
-from .hierarchy import Hierarchy, roots_from_scene
+from .errors import BudgetError, SceneError
+from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
+from .importance_sources import combine_sources, image_mean, object_importance, sensor_hits
+from .scene import Camera, ObjectImportance, Scene
 from .links import Links, evaluate_batches
 from .prepare import prepare_scene
-from .refinement import link_error, refine
+from .refinement import form_factor_error, link_error, refine
 from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import Transport, solve_fixed_point
@@ -26,14 +28,19 @@ class SolverState:
     """What changes during a solve (the config does not)."""
 
     config: SolverConfig
+    scene: Scene
     h: Hierarchy
+    tris: SceneTriangles
     occluders: Occluders
     rng: np.random.Generator
     rho: np.ndarray
     E: np.ndarray
     timer: PhaseTimer
+    sources: tuple = ()
+    hits: list | None = None
     links: Links | None = None
     B_elements: np.ndarray | None = None
+    I_elements: np.ndarray | None = None
     iterations: int = 0
     residual: float = 0.0
     passes: int = 0
@@ -62,6 +69,16 @@ def all_pairs(ids):
     return r[off], s[off]
 
 
+def _warm_start(h, previous, leaves):
+    """Leaf start values from the last pass: new children take their parent's value.
+
+    A pass splits only elements that existed before it, so one level suffices.
+    """
+    if previous is None:
+        return None
+    return np.concatenate([previous, previous[h.parent[len(previous):]]])[leaves]
+
+
 def solve_radiosity(state):
     """Solve B on the current links, warm-started from the previous pass.
 
@@ -73,18 +90,57 @@ def solve_radiosity(state):
     """
     T = Transport.build(state.h, state.links, state.rho)
     E_leaf = state.E[state.h.surface[T.leaves]]
-    x0 = None
-    if state.B_elements is not None:
-        old = state.B_elements
-        # children start from their parent's value; a pass splits only old elements
-        x0 = np.concatenate([old, old[state.h.parent[len(old):]]])[T.leaves]
     with state.timer("solve"):
         B, iterations, residual = solve_fixed_point(
-            T.bounce, E_leaf, x0, state.config.solve_rtol, state.config.max_iterations)
+            T.bounce, E_leaf, _warm_start(state.h, state.B_elements, T.leaves),
+            state.config.solve_rtol, state.config.max_iterations)
     state.iterations += iterations
     state.residual = residual
     state.B_elements = T.pull(B)
     return T, B
+
+
+def direct_fields(state):
+    """Direct importance S of each source on the current leaves: list of (n_l,) float64.
+
+    Sensor rays are traced once (the first call) and their hits re-located
+    in the refined leaves on later calls.
+    """
+    with state.timer("importance"):
+        if state.hits is None:
+            rng = np.random.default_rng(state.config.seed)
+            state.hits = [None if isinstance(src, ObjectImportance) else
+                          sensor_hits(src, state.scene, state.h, state.tris, state.occluders, rng)
+                          for src in state.sources]
+        return [object_importance(src, state.scene, state.h) if hits is None else
+                combine_sources([frame.density(state.h) for frame in hits], state.scene.combine)
+                for src, hits in zip(state.sources, state.hits)]
+
+
+def solve_importance(state, T, S, warm=True):
+    """Solve the adjoint I = S + bounce_adjoint(I) on the same links.
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+    S : (n_l,) float64
+        Direct importance, 1/(sr m^2).
+    warm : bool
+        Start from the previous pass's combined importance.
+
+    Returns
+    -------
+    (n_l, c) float64
+    """
+    S3 = np.repeat(S[:, None], state.rho.shape[1], axis=1)
+    x0 = _warm_start(state.h, state.I_elements, T.leaves) if warm else None
+    with state.timer("solve"):
+        I, iterations, residual = solve_fixed_point(
+            T.bounce_adjoint, S3, x0, state.config.solve_rtol, state.config.max_iterations)
+    state.iterations += iterations
+    state.residual = max(state.residual, residual)
+    return I
 
 
 def initial_links(state):
@@ -102,18 +158,37 @@ def initial_links(state):
                                        config, bar)
 
 
-def refine_hr(state, min_area):
-    """Hanrahan et al. (1991) BF refinement until no link exceeds the tolerance."""
-    config = state.config
+def pass_error(state, T, B):
+    """Link errors and the threshold they are held to, for the config's method.
+
+    Returns
+    -------
+    error : (L,) float64
+    threshold : float
+    """
+    config, h = state.config, state.h
     tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
-    emitted = float((state.h.area[:, None] * state.E[state.h.surface]).mean(axis=1)
-                    [state.h.parent < 0].sum())
+    if config.method == "hr":
+        emitted = float((h.area[:, None] * state.E[h.surface]).mean(axis=1)[h.parent < 0].sum())
+        return link_error(h, state.links, state.B_elements, state.rho), tol * emitted
+    S = combine_sources(direct_fields(state), state.scene.combine)
+    I = solve_importance(state, T, S)
+    state.I_elements = T.pull(I)
+    sensor = float((T.leaf_area * S) @ B.mean(axis=1))
+    error = link_error(h, state.links, state.B_elements, state.rho, state.I_elements,
+                       oracle=config.oracle)
+    return error, tol * sensor
+
+
+def refine_loop(state, min_area):
+    """Refine links until none exceeds the tolerance: HR's BF oracle or Smits' importance."""
+    config = state.config
     with _bar(config, config.max_passes, "refining") as bar:
         for _ in range(config.max_passes):
-            solve_radiosity(state)
-            error = link_error(state.h, state.links, state.B_elements, state.rho)
+            T, B = solve_radiosity(state)
+            error, threshold = pass_error(state, T, B)
             with state.timer("links"):
-                state.links, report = refine(state.h, state.links, error, tol * emitted,
+                state.links, report = refine(state.h, state.links, error, threshold,
                                              state.occluders, state.rng, config, min_area,
                                              link_budget(config))
             state.passes += 1
@@ -169,10 +244,81 @@ def solve(scene, method="hr", tol=None, config=None, **settings):
         h, triangles = roots_from_scene(prepared)
         occluders = Occluders(triangles.triangles, threads=config.threads)
     rho, E = materials(prepared)
-    state = SolverState(config, h, occluders, np.random.default_rng(config.seed), rho, E, timer)
+    state = SolverState(config, prepared, h, triangles, occluders,
+                        np.random.default_rng(config.seed), rho, E, timer,
+                        sources=select_sources(prepared, config))
+    if method == "importance" and not state.sources:
+        raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
+                         field="importance")
     min_area = config.min_area or config.min_area_fraction * float(h.area.sum())
     initial_links(state)
     if method != "uniform":
-        refine_hr(state, min_area)
+        refine_loop(state, min_area)
     T, B = solve_radiosity(state)
-    return Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
+    solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
+    if state.sources:
+        add_sensors(solution, state, T, B)
+    return solution
+
+
+def select_sources(scene, config):
+    """The scene's importance sources named in ``config.importance`` (all when None)."""
+    if config.importance is None:
+        return tuple(scene.importance)
+    by_name = {src.name: src for src in scene.importance}
+    unknown = [n for n in config.importance if n not in by_name]
+    if unknown:
+        raise SceneError(scene.path, f"no importance source named {unknown[0]!r} (the scene "
+                         f"has {', '.join(by_name) or 'none'})", field="importance")
+    return tuple(by_name[n] for n in config.importance)
+
+
+def add_sensors(solution, state, T, B):
+    """Per source: <S, B>, <I, E>, the link error estimate and, for cameras, the image mean.
+
+    Also the cell fields ``importance`` (combined), ``direct_importance`` and
+    ``error`` (the link error each leaf receives, shared by area among the
+    leaves under a link's receiver).
+    """
+    fields = direct_fields(state)
+    E_leaf = state.E[state.h.surface[T.leaves]]
+    sensors, importance = {}, []
+    for src, S in zip(state.sources, fields):
+        I = solve_importance(state, T, S, warm=False)
+        importance.append(I)
+        per_channel = link_error_channels(state, T, I)
+        sensors[src.name] = {
+            "type": type(src).__name__, "direct": ((T.leaf_area * S) @ B).tolist(),
+            "adjoint": ((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
+            "error_estimate": per_channel.sum(axis=0).tolist()}
+        if isinstance(src, Camera):
+            sensors[src.name]["image_mean"] = image_mean(
+                src, state.h, state.tris, state.occluders, T.leaves, B).tolist()
+    S_all = combine_sources(fields, state.scene.combine)
+    I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
+    error = link_error_channels(state, T, I_all).mean(axis=1)
+    density = np.bincount(state.links.receiver, error, minlength=len(state.h)) / state.h.area
+    solution.fields.update(importance=I_all, direct_importance=S_all,
+                           error=T.P @ density * T.leaf_area)
+    solution.stats["sensors"] = sensors
+    solution.stats["rays"] = state.occluders.rays
+    for name, mean in zip(solution.stats["surfaces"], surface_means(solution, I_all)):
+        solution.stats["surfaces"][name]["importance"] = mean
+
+
+def link_error_channels(state, T, I):
+    """(L, c) float64: e_ij = A_i I_i rho_i dF_ij B_j per channel, with the config's oracle."""
+    h, links = state.h, state.links
+    I_el = T.pull(I)
+    dF = form_factor_error(links, state.config.oracle)
+    weight = state.rho[h.surface[links.receiver]] * state.B_elements[links.source]
+    return (h.area[links.receiver] * dF)[:, None] * I_el[links.receiver] * weight
+
+
+def surface_means(solution, values):
+    """Area-weighted mean of leaf ``values`` (n_l, c) per surface: list of RGB lists."""
+    n = len(solution.scene.surfaces)
+    area = np.bincount(solution.surface, solution.area, minlength=n)
+    sums = np.stack([np.bincount(solution.surface, solution.area * values[:, c], minlength=n)
+                     for c in range(values.shape[1])], axis=1)
+    return (sums / np.maximum(area, 1e-300)[:, None]).tolist()

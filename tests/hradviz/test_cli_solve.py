@@ -1,0 +1,202 @@
+"""``hradviz solve SCENE --out DIR``: solution.vtp and stats.json, analytic answers, errors."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import pyvista as pv
+from numpy.testing import assert_allclose, assert_array_equal
+
+from hradviz.cli import main
+
+ROOT = Path(__file__).resolve().parents[2]
+TWO_SQUARES = str(ROOT / "data" / "two_squares.toml")
+FURNACE = str(ROOT / "data" / "furnace.toml")
+CORNELL = str(ROOT / "data" / "cornell.toml")
+F_C11 = 0.19982  # Howell C-11: directly opposed unit squares at distance 1
+FILES = ("solution.vtp", "stats.json")
+
+
+def solve(scene, out, *options):
+    """Run ``hradviz solve`` in-process, quietly; returns the exit status."""
+    return main(["solve", scene, "--out", str(out), "--quiet", *options])
+
+
+def read(out):
+    """The solution.vtp mesh and the stats.json dict written into ``out``."""
+    return pv.read(out / "solution.vtp"), json.loads((out / "stats.json").read_text())
+
+
+def assert_one_line_error(err, *expected):
+    """``err`` is one ``hradviz solve: error:`` line holding every ``expected`` string."""
+    assert err.count("\n") == 1 and err.endswith("\n"), err
+    assert err.startswith("hradviz solve: error: "), err
+    assert "Traceback" not in err
+    for text in expected:
+        assert text in err, (text, err)
+
+
+def test_two_squares_writes_the_solution_and_its_stats(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert solve(TWO_SQUARES, out) == 0
+    stdout, _ = capsys.readouterr()
+    assert stdout.startswith("two_squares: method hr, ")
+    assert "residual " in stdout and "emitter" in stdout and "receiver" in stdout
+    assert f"wrote {out / 'solution.vtp'}" in stdout and f"wrote {out / 'stats.json'}" in stdout
+
+    mesh, stats = read(out)
+    n = mesh.n_cells
+    assert n > 2  # hr refined the two roots
+    for name, shape in [("radiosity", (n, 3)), ("reflectance", (n, 3)), ("emission", (n, 3)),
+                        ("area", (n,)), ("level", (n,)), ("surface", (n,))]:
+        assert name in mesh.cell_data, name
+        assert mesh.cell_data[name].shape == shape, name
+    assert list(mesh.field_data["surface_names"]) == ["emitter", "receiver"]
+    surface = mesh.cell_data["surface"]
+    assert set(np.unique(surface)) == {0, 1}
+    area = mesh.cell_data["area"]
+    assert_allclose(np.bincount(surface, area), [1.0, 1.0], rtol=1e-9)
+    assert_allclose(area, mesh.compute_cell_sizes(length=False, volume=False)["Area"], rtol=1e-9)
+    assert_allclose(mesh.cell_data["reflectance"][surface == 1], 0.5)
+    assert_allclose(mesh.cell_data["emission"][surface == 0], 1.0)
+    assert_allclose(mesh.cell_data["emission"][surface == 1], 0.0)
+    assert_allclose(mesh.cell_data["radiosity"][surface == 0], 1.0)  # rho = 0: B = E
+
+    receiver = surface == 1
+    mean = (area[receiver, None] * mesh.cell_data["radiosity"][receiver]).sum(axis=0) \
+        / area[receiver].sum()
+    assert_allclose(mean, 0.5 * F_C11, rtol=5e-3)
+    assert_allclose(mean, stats["surfaces"]["receiver"]["radiosity"], rtol=1e-9)
+
+    for key in ("method", "tol", "elements", "leaves", "links", "rays", "iterations",
+                "residual", "time_s", "peak_memory_mb", "surfaces"):
+        assert key in stats, key
+    assert stats["method"] == "hr"
+    assert stats["leaves"] == n
+    assert stats["elements"] >= n and stats["links"] > 0 and stats["rays"] > 0
+    assert {"total", "prepare", "links", "solve"} <= set(stats["time_s"])
+    assert all(t >= 0 for t in stats["time_s"].values())
+    assert stats["peak_memory_mb"] > 0
+    assert list(stats["surfaces"]) == ["emitter", "receiver"]
+    for name in ("emitter", "receiver"):
+        assert stats["surfaces"][name]["area"] == pytest.approx(1.0)
+        assert len(stats["surfaces"][name]["radiosity"]) == 3
+    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+
+
+@pytest.mark.parametrize("options", [("--method", "uniform", "--level", "1"),
+                                     # a coarse tolerance: the default one takes ~15 s here
+                                     ("--method", "hr", "--tol", "1e-2")])
+def test_furnace_is_E_over_one_minus_rho_on_every_cell(tmp_path, options):
+    out = tmp_path / "out"
+    assert solve(FURNACE, out, *options) == 0
+    mesh, stats = read(out)
+    assert mesh.n_cells == stats["leaves"]
+    if "uniform" in options:
+        assert mesh.n_cells == 6 * 4  # every face split once
+    else:
+        assert mesh.n_cells > 6  # refined below the roots
+    assert_allclose(mesh.cell_data["radiosity"], 10.0, rtol=5e-3)
+    for name in ("bottom", "top", "left", "right", "front", "back"):
+        assert_allclose(stats["surfaces"][name]["radiosity"], 10.0, rtol=5e-3)
+
+
+def test_failed_run_leaves_earlier_output_untouched(tmp_path, capsys):
+    out = tmp_path / "out"
+    assert solve(TWO_SQUARES, out) == 0
+    before = {name: (out / name).read_bytes() for name in FILES}
+    bad = tmp_path / "bad.toml"
+    text = Path(TWO_SQUARES).read_text()
+    assert text.count("reflectance = 0.5") == 1
+    bad.write_text(text.replace("reflectance = 0.5", "reflectance = 1.5"))
+    capsys.readouterr()
+
+    assert solve(str(bad), out) == 2
+    stdout, err = capsys.readouterr()
+    assert stdout == ""
+    assert_one_line_error(err, str(bad), "surface 'receiver'", "field 'reflectance'")
+    assert {name: (out / name).read_bytes() for name in FILES} == before
+    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+
+
+def test_failure_while_saving_leaves_no_temporary_files(tmp_path, monkeypatch):
+    # stats.json is written after solution.vtp: a failure there must remove the staged vtp
+    out = tmp_path / "out"
+    assert solve(TWO_SQUARES, out) == 0
+    before = {name: (out / name).read_bytes() for name in FILES}
+
+    class BrokenJson:
+        @staticmethod
+        def dumps(*args, **kwargs):
+            raise RuntimeError("disk full")
+
+    monkeypatch.setattr("solver.solution.json", BrokenJson)
+    with pytest.raises(RuntimeError, match="disk full"):
+        solve(TWO_SQUARES, out, "--method", "uniform", "--level", "1")
+    assert {name: (out / name).read_bytes() for name in FILES} == before
+    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+
+
+def test_link_budget_stops_refinement_with_a_message(tmp_path, capsys):
+    out = tmp_path / "out"
+    budget = 500  # Cornell's 17 roots start with 17 * 16 = 272 links
+    assert solve(CORNELL, out, "--max-links", str(budget)) == 0
+    _, err = capsys.readouterr()
+    mesh, stats = read(out)
+    assert stats["budget_reached"] is True
+    assert 0 < stats["links"] <= budget
+    assert mesh.n_cells == stats["leaves"]
+    assert "link budget" in err and "reached" in err and str(budget) in err
+    assert "Traceback" not in err
+
+
+def test_initial_links_over_the_budget_are_an_error(tmp_path, capsys):
+    out = tmp_path / "out"
+    # level 3: 2 * 64 leaves, 128 * 127 = 16256 ordered pairs
+    assert solve(TWO_SQUARES, out, "--method", "uniform", "--level", "3",
+                 "--max-links", "1000") == 2
+    stdout, err = capsys.readouterr()
+    assert stdout == ""
+    assert_one_line_error(err, "link budget of 1000", "--max-links")
+    assert not out.exists() or not any(out.iterdir())
+
+
+def test_seed_fixes_the_visibility_jitter(tmp_path):
+    # the Cornell blocks occlude, so visibility (and refinement) depend on the rays
+    radiosity = []
+    for run, seed in enumerate((1, 1, 2)):
+        out = tmp_path / f"run{run}"
+        assert solve(CORNELL, out, "--max-links", "2000", "--seed", str(seed)) == 0
+        mesh, stats = read(out)
+        assert stats["seed"] == seed
+        radiosity.append(mesh.cell_data["radiosity"])
+    assert_array_equal(radiosity[0], radiosity[1])
+    assert radiosity[0].shape != radiosity[2].shape or not np.array_equal(radiosity[0],
+                                                                          radiosity[2])
+
+
+def test_missing_scene_file_is_status_2_naming_it(tmp_path, capsys):
+    missing = tmp_path / "nowhere" / "scene.toml"
+    out = tmp_path / "out"
+    assert solve(str(missing), out) == 2
+    stdout, err = capsys.readouterr()
+    assert stdout == ""
+    assert_one_line_error(err, str(missing), "no such file")
+    assert not out.exists()
+
+
+def test_python_dash_m_runs_the_solve(tmp_path):
+    out = tmp_path / "out"
+    result = subprocess.run(
+        [sys.executable, "-m", "hradviz.cli", "solve", "data/two_squares.toml",
+         "--out", str(out), "--quiet"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert "Traceback" not in result.stderr
+    assert result.stdout.startswith("two_squares: ")
+    for name in FILES:
+        assert (out / name).is_file() and (out / name).stat().st_size > 0
