@@ -39,6 +39,8 @@ class Solution:
         What stats.json holds.
     fields : dict of str to (n_l, ...) ndarray
         Further cell arrays (importance, error, ...) written to solution.vtp.
+    link_error : (L,) float64 or None
+        The error each link contributes at the sensors (importance sources only).
     """
 
     scene: object
@@ -53,6 +55,7 @@ class Solution:
     coverage: np.ndarray
     stats: dict = field(default_factory=dict)
     fields: dict = field(default_factory=dict)
+    link_error: np.ndarray | None = None
 
     @classmethod
     def from_state(cls, scene, config, state, T, B, peak_mb):
@@ -142,8 +145,36 @@ class Solution:
         mesh.field_data["surface_names"] = np.array([s.name for s in self.scene.surfaces])
         return mesh
 
-    def save(self, folder):
-        """Write solution.vtp and stats.json into ``folder``.
+    def links_polydata(self, links_max=None):
+        """The links as lines between element centroids, metres.
+
+        Parameters
+        ----------
+        links_max : int, optional
+            Keep only the links of largest error.
+
+        Returns
+        -------
+        pyvista.PolyData
+            Cell arrays ``form_factor``, ``error`` (0 without sensors) and ``visibility``.
+        """
+        import pyvista as pv
+
+        links = self.links
+        error = np.zeros(len(links)) if self.link_error is None else self.link_error
+        keep = np.argsort(error)[::-1][:links_max] if links_max else np.arange(len(links))
+        c = self.hierarchy.centroid
+        points = np.stack([c[links.receiver[keep]], c[links.source[keep]]], axis=1)
+        lines = np.column_stack([np.full(len(keep), 2), 2 * np.arange(len(keep)),
+                                 2 * np.arange(len(keep)) + 1])
+        mesh = pv.PolyData(points.reshape(-1, 3), lines=lines.ravel())
+        mesh.cell_data["form_factor"] = links.F[keep]
+        mesh.cell_data["error"] = error[keep]
+        mesh.cell_data["visibility"] = links.V[keep]
+        return mesh
+
+    def save(self, folder, links_max=None):
+        """Write solution.vtp and stats.json (and links.vtp with sensors) into ``folder``.
 
         Every file is written under a temporary name first and renamed once all
         are complete, so a failure leaves earlier output untouched.
@@ -152,6 +183,8 @@ class Solution:
         ----------
         folder : str or os.PathLike
             Created if missing.
+        links_max : int, optional
+            links.vtp keeps only this many links, those of largest error.
 
         Returns
         -------
@@ -162,6 +195,8 @@ class Solution:
         folder.mkdir(parents=True, exist_ok=True)
         writers = {"solution.vtp": lambda p: self.to_polydata().save(p),
                    "stats.json": lambda p: p.write_text(json.dumps(self.stats, indent=2))}
+        if self.link_error is not None:
+            writers["links.vtp"] = lambda p: self.links_polydata(links_max).save(p)
         return write_atomically(folder, writers)
 
 

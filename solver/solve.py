@@ -300,6 +300,7 @@ def add_sensors(solution, state, T, B):
     density = np.bincount(state.links.receiver, error, minlength=len(state.h)) / state.h.area
     solution.fields.update(importance=I_all, direct_importance=S_all,
                            error=T.P @ density * T.leaf_area)
+    solution.link_error = error
     solution.stats["sensors"] = sensors
     solution.stats["rays"] = state.occluders.rays
     for name, mean in zip(solution.stats["surfaces"], surface_means(solution, I_all)):

@@ -28,6 +28,10 @@ def add_parser(subparsers):
                         help="smallest element area split, m^2")
     parser.add_argument("--rays-per-link", type=int, default=SolverConfig.rays_per_link)
     parser.add_argument("--seed", type=int, default=SolverConfig.seed)
+    parser.add_argument("--importance", nargs="+", metavar="NAME", default=None,
+                        help="importance sources to use (default: all in the scene)")
+    parser.add_argument("--links-max", type=int, default=None,
+                        help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=run)
 
@@ -38,8 +42,9 @@ def run(args):
     solution = solve(scene, method=args.method, tol=args.tol, level=args.level,
                      max_links=args.max_links, min_area=args.min_area,
                      rays_per_link=args.rays_per_link, seed=args.seed,
-                     progress=not args.quiet)
-    files = solution.save(args.out)
+                     progress=not args.quiet,
+                     importance=None if args.importance is None else tuple(args.importance))
+    files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))
     for path in files.values():
         print(f"wrote {path}")
@@ -53,6 +58,10 @@ def summary(stats):
              f"{stats['links']} links, {stats['rays']} rays, {stats['passes']} passes",
              f"residual {stats['residual']:.2e} after {stats['iterations']} iterations; "
              f"{t['total']:.2f} s, peak {stats['peak_memory_mb']:.0f} MB"]
+    for name, s in stats.get("sensors", {}).items():
+        direct, adjoint = np.mean(s["direct"]), np.mean(s["adjoint"])
+        lines.append(f"  sensor {name}: <S,B> {direct:.5g}  <I,E> {adjoint:.5g}  "
+                     f"error estimate {np.mean(s['error_estimate']):.3g} W/(m^2 sr)")
     width = max(len(name) for name in stats["surfaces"])
     for name, s in stats["surfaces"].items():
         rgb = " ".join(f"{v:9.4f}" for v in np.asarray(s["radiosity"]))
