@@ -250,7 +250,8 @@ def solve(scene, method="hr", tol=None, config=None, **settings):
     if method == "importance" and not state.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
                          field="importance")
-    min_area = config.min_area or config.min_area_fraction * float(h.area.sum())
+    min_area = (config.min_area if config.min_area is not None
+                else config.min_area_fraction * float(h.area.sum()))
     initial_links(state)
     if method != "uniform":
         refine_loop(state, min_area)

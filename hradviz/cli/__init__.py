@@ -36,6 +36,6 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.run(args) or 0
-    except (SceneError, UsageError, NonFiniteError, BudgetError, FileNotFoundError) as error:
+    except (SceneError, UsageError, NonFiniteError, BudgetError, OSError) as error:
         print(f"hradviz {args.command}: error: {error}", file=sys.stderr)
         return 2

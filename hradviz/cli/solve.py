@@ -1,11 +1,23 @@
 """``hradviz solve SCENE --out DIR``: solve a scene and write solution.vtp and stats.json."""
 from __future__ import annotations
 
+import argparse
+
 import numpy as np
 
 from solver.config import SolverConfig
 from solver.scene_loader import load_scene
 from solver.solve import METHODS, solve
+
+
+def positive(kind, least):
+    """An argparse type: a number of ``kind`` no smaller than ``least``."""
+    def parse(text):
+        value = kind(text)
+        if not value >= least:
+            raise argparse.ArgumentTypeError(f"must be >= {least}, got {text}")
+        return value
+    return parse
 
 
 def add_parser(subparsers):
@@ -18,19 +30,20 @@ def add_parser(subparsers):
     parser.add_argument("scene", help="scene file: .toml, or .obj with its .mtl")
     parser.add_argument("--out", required=True, help="output folder (created if missing)")
     parser.add_argument("--method", choices=METHODS, default="hr")
-    parser.add_argument("--tol", type=float, default=None,
+    parser.add_argument("--tol", type=positive(float, 1e-300), default=None,
                         help="refinement tolerance (dimensionless); default per method")
-    parser.add_argument("--level", type=int, default=SolverConfig.level,
+    parser.add_argument("--level", type=positive(int, 0), default=SolverConfig.level,
                         help="subdivision level of every root for --method uniform")
-    parser.add_argument("--max-links", type=int, default=None,
+    parser.add_argument("--max-links", type=positive(int, 1), default=None,
                         help="stop refinement before the links exceed this")
-    parser.add_argument("--min-area", type=float, default=None,
+    parser.add_argument("--min-area", type=positive(float, 0.0), default=None,
                         help="smallest element area split, m^2")
-    parser.add_argument("--rays-per-link", type=int, default=SolverConfig.rays_per_link)
+    parser.add_argument("--rays-per-link", type=positive(int, 1),
+                        default=SolverConfig.rays_per_link)
     parser.add_argument("--seed", type=int, default=SolverConfig.seed)
     parser.add_argument("--importance", nargs="+", metavar="NAME", default=None,
                         help="importance sources to use (default: all in the scene)")
-    parser.add_argument("--links-max", type=int, default=None,
+    parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=run)

@@ -200,3 +200,22 @@ def test_python_dash_m_runs_the_solve(tmp_path):
     assert result.stdout.startswith("two_squares: ")
     for name in FILES:
         assert (out / name).is_file() and (out / name).stat().st_size > 0
+
+
+@pytest.mark.parametrize("option", [["--tol", "-1"], ["--level", "-1"], ["--rays-per-link", "0"],
+                                    ["--max-links", "0"]])
+def test_out_of_range_numbers_are_usage_errors(tmp_path, option, capsys):
+    with pytest.raises(SystemExit) as stop:
+        main(["solve", str(ROOT / "data" / "two_squares.toml"), "--out", str(tmp_path), *option])
+    assert stop.value.code == 2
+    assert "must be >=" in capsys.readouterr().err
+
+
+def test_out_pointing_at_a_file_is_a_one_line_error(tmp_path, capsys):
+    target = tmp_path / "a_file"
+    target.write_text("keep me")
+    assert main(["solve", str(ROOT / "data" / "two_squares.toml"), "--out", str(target),
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "a_file" in err
+    assert target.read_text() == "keep me"

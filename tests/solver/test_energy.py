@@ -20,11 +20,15 @@ def cornell():
 
 
 def closed(scene, without=()):
-    """The scene with a white front wall closing the box, less the named surfaces."""
+    """The scene with a white front wall closing the box, less the named surfaces.
+
+    Without its camera: the camera stands outside, where it would see only
+    the front wall's back.
+    """
     front = make_surface("front_wall", [[(0, 0, 0), (0.556, 0, 0), (0.556, 0.5488, 0),
                                          (0, 0.5488, 0)]], WHITE)
     kept = tuple(s for s in scene.surfaces if s.name not in without)
-    return replace(scene, surfaces=kept + (front,))
+    return replace(scene, surfaces=kept + (front,), importance=())
 
 
 def test_closed_empty_box_absorbs_what_it_emits(cornell):

@@ -1,0 +1,231 @@
+"""Importance-driven refinement (Smits et al. 1992) against plain HR on the museum.
+
+For the museum's two importance sources, the object "sculpture" and the camera
+"visitor":
+
+1. a converged reference: ``hr`` at a small tolerance (``--ref-tol``), whose
+   sensor values ``stats["sensors"][name]["direct"]`` (RGB mean radiance) are
+   the reference for both sources;
+2. tolerance sweeps of ``hr`` and of ``importance`` (``importance=(name,)``),
+   recording links, wall time (``stats["time_s"]["total"]``), rays and the sensor
+   error ``mean_RGB |direct - reference| / reference``;
+3. the links and time each method needs for a 2% sensor error, interpolated
+   log-log between the two sweep points that bracket it, and the ratios
+   hr / importance, beside the fraction of the surface area that is important
+   (object: leaves with direct importance > 0; camera: leaves whose importance is
+   above 1% of its maximum, on the finest importance solution).
+
+HR does not use the importance sources to refine, so one HR solve per tolerance
+measures both sensors (it is run with ``importance=("sculpture", "visitor")``).
+Its ``time_s.total`` stops before the sensors are evaluated; its ``rays`` include
+the camera's sensor rays.
+
+Run from the repository root::
+
+    python benchmarks/bench_importance.py [--quick] [--json out.json]
+
+prints a markdown report (append it to docs/importance.md by hand or with
+``--append docs/importance.md``).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import solver  # noqa: E402
+
+SCENE = ROOT / "data" / "museum.toml"
+SOURCES = ("sculpture", "visitor")
+TARGET = 0.02
+
+HR_TOLS = (2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5)
+IMP_TOLS = (3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4)
+REF_TOL = 2e-5
+
+
+def run(scene, method, tol, importance):
+    t0 = time.perf_counter()
+    sol = solver.solve(scene, method=method, tol=tol, importance=importance)
+    st = sol.stats
+    row = {"method": method, "tol": tol, "importance": list(importance),
+           "links": st["links"], "leaves": st["leaves"], "rays": st["rays"],
+           "time_s": st["time_s"]["total"], "wall_s": round(time.perf_counter() - t0, 3),
+           "passes": st["passes"], "budget_reached": st["budget_reached"],
+           "peak_memory_mb": st["peak_memory_mb"],
+           "direct": {n: st["sensors"][n]["direct"] for n in importance},
+           "error_estimate": {n: st["sensors"][n]["error_estimate"] for n in importance}}
+    return sol, row
+
+
+def sensor_error(direct, reference):
+    d, r = np.asarray(direct), np.asarray(reference)
+    return float(np.mean(np.abs(d - r) / r))
+
+
+def important_fraction(sol, kind):
+    """Fraction of the leaf area that is important (two-sided surfaces count both sides)."""
+    area = sol.area
+    if kind == "object":
+        mask = np.asarray(sol.fields["direct_importance"]) > 0
+    else:
+        imp = np.asarray(sol.fields["importance"])
+        imp = imp.mean(axis=1) if imp.ndim == 2 else imp
+        mask = imp > 0.01 * imp.max()
+    return float(area[mask].sum() / area.sum())
+
+
+def at_target(rows, key):
+    """``key`` (links or time) interpolated log-log at the 2% error crossing.
+
+    Rows are ordered by decreasing tolerance. The crossing is taken after the last
+    row whose error is above the target (later rows all meet it). Returns
+    (value, note): note is "" for an interpolation, "<=" when the coarsest row
+    already meets the target, ">" when no row does.
+    """
+    errs = [r["error"] for r in rows]
+    above = [i for i, e in enumerate(errs) if e > TARGET]
+    if not above:
+        return rows[0][key], "<="
+    i = above[-1]
+    if i == len(rows) - 1:
+        return rows[-1][key], ">"
+    a, b = rows[i], rows[i + 1]
+    ea, eb = np.log(a["error"]), np.log(max(b["error"], 1e-12))
+    t = (np.log(TARGET) - ea) / (eb - ea)
+    return float(np.exp(np.log(a[key]) + t * (np.log(b[key]) - np.log(a[key])))), ""
+
+
+def fmt_value(value, note, digits=3):
+    return f"{note}{value:.{digits}g}"
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ref-tol", type=float, default=REF_TOL)
+    parser.add_argument("--hr-tols", type=float, nargs="+", default=HR_TOLS)
+    parser.add_argument("--imp-tols", type=float, nargs="+", default=IMP_TOLS)
+    parser.add_argument("--json", type=Path, help="write every run here as it finishes")
+    parser.add_argument("--append", type=Path, help="append the markdown report to this file")
+    parser.add_argument("--from-json", type=Path, help="only print the report of saved runs")
+    args = parser.parse_args(argv)
+
+    scene = solver.load_scene(SCENE)
+    kinds = {src.name: ("object" if type(src).__name__ == "ObjectImportance" else "camera")
+             for src in scene.importance}
+    if args.from_json:
+        data = json.loads(args.from_json.read_text())
+    else:
+        data = {"ref": None, "hr": [], "importance": {n: [] for n in SOURCES}, "fraction": {}}
+
+        def save():
+            if args.json:
+                args.json.write_text(json.dumps(data, indent=1))
+
+        _, data["ref"] = run(scene, "hr", args.ref_tol, SOURCES)
+        print(f"reference done: {data['ref']['links']} links, {data['ref']['time_s']} s",
+              file=sys.stderr)
+        save()
+        for tol in sorted(args.hr_tols, reverse=True):
+            _, row = run(scene, "hr", tol, SOURCES)
+            data["hr"].append(row)
+            print(f"hr {tol:g}: {row['links']} links, {row['time_s']} s", file=sys.stderr)
+            save()
+        for name in SOURCES:
+            finest = None
+            for tol in sorted(args.imp_tols, reverse=True):
+                sol, row = run(scene, "importance", tol, (name,))
+                data["importance"][name].append(row)
+                finest = sol
+                print(f"importance[{name}] {tol:g}: {row['links']} links, {row['time_s']} s",
+                      file=sys.stderr)
+                save()
+            data["fraction"][name] = important_fraction(finest, kinds[name])
+            save()
+        data["machine"] = machine()
+        data["command"] = " ".join([Path(sys.executable).name, *sys.argv])
+        save()
+
+    report = render(data)
+    print(report)
+    if args.append:
+        with open(args.append, "a") as file:
+            file.write(report + "\n")
+
+
+def machine():
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
+            "system": f"{platform.system()} {platform.release()}"}
+
+
+def render(data):
+    ref = data["ref"]
+    out = [f"### Museum: hr vs importance at {TARGET:.0%} sensor error", ""]
+    m = data.get("machine", {})
+    out.append(f"Machine: {m.get('cpu', '?')}, {m.get('cores', '?')} cores (shared), "
+               f"Python {m.get('python', '?')}, {m.get('system', '?')}. "
+               f"Command: `{data.get('command', '?')}`.")
+    out.append("")
+    out.append(f"Reference: `hr` at tol {ref['tol']:g}: {ref['links']} links, "
+               f"{ref['leaves']} leaves, {ref['time_s']:.1f} s, {ref['rays']} rays"
+               + (" (link budget reached)" if ref["budget_reached"] else "") + ". Reference "
+               "sensor values (RGB mean radiance, W/(sr m^2)): "
+               + "; ".join(f"{n} = [{', '.join(f'{v:.5g}' for v in ref['direct'][n])}]"
+                           for n in SOURCES) + ".")
+    out.append("")
+    out.append("Sweeps (error = mean over RGB of |direct - reference| / reference):")
+    out.append("")
+    out.append("| source | method | tol | links | leaves | rays | time (s) | error |")
+    out.append("|---|---|---|---|---|---|---|---|")
+    sweeps = {}
+    for name in SOURCES:
+        hr_rows = [dict(r, error=sensor_error(r["direct"][name], ref["direct"][name]))
+                   for r in data["hr"]]
+        imp_rows = [dict(r, error=sensor_error(r["direct"][name], ref["direct"][name]))
+                    for r in data["importance"][name]]
+        sweeps[name] = (hr_rows, imp_rows)
+        for method, rows in (("hr", hr_rows), ("importance", imp_rows)):
+            for r in rows:
+                out.append(f"| {name} | {method} | {r['tol']:g} | {r['links']} | {r['leaves']} "
+                           f"| {r['rays']} | {r['time_s']:.2f} | {r['error']:.4f} |")
+    out.append("")
+    out.append(f"At {TARGET:.0%} sensor error (log-log interpolation between the bracketing "
+               "sweep points; `<=` the coarsest point already meets it, `>` no point does):")
+    out.append("")
+    out.append("| source | important area fraction | hr links | importance links | links ratio "
+               "| hr time (s) | importance time (s) | time ratio |")
+    out.append("|---|---|---|---|---|---|---|---|")
+    for name in SOURCES:
+        hr_rows, imp_rows = sweeps[name]
+        if not hr_rows or not imp_rows:
+            continue
+        hl, hln = at_target(hr_rows, "links")
+        il, iln = at_target(imp_rows, "links")
+        ht, htn = at_target(hr_rows, "time_s")
+        it, itn = at_target(imp_rows, "time_s")
+        frac = data["fraction"].get(name)
+        out.append(f"| {name} | {'?' if frac is None else f'{frac:.4f}'} "
+                   f"| {fmt_value(hl, hln)} | {fmt_value(il, iln)} | {hl / il:.2f} "
+                   f"| {fmt_value(ht, htn)} | {fmt_value(it, itn)} | {ht / it:.2f} |")
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    main()
