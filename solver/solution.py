@@ -105,15 +105,21 @@ class Solution:
         """
         return (self.area[:, None] * self.B * (1.0 - self.coverage[:, None])).sum(axis=0)
 
+    def surface_mean(self, values):
+        """Area-weighted mean of leaf ``values`` (n_l, c) over each surface: (s, c) float64."""
+        n = len(self.scene.surfaces)
+        area = np.bincount(self.surface, self.area, minlength=n)
+        sums = np.stack([np.bincount(self.surface, self.area * values[:, c], minlength=n)
+                         for c in range(values.shape[1])], axis=1)
+        return sums / np.maximum(area, 1e-300)[:, None]
+
     def surface_means(self):
         """Per surface name: geometric ``area`` (m^2) and area-weighted mean ``radiosity``."""
         n = len(self.scene.surfaces)
         area = np.bincount(self.surface, self.area, minlength=n)
-        power = np.stack([np.bincount(self.surface, self.area * self.B[:, c], minlength=n)
-                          for c in range(self.B.shape[1])], axis=1)
         sides = np.array([2.0 if s.two_sided else 1.0 for s in self.scene.surfaces])
-        return {s.name: {"area": float(area[k] / sides[k]),
-                         "radiosity": (power[k] / max(area[k], 1e-300)).tolist()}
+        radiosity = self.surface_mean(self.B)
+        return {s.name: {"area": float(area[k] / sides[k]), "radiosity": radiosity[k].tolist()}
                 for k, s in enumerate(self.scene.surfaces)}
 
     def cell_arrays(self):

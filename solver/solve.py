@@ -304,8 +304,8 @@ def add_sensors(solution, state, T, B):
     solution.link_error = error
     solution.stats["sensors"] = sensors
     solution.stats["rays"] = state.occluders.rays
-    for name, mean in zip(solution.stats["surfaces"], surface_means(solution, I_all)):
-        solution.stats["surfaces"][name]["importance"] = mean
+    for name, mean in zip(solution.stats["surfaces"], solution.surface_mean(I_all)):
+        solution.stats["surfaces"][name]["importance"] = mean.tolist()
 
 
 def link_error_channels(state, T, I):
@@ -315,12 +315,3 @@ def link_error_channels(state, T, I):
     dF = form_factor_error(links, state.config.oracle)
     weight = state.rho[h.surface[links.receiver]] * state.B_elements[links.source]
     return (h.area[links.receiver] * dF)[:, None] * I_el[links.receiver] * weight
-
-
-def surface_means(solution, values):
-    """Area-weighted mean of leaf ``values`` (n_l, c) per surface: list of RGB lists."""
-    n = len(solution.scene.surfaces)
-    area = np.bincount(solution.surface, solution.area, minlength=n)
-    sums = np.stack([np.bincount(solution.surface, solution.area * values[:, c], minlength=n)
-                     for c in range(values.shape[1])], axis=1)
-    return (sums / np.maximum(area, 1e-300)[:, None]).tolist()
