@@ -5,7 +5,7 @@ emission is radiant exitance in W/m^2, reflectance is dimensionless.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -106,3 +106,35 @@ class Scene:
     path: str = ""
     importance: tuple = field(default_factory=tuple)
     combine: str = "max"
+
+
+SOURCE_TYPES = {"camera": Camera, "path": CameraPath, "volume": ViewVolume,
+                "object": ObjectImportance}
+
+
+def source_record(source):
+    """A JSON-ready dict of an importance source: its ``type`` and fields (arrays as lists).
+
+    Examples
+    --------
+    >>> cam = Camera("c", np.zeros(3), np.ones(3), np.array([0, 0, 1.0]), 45.0, (4, 3))
+    >>> source_from_record(source_record(cam)).resolution
+    (4, 3)
+    """
+    kind = next(k for k, cls in SOURCE_TYPES.items() if isinstance(source, cls))
+    record = {"type": kind}
+    for f in fields(source):
+        value = getattr(source, f.name)
+        record[f.name] = value.tolist() if isinstance(value, np.ndarray) else value
+    return record
+
+
+def source_from_record(record):
+    """The importance source a ``source_record`` dict describes."""
+    cls = SOURCE_TYPES[record["type"]]
+    values = {}
+    for f in fields(cls):
+        value = record[f.name]
+        values[f.name] = (tuple(value) if f.name in ("resolution", "surfaces") else
+                          np.asarray(value, float) if isinstance(value, list) else value)
+    return cls(**values)

@@ -9,7 +9,9 @@ from pathlib import Path
 
 import numpy as np
 
+from .config import DEFAULT_TOL
 from .errors import NonFiniteError
+from .scene import source_record
 
 
 @dataclass
@@ -62,10 +64,11 @@ class Solution:
         """Collect the final fields and statistics of a solve."""
         h = state.h
         check_finite(B, T.leaves, h, "radiosity")
+        tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
         sol = cls(scene, config, h, state.links, T.leaves, B, state.E[h.surface[T.leaves]],
                   T.rho, T.irradiance(B), T.coverage())
         sol.stats = {
-            "scene": scene.name, "method": config.method, "tol": config.tol,
+            "scene": scene.name, "method": config.method, "tol": tol,
             "seed": config.seed, "elements": len(h), "leaves": len(T.leaves),
             "links": len(state.links), "rays": state.occluders.rays,
             "passes": state.passes, "iterations": state.iterations,
@@ -75,6 +78,8 @@ class Solution:
             "absorbed_power_w": sol.absorbed_power().tolist(),
             "escaped_power_w": sol.escaped_power().tolist(),
             "surfaces": sol.surface_means(),
+            "importance_sources": [source_record(src) for src in scene.importance],
+            "combine": scene.combine,
         }
         return sol
 

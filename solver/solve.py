@@ -180,13 +180,19 @@ def pass_error(state, T, B):
     return error, tol * sensor
 
 
-def refine_loop(state, min_area):
-    """Refine links until none exceeds the tolerance: HR's BF oracle or Smits' importance."""
+def refine_loop(state, min_area, on_pass=None):
+    """Refine links until none exceeds the tolerance: HR's BF oracle or Smits' importance.
+
+    ``on_pass(solution)``, when given, sees the solution of every pass before
+    it is refined (for animations of the refinement).
+    """
     config = state.config
     with _bar(config, config.max_passes, "refining") as bar:
         for _ in range(config.max_passes):
             T, B = solve_radiosity(state)
             error, threshold = pass_error(state, T, B)
+            if on_pass is not None:
+                on_pass(Solution.from_state(state.scene, config, state, T, B, peak_memory_mb()))
             with state.timer("links"):
                 state.links, report = refine(state.h, state.links, error, threshold,
                                              state.occluders, state.rng, config, min_area,
@@ -210,7 +216,7 @@ def _bar(config, total, what):
                 leave=False)
 
 
-def solve(scene, method="hr", tol=None, config=None, **settings):
+def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     """Solve a scene for radiosity.
 
     Parameters
@@ -222,6 +228,8 @@ def solve(scene, method="hr", tol=None, config=None, **settings):
         Refinement tolerance (see ``SolverConfig.tol``); None for the default.
     config : SolverConfig, optional
         Base settings; ``method``, ``tol`` and ``settings`` override them.
+    on_pass : callable, optional
+        Called with the Solution of every refinement pass (radiosity only).
     **settings
         Any other ``SolverConfig`` field, e.g. ``seed=1`` or ``level=3``.
 
@@ -254,7 +262,7 @@ def solve(scene, method="hr", tol=None, config=None, **settings):
                 else config.min_area_fraction * float(h.area.sum()))
     initial_links(state)
     if method != "uniform":
-        refine_loop(state, min_area)
+        refine_loop(state, min_area, on_pass)
     T, B = solve_radiosity(state)
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
     if state.sources:
