@@ -7,8 +7,8 @@ Run from the repository root::
     python benchmarks/bench_solver.py --quick    # a smoke test (well under a minute)
 
 Prints a markdown report to stdout. Every solve runs in a fresh process
-(multiprocessing "spawn"), so that its peak resident memory (ru_maxrss) is its
-own; the throughput measurements run in this process. The machines this runs
+(multiprocessing "spawn"), so that its peak resident memory is its own (read
+as VmHWM: see ``peak_rss_mb`` for why not ru_maxrss); the throughput measurements run in this process. The machines this runs
 on are shared and noisy: compare the ratios printed here, which come from one
 run, rather than absolute numbers across runs.
 """
@@ -92,6 +92,25 @@ def polygon_count(scene):
 # --- One solve in a fresh process -----------------------------------------------------
 
 
+def peak_rss_mb():
+    """This process's peak resident memory, MiB: (VmHWM, ru_maxrss).
+
+    VmHWM (/proc/self/status) is the high-water mark of this process's own
+    address space. ru_maxrss is not, in a spawned child: Linux carries the
+    high-water mark of the pre-exec copy of the parent into it, so a child
+    spawned by a parent of 700 MB reports at least 700 MB. VmHWM is None off Linux.
+    """
+    maxrss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    try:
+        with open("/proc/self/status") as status:
+            for line in status:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0, maxrss
+    except OSError:
+        pass
+    return None, maxrss
+
+
 def _solve_job(spec, method, tol, seed):
     """Run in a spawned child: one warm-up solve of two squares, then the measured solve."""
     from solver.analytic import parallel_squares
@@ -99,13 +118,17 @@ def _solve_job(spec, method, tol, seed):
 
     scene = build_scene(spec)
     solve(parallel_squares(), method="hr")  # first-call costs (lazy imports, embree init)
-    baseline = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    baseline, _ = peak_rss_mb()
     t0 = time.perf_counter()
     sol = solve(scene, method=method, tol=tol, seed=seed)
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak, maxrss = peak_rss_mb()
+    if peak is None:
+        peak = maxrss
     st = sol.stats
-    return {"wall": wall, "baseline_mb": baseline, "peak_mb": peak,
+    return {"wall": wall, "baseline_mb": baseline if baseline is not None else float("nan"),
+            "peak_mb": peak, "ru_maxrss_mb": maxrss,
+            "stats_peak_mb": st["peak_memory_mb"],
             "polygons": polygon_count(scene),
             **{k: st[k] for k in ("links", "leaves", "elements", "rays", "passes",
                                   "iterations", "budget_reached", "time_s", "surfaces")}}
@@ -191,14 +214,19 @@ def bench_cornell(quick):
              ["rays (stats['rays'])", runs[0]["rays"]],
              ["refinement passes", runs[0]["passes"]],
              ["transport iterations", runs[0]["iterations"]],
-             ["peak RSS of the solve process", f"{median_of(runs, 'peak_mb'):.1f} MB"],
-             ["RSS before the solve (imports + warm-up)", f"{median_of(runs, 'baseline_mb'):.1f} MB"],
+             ["peak RSS of the solve process (VmHWM)", f"{median_of(runs, 'peak_mb'):.1f} MB"],
+             ["peak RSS before the solve (imports + warm-up, VmHWM)",
+              f"{median_of(runs, 'baseline_mb'):.1f} MB"],
+             ["ru_maxrss of the solve process (includes the parent's peak at spawn)",
+              f"{median_of(runs, 'ru_maxrss_mb'):.1f} MB"],
+             ["stats['peak_memory_mb'] (ru_maxrss when the Solution is built)",
+              f"{median_of(runs, 'stats_peak_mb'):.1f} MB"],
              ["runs identical (links, rays)", "yes" if same else "NO"]]
     lines += [table(["quantity", "value"], rows), ""]
 
     lines += [f"Reference: hr, tol {ref_tol:g}, seed 0: {ref['links']} links, {ref['leaves']} "
               f"leaves, {ref['rays']} rays, {ref['passes']} passes, wall {ref['wall']:.2f} s "
-              f"(time_s.total {ref['time_s']['total']:.2f} s), peak RSS {ref['peak_mb']:.1f} MB"
+              f"(time_s.total {ref['time_s']['total']:.2f} s), peak RSS (VmHWM) {ref['peak_mb']:.1f} MB"
               f"{', budget reached' if ref['budget_reached'] else ''}.", ""]
 
     err = relative_errors(runs[0]["surfaces"], ref["surfaces"])
@@ -358,7 +386,9 @@ def bench_visibility(quick):
                   f"{med['raw2']:.3f} s", fmt_rate(n_rays / med["raw2"]),
                   f"{med['raw'] / med['raw2']:.2f}"],
                  ["numpy preparation of the segments alone (offsets, normalise, float32)",
-                  f"{med['prep']:.3f} s", "", ""]]), "",
+                  f"{med['prep']:.3f} s", "", ""],
+                 ["project - preparation - raw 2 threads (pool, index copies, commit call)",
+                  f"{med['project'] - med['prep'] - med['raw2']:.3f} s", "", ""]]), "",
              f"**Ratio project / raw (one call) = {ratio:.2f}** (target >= 0.5).", ""]
 
     # whole links.evaluate: form factors + visibility, root-pair links of the Cornell box
@@ -435,7 +465,7 @@ def bench_scaling(quick):
              f"hr at the default tolerance, seed 0; each solve in a fresh process; wall is the "
              f"median of {reps}.", "",
              table(["n", "polygons", "links", "leaves", "rays", "passes", "wall s",
-                    "time_s.links s", "peak RSS MB", "budget reached"], rows), ""]
+                    "time_s.links s", "peak RSS MB (VmHWM)", "budget reached"], rows), ""]
     fits = {}
     if len(P) >= 2:
         x = np.log(P)
@@ -458,6 +488,13 @@ def _git(*args):
         return ""
 
 
+def _load():
+    try:
+        return ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "?"
+
+
 def header(argv):
     import embreex
 
@@ -473,6 +510,8 @@ def header(argv):
             f"Machine: processor `{platform.processor() or '?'}`, {os.cpu_count()} CPUs, "
             f"{platform.platform()}, Python {platform.python_version()}  ",
             f"Versions: numpy {np.__version__}, embreex {embree_version}  ",
+            f"Load average at start (1, 5, 15 min): {_load()} (other work on the machine "
+            "shares its cores)  ",
             f"Commit: {_git('rev-parse', '--short', 'HEAD') or '?'}"
             + (f" with uncommitted changes to {', '.join(changed.split())}" if changed else ""),
             ""]
@@ -490,7 +529,8 @@ def main(argv=None):
         lines, _ = bench(args.quick)
         out += lines
         print("\n".join(lines), file=sys.stderr, flush=True)  # progress while it runs
-    out += [f"Benchmark wall time: {time.perf_counter() - t0:.0f} s.", ""]
+    out += [f"Benchmark wall time: {time.perf_counter() - t0:.0f} s; load average at the "
+            f"end: {_load()}.", ""]
     print("\n".join(out))
 
 

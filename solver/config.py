@@ -94,6 +94,8 @@ class SolverConfig:
         A progress bar on stderr.
     importance : tuple of str or None
         Names of the scene's importance sources to use; None for all.
+    grey_channels : bool
+        Solve one channel instead of three when every material is grey.
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -119,6 +121,7 @@ class SolverConfig:
     progress: bool = False
     importance: tuple[str, ...] | None = None
     oracle: str = "spread"
+    grey_channels: bool = True
 
 
 # Defaults chosen on the Cornell box: every surface mean within 2% of a

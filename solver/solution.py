@@ -65,11 +65,13 @@ class Solution:
         h = state.h
         check_finite(B, T.leaves, h, "radiosity")
         tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
-        sol = cls(scene, config, h, state.links, T.leaves, B, state.E[h.surface[T.leaves]],
-                  T.rho, T.irradiance(B), T.coverage())
+        sol = cls(scene, config, h, state.links, T.leaves, rgb(B),
+                  rgb(state.E[h.surface[T.leaves]]), rgb(T.rho), rgb(T.irradiance(B)),
+                  T.coverage())
         sol.stats = {
             "scene": scene.name, "method": config.method, "tol": tol,
-            "seed": config.seed, "elements": len(h), "leaves": len(T.leaves),
+            "seed": config.seed, "channels": B.shape[1], "elements": len(h),
+            "leaves": len(T.leaves),
             "links": len(state.links), "rays": state.occluders.rays,
             "passes": state.passes, "iterations": state.iterations,
             "residual": state.residual, "budget_reached": state.budget_reached,
@@ -209,6 +211,12 @@ class Solution:
         if self.link_error is not None:
             writers["links.vtp"] = lambda p: self.links_polydata(links_max).save(p)
         return write_atomically(folder, writers)
+
+
+def rgb(x):
+    """Colour arrays as three channels: (..., 1) is repeated, (..., 3) kept."""
+    x = np.asarray(x)
+    return np.repeat(x, 3 // x.shape[-1], axis=-1)
 
 
 def write_atomically(folder, writers):

@@ -15,7 +15,7 @@ from .scene import Camera, ObjectImportance, Scene
 from .links import Links, evaluate_batches
 from .prepare import prepare_scene
 from .refinement import form_factor_error, link_error, refine
-from .solution import Solution
+from .solution import Solution, rgb
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import Transport, solve_fixed_point
 from .visibility import Occluders
@@ -48,11 +48,16 @@ class SolverState:
     at_min_area: int = 0
 
 
-def materials(scene):
-    """Reflectance and emission per surface: two (s, 3) float64 arrays."""
+def materials(scene, grey_channels=True):
+    """Reflectance and emission per surface: two (s, c) float64 arrays.
+
+    c is 1 when every reflectance and emission is grey (and ``grey_channels``):
+    the three channels would be three copies of one solve.
+    """
     rho = np.array([s.rho for s in scene.surfaces], dtype=np.float64)
     E = np.array([s.E for s in scene.surfaces], dtype=np.float64)
-    return rho, E
+    grey = np.all(rho == rho[:, :1]) and np.all(E == E[:, :1])
+    return (rho[:, :1], E[:, :1]) if grey and grey_channels else (rho, E)
 
 
 def link_budget(config):
@@ -251,7 +256,7 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
         prepared, _ = prepare_scene(scene)
         h, triangles = roots_from_scene(prepared)
         occluders = Occluders(triangles.triangles, threads=config.threads)
-    rho, E = materials(prepared)
+    rho, E = materials(prepared, config.grey_channels)
     state = SolverState(config, prepared, h, triangles, occluders,
                         np.random.default_rng(config.seed), rho, E, timer,
                         sources=select_sources(prepared, config))
@@ -297,22 +302,23 @@ def add_sensors(solution, state, T, B):
         importance.append(I)
         per_channel = link_error_channels(state, T, I)
         sensors[src.name] = {
-            "type": type(src).__name__, "direct": ((T.leaf_area * S) @ B).tolist(),
-            "adjoint": ((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
-            "error_estimate": per_channel.sum(axis=0).tolist()}
+            "type": type(src).__name__, "direct": rgb((T.leaf_area * S) @ B).tolist(),
+            "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
+            "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
         if isinstance(src, Camera):
-            sensors[src.name]["image_mean"] = image_mean(
-                src, state.h, state.tris, state.occluders, T.leaves, B).tolist()
+            sensors[src.name]["image_mean"] = rgb(image_mean(
+                src, state.h, state.tris, state.occluders, T.leaves, B)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
     error = link_error_channels(state, T, I_all).mean(axis=1)
     density = np.bincount(state.links.receiver, error, minlength=len(state.h)) / state.h.area
-    solution.fields.update(importance=I_all, direct_importance=S_all,
+    solution.fields.update(importance=rgb(I_all), direct_importance=S_all,
                            error=T.P @ density * T.leaf_area)
     solution.link_error = error
     solution.stats["sensors"] = sensors
     solution.stats["rays"] = state.occluders.rays
-    for name, mean in zip(solution.stats["surfaces"], solution.surface_mean(I_all)):
+    for name, mean in zip(solution.stats["surfaces"],
+                          solution.surface_mean(solution.fields["importance"])):
         solution.stats["surfaces"][name]["importance"] = mean.tolist()
 
 
