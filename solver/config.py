@@ -25,6 +25,10 @@ class Tolerances:
         contact shadows survive.
     solve_rtol : float
         Relative residual to which the linear systems are solved by default.
+    shaft_test_size : int
+        Largest roots x triangles for which ``links.unoccluded_roots`` looks
+        for pairs of roots no occluder can come between (its memory is ~12
+        bytes per entry).
     sample_shrink : float
         Ray ends are drawn on their element shrunk about its centroid by this
         fraction, so that none lies on an edge shared with a neighbour.
@@ -42,6 +46,7 @@ class Tolerances:
     ray_offset: float = 1e-5
     solve_rtol: float = 1e-6
     sample_shrink: float = 1e-4
+    shaft_test_size: int = 20_000_000
     max_coordinate: float = 1e50
     parallel: float = 1e-9
 
@@ -67,6 +72,10 @@ class SolverConfig:
         Subdivision level of every root for "uniform".
     rays_per_link : int
         Visibility rays per link, spread over the receiver's quadrature cells.
+    partial_rays : int
+        A link whose first rays are partly blocked gets this many times as many.
+    shaft_test : bool
+        Cast no rays for links between roots no occluder can come between.
     quadrature_level : int
         Receiver points per link are ``4**quadrature_level`` cell centroids.
     min_area : float or None, m^2
@@ -107,6 +116,8 @@ class SolverConfig:
     tol: float | None = None
     level: int = 2
     rays_per_link: int = 16
+    partial_rays: int = 2
+    shaft_test: bool = True
     quadrature_level: int = 1
     min_area: float | None = None
     min_area_fraction: float = 1e-5
@@ -124,9 +135,10 @@ class SolverConfig:
     grey_channels: bool = True
 
 
-# Defaults chosen on the Cornell box: every surface mean within 2% of a
-# converged reference (benchmarks/bench_solver.py measures it).
-DEFAULT_TOL = {"hr": 2e-4, "importance": 1e-3, "uniform": None}
+# Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of
+# a converged reference, importance the camera's mean radiance (measured in
+# benchmarks/bench_solver.py and benchmarks/bench_importance.py).
+DEFAULT_TOL = {"hr": 1e-4, "importance": 1e-3, "uniform": None}
 
 # Bytes held per link: the Links arrays (2 int64 + 4 float64) and the sparse
 # transport matrix entry (float64 + int32 index), with a margin for the

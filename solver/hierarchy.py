@@ -33,6 +33,8 @@ class Hierarchy:
         0 for roots.
     surface : (n,) int64
         Index of the scene surface the element lies on.
+    root : (n,) int64
+        The root element each element descends from.
     area : (n,) float64, m^2
     normal : (n, 3) float64
     centroid : (n, 3) float64, m
@@ -45,6 +47,7 @@ class Hierarchy:
     n_children: np.ndarray
     level: np.ndarray
     surface: np.ndarray
+    root: np.ndarray
     area: np.ndarray
     normal: np.ndarray
     centroid: np.ndarray
@@ -63,8 +66,8 @@ class Hierarchy:
         area, normal = geometry.area_normal(vertices)
         minus = np.full(n, -1, dtype=np.int64)
         return cls(vertices, is_tri, minus, minus.copy(), np.zeros(n, np.int64),
-                   np.zeros(n, np.int64), np.asarray(surface, np.int64), area, normal,
-                   geometry.centroid(vertices))
+                   np.zeros(n, np.int64), np.asarray(surface, np.int64), np.arange(n), area,
+                   normal, geometry.centroid(vertices))
 
     def __len__(self):
         return len(self.area)
@@ -104,6 +107,7 @@ class Hierarchy:
         self.n_children = np.concatenate([self.n_children, np.zeros(k, np.int64)])
         self.level = np.concatenate([self.level, np.repeat(self.level[ids] + 1, 4)])
         self.surface = np.concatenate([self.surface, np.repeat(self.surface[ids], 4)])
+        self.root = np.concatenate([self.root, np.repeat(self.root[ids], 4)])
         self.area = np.concatenate([self.area, area])
         self.normal = np.concatenate([self.normal, normal])
         self.centroid = np.concatenate([self.centroid, geometry.centroid(children)])

@@ -12,6 +12,7 @@ import numpy as np
 
 from . import geometry
 from .config import TOLERANCES
+from .errors import NonFiniteError
 from .form_factors import clip_to_front, point_factors
 
 
@@ -81,19 +82,21 @@ def facing(h, receiver, source):
     return in_front(receiver, source) & in_front(source, receiver) & (receiver != source)
 
 
-def evaluate(h, receiver, source, occluders, rng, rays_per_link, quadrature_level):
-    """Form factors and visibility of new links (one batch, one embree call).
+def evaluate(h, receiver, source, occluders, rng, config):
+    """Form factors and visibility of new links (one batch, one embree call per round).
 
     Parameters
     ----------
     h : Hierarchy
     receiver, source : (L,) int64
     occluders : Occluders
+        Its ``clear_roots`` (r, r) bool, when set, marks pairs of roots no
+        occluder can come between (``unoccluded_roots``): their links cast no rays.
     rng : numpy.random.Generator
         Jitter of the ray ends.
-    rays_per_link : int
-        Rays per link, at least one per receiver cell.
-    quadrature_level : int
+    config : SolverConfig
+        ``rays_per_link`` (at least one per receiver cell), ``quadrature_level``,
+        ``partial_rays`` (how many times as many rays a partly visible link gets).
 
     Returns
     -------
@@ -103,47 +106,75 @@ def evaluate(h, receiver, source, occluders, rng, rays_per_link, quadrature_leve
     """
     pairs = facing(h, receiver, source)
     receiver, source = receiver[pairs], source[pairs]
-    # quadrature depends on the receiver alone: once per distinct receiver
-    ids, inverse = np.unique(receiver, return_inverse=True)
-    x, w, cells = (a[inverse] for a in geometry.quadrature(h.vertices[ids], h.is_tri[ids],
-                                                            quadrature_level))
+    x, w, lit, seen, straddles = _integration_domain(h, receiver, source, config.quadrature_level)
     L, m = w.shape
     n_r, n_s = h.normal[receiver], h.normal[source]
-    # Light arrives only on the part of each receiver cell in front of the
-    # source, and leaves only the part of the source in front of the receiver.
-    # Each cell is integrated at the centroid of its lit part, weighted by its
-    # area; the sources are clipped to the receiver's horizon. Rays to or from
-    # the parts behind would count as blocked, and a receiver whose cell
-    # centroids all lie behind would lose a link it needs.
-    lit, cut = clip_to_front(cells.reshape(L * m, 4, 3), np.repeat(h.vertices[source, 0], m, axis=0),
-                             np.repeat(n_s, m, axis=0))
-    lit_area, _ = geometry.area_normal(lit[cut])
-    cell_area, _ = geometry.area_normal(cells.reshape(L * m, 4, 3)[cut])
-    w, x = w.reshape(-1).copy(), x.reshape(-1, 3).copy()
-    w[cut] *= lit_area / np.where(cell_area > 0, cell_area, 1.0)
-    x[cut] = geometry.centroid(lit[cut])
-    w, x = w.reshape(L, m), x.reshape(L, m, 3)
-    seen, straddles = clip_to_front(h.vertices[source], h.vertices[receiver, 0], n_r)
     F_points = np.where(w > 0, point_factors(x, n_r, seen, straddles), 0.0)
-    k = max(1, rays_per_link // m)
-    f32, shrink = np.float32, TOLERANCES.sample_shrink
-    start = geometry.random_points(lit, k, rng, shrink, f32)
-    end = geometry.random_points(seen, m * k, rng, shrink, f32)
-    start = start.reshape(L, m * k, 3)
-    clear = occluders.segments_clear(start, end, n_r.astype(f32)[:, None],
-                                     n_s.astype(f32)[:, None])
-    V_cells = kernel_weighted(clear.reshape(L, m, k), start, end, n_r, n_s)
+    k = max(1, config.rays_per_link // m)
+    lit = lit.reshape(L, m, -1, 3)
+    clear = occluders.clear_roots
+    need = np.ones(L, bool) if clear is None else ~clear[h.root[receiver], h.root[source]]
+    seen_w, total_w = np.ones((L, m)), np.ones((L, m))
+    seen_w[need], total_w[need] = _cast(lit[need], seen[need], n_r[need], n_s[need], k,
+                                        occluders, rng)
+    # a shadow boundary crosses the link: more rays where the answer is in doubt
+    V = seen_w / total_w
+    partial = np.flatnonzero(((V > 0) & (V < 1)).any(axis=1))
+    for _ in range(config.partial_rays - 1):
+        more = _cast(lit[partial], seen[partial], n_r[partial], n_s[partial], k, occluders, rng)
+        seen_w[partial] += more[0]
+        total_w[partial] += more[1]
+    V_cells = seen_w / total_w
     visible = F_points * V_cells
     lit_cells = w > 0
     spread = (np.where(lit_cells, visible, -np.inf).max(axis=1)
               - np.where(lit_cells, visible, np.inf).min(axis=1))
     links = Links(receiver, source, (w * visible).sum(axis=1), (w * F_points).sum(axis=1),
                   np.where(lit_cells.any(axis=1), spread, 0.0), V_cells.mean(axis=1))
+    check_finite_links(links)
     return links.take(links.F > 0)
 
 
-def kernel_weighted(clear, start, end, n_receiver, n_source):
-    """Visible fraction of each cell's rays, weighted by the form-factor kernel.
+def _integration_domain(h, receiver, source, quadrature_level):
+    """Receiver points and weights, and the lit and seen polygons of each link.
+
+    Light arrives only on the part of each receiver cell in front of the
+    source, and leaves only the part of the source in front of the receiver.
+    Each cell is integrated at the centroid of its lit part, weighted by its
+    area; the sources are clipped to the receiver's horizon. Rays to or from
+    the parts behind would count as blocked, and a receiver whose cell
+    centroids all lie behind would lose a link it needs.
+
+    Returns
+    -------
+    x : (L, m, 3) float64, m
+    w : (L, m) float64
+        Lit cell area over receiver area.
+    lit : (L * m, 8, 3) float64, m
+    seen : (L, 8, 3) float64, m
+    straddles : (L,) bool
+        The source was clipped.
+    """
+    # quadrature depends on the receiver alone: once per distinct receiver
+    ids, inverse = np.unique(receiver, return_inverse=True)
+    x, w, cells = (a[inverse] for a in geometry.quadrature(h.vertices[ids], h.is_tri[ids],
+                                                            quadrature_level))
+    L, m = w.shape
+    cells = cells.reshape(L * m, 4, 3)
+    lit, cut = clip_to_front(cells, np.repeat(h.vertices[source, 0], m, axis=0),
+                             np.repeat(h.normal[source], m, axis=0))
+    lit_area, _ = geometry.area_normal(lit[cut])
+    cell_area, _ = geometry.area_normal(cells[cut])
+    w, x = w.reshape(-1).copy(), x.reshape(-1, 3).copy()
+    w[cut] *= lit_area / np.where(cell_area > 0, cell_area, 1.0)
+    x[cut] = geometry.centroid(lit[cut])
+    seen, straddles = clip_to_front(h.vertices[source], h.vertices[receiver, 0],
+                                    h.normal[receiver])
+    return x.reshape(L, m, 3), w.reshape(L, m), lit, seen, straddles
+
+
+def _cast(lit, seen, n_r, n_s, k, occluders, rng):
+    """k jittered rays per lit cell to the seen source, weighted by the kernel.
 
     The point factor counts the whole (clipped) source; what the rays must
     supply is the share of it that is seen. Weighting each ray by
@@ -154,22 +185,83 @@ def kernel_weighted(clear, start, end, n_receiver, n_source):
 
     Parameters
     ----------
-    clear : (L, m, k) bool
-    start, end : (L, m * k, 3) float32, m
-    n_receiver, n_source : (L, 3) float64
+    lit : (L, m, 8, 3) float64, m
+    seen : (L, 8, 3) float64, m
+    n_r, n_s : (L, 3) float64
+    k : int
 
     Returns
     -------
-    (L, m) float64
+    seen_weight, total_weight : (L, m) float64
+        Kernel weight of the unblocked rays and of all rays per cell (where the
+        kernel vanishes, each ray weighs 1).
     """
+    L, m = lit.shape[:2]
+    f32, shrink = np.float32, TOLERANCES.sample_shrink
+    start = geometry.random_points(lit.reshape(L * m, lit.shape[2], 3), k, rng, shrink, f32)
+    start = start.reshape(L, m * k, 3)
+    end = geometry.random_points(seen, m * k, rng, shrink, f32)
+    clear = occluders.segments_clear(start, end, n_r.astype(f32)[:, None],
+                                     n_s.astype(f32)[:, None]).reshape(L, m, k)
     d = (end - start).astype(np.float64)
     r2 = np.einsum("lij,lij->li", d, d)
-    cos_r = np.maximum(np.einsum("lij,lj->li", d, n_receiver), 0.0)
-    cos_s = np.maximum(-np.einsum("lij,lj->li", d, n_source), 0.0)
-    G = (cos_r * cos_s / np.where(r2 > 0, r2 * r2, 1.0)).reshape(clear.shape)
-    total = G.sum(axis=2)
-    weighted = (G * clear).sum(axis=2) / np.where(total > 0, total, 1.0)
-    return np.where(total > 0, weighted, clear.mean(axis=2))
+    cos_r = np.maximum(np.einsum("lij,lj->li", d, n_r), 0.0)
+    cos_s = np.maximum(-np.einsum("lij,lj->li", d, n_s), 0.0)
+    G = (cos_r * cos_s / np.where(r2 > 0, r2 * r2, 1.0)).reshape(L, m, k)
+    G = np.where(G.sum(axis=2, keepdims=True) > 0, G, 1.0)
+    return (G * clear).sum(axis=2), G.sum(axis=2)
+
+
+def check_finite_links(links):
+    """Raise NonFiniteError naming the first link whose form factor is NaN or infinite."""
+    bad = ~(np.isfinite(links.F) & np.isfinite(links.F0) & np.isfinite(links.spread))
+    if bad.any():
+        k = int(np.flatnonzero(bad)[0])
+        raise NonFiniteError(f"form factor is not finite on {int(bad.sum())} links, first "
+                             f"link {k}: receiver element {int(links.receiver[k])} <- source "
+                             f"element {int(links.source[k])}")
+
+
+def unoccluded_roots(h, triangles, max_pairs=TOLERANCES.shaft_test_size):
+    """Pairs of roots that no occluder can come between.
+
+    A segment from the front of root i to the front of root j lies strictly in
+    front of both planes, so a triangle can block it only if it has a vertex
+    in front of each, and only if the two roots do not lie on one (closed)
+    side of the triangle's plane, which the segment would then not cross. A
+    pair no triangle can block casts no rays for its links or theirs below
+    (every pair of walls of a convex room).
+
+    Parameters
+    ----------
+    h : Hierarchy
+    triangles : (t, 3, 3) float64, m
+    max_pairs : int
+        Above roots * triangles of this, return None (no shortcut).
+
+    Returns
+    -------
+    (r, r) bool or None
+    """
+    roots = np.flatnonzero(h.parent < 0)
+    if len(roots) * len(triangles) > max_pairs:
+        return None
+    tol = 1e-9 * np.linalg.norm(np.ptp(triangles.reshape(-1, 3), axis=0))
+    n_root, n_tri = h.normal[roots], np.cross(triangles[:, 1] - triangles[:, 0],
+                                             triangles[:, 2] - triangles[:, 0])
+    n_tri /= np.linalg.norm(n_tri, axis=1, keepdims=True)
+    # vertices of each triangle above each root's plane: (r, t)
+    up = np.einsum("tkj,rj->rtk", triangles, n_root) - np.einsum(
+        "rj,rj->r", n_root, h.vertices[roots, 0])[:, None, None]
+    F = (up > tol).any(axis=2).astype(np.float32)
+    # each root's vertices against each triangle's plane: (r, t)
+    side = np.einsum("rkj,tj->rtk", h.vertices[roots], n_tri) - np.einsum(
+        "tj,tj->t", n_tri, triangles[:, 0])[None, :, None]
+    above = (side >= -tol).all(axis=2)
+    below = (side <= tol).all(axis=2) & ~above
+    FA, FB = F * above, F * below
+    blockers = F @ F.T - FA @ FA.T - FB @ FB.T
+    return blockers < 0.5
 
 
 def evaluate_batches(h, receiver, source, occluders, rng, config, progress=None):
@@ -192,8 +284,7 @@ def evaluate_batches(h, receiver, source, occluders, rng, config, progress=None)
     parts = [Links.empty()]
     for lo in range(0, len(receiver), config.link_chunk):
         hi = lo + config.link_chunk
-        parts.append(evaluate(h, receiver[lo:hi], source[lo:hi], occluders, rng,
-                              config.rays_per_link, config.quadrature_level))
+        parts.append(evaluate(h, receiver[lo:hi], source[lo:hi], occluders, rng, config))
         if progress is not None:
             progress.update(len(receiver[lo:hi]))
     return Links.concat(parts)

@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-import pyvista as pv
 from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonCore import vtkObject
 
@@ -610,6 +609,9 @@ def _mesh_file(table):
 
 def _read_polydata(file):
     """The mesh in ``file`` as pyvista PolyData, or None if VTK cannot read it."""
+    # imported here: pyvista takes seconds to import, and most scenes have no mesh file
+    import pyvista as pv
+
     shown = vtkObject.GetGlobalWarningDisplay()
     # VTK prints a bad file's errors over several lines; the caller raises one SceneError.
     vtkObject.GlobalWarningDisplayOff()

@@ -12,7 +12,7 @@ from .errors import BudgetError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, image_mean, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
-from .links import Links, evaluate_batches
+from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
 from .refinement import form_factor_error, link_error, refine
 from .solution import Solution, rgb
@@ -256,6 +256,8 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
         prepared, _ = prepare_scene(scene)
         h, triangles = roots_from_scene(prepared)
         occluders = Occluders(triangles.triangles, threads=config.threads)
+        if config.shaft_test:
+            occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
     rho, E = materials(prepared, config.grey_channels)
     state = SolverState(config, prepared, h, triangles, occluders,
                         np.random.default_rng(config.seed), rho, E, timer,

@@ -33,6 +33,9 @@ class Occluders:
         the largest coordinate of the scene.
     rays : int
         Rays cast so far.
+    clear_roots : (r, r) bool or None
+        Pairs of root elements no occluder can come between, when known
+        (``links.unoccluded_roots``); links between them cast no rays.
 
     Examples
     --------
@@ -54,6 +57,7 @@ class Occluders:
         self._mesh = TriangleMesh(self.scene, vertices, faces)
         self.threads = threads
         self.rays = 0
+        self.clear_roots = None
 
     def segments_clear(self, start, end, start_normal=None, end_normal=None):
         """Whether the open segments between point pairs are unblocked.

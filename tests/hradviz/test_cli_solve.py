@@ -77,7 +77,9 @@ def test_two_squares_writes_the_solution_and_its_stats(tmp_path, capsys):
         assert key in stats, key
     assert stats["method"] == "hr"
     assert stats["leaves"] == n
-    assert stats["elements"] >= n and stats["links"] > 0 and stats["rays"] > 0
+    assert stats["elements"] >= n and stats["links"] > 0
+    # nothing can stand between two facing squares: the shaft test casts no ray
+    assert stats["rays"] == 0
     assert {"total", "prepare", "links", "solve"} <= set(stats["time_s"])
     assert all(t >= 0 for t in stats["time_s"].values())
     assert stats["peak_memory_mb"] > 0

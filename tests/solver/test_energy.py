@@ -62,5 +62,5 @@ def test_same_seed_same_numbers_other_seed_close(cornell):
     assert any(not np.array_equal(mean[k], other[k]) for k in mean), "the seed is used"
     for name in mean:
         # the default tolerance promises surface means within 2% of converged;
-        # two seeds then differ by no more than that
-        assert_allclose(other[name], mean[name], rtol=2e-2, err_msg=name)
+        # two seeds, each within 2%, then differ by at most 4%
+        assert_allclose(other[name], mean[name], rtol=4e-2, err_msg=name)

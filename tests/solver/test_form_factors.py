@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from solver import analytic, solve
+from solver import SolverConfig, analytic, solve
 from solver.form_factors import clip_to_front, point_factors, point_to_polygon
 from solver.hierarchy import roots_from_scene
 from solver.links import evaluate
@@ -23,8 +23,8 @@ def polygon_form_factor(scene, quadrature_level):
     emitter = np.flatnonzero(h.surface == 0)
     receiver = np.flatnonzero(h.surface == 1)
     r, s = (a.ravel() for a in np.meshgrid(receiver, emitter, indexing="ij"))
-    links = evaluate(h, r, s, occluders, np.random.default_rng(0), 4 ** quadrature_level,
-                     quadrature_level)
+    config = SolverConfig(rays_per_link=4 ** quadrature_level, quadrature_level=quadrature_level)
+    links = evaluate(h, r, s, occluders, np.random.default_rng(0), config)
     assert np.all(links.V == 1.0), "nothing occludes these pairs"
     return (h.area[links.receiver] * links.F).sum() / h.area[receiver].sum()
 
