@@ -43,6 +43,8 @@ class Solution:
         Further cell arrays (importance, error, ...) written to solution.vtp.
     link_error : (L,) float64 or None
         The error each link contributes at the sensors (importance sources only).
+    images : dict of str to (h, w, 3) float64, W/(m^2 sr)
+        Each camera's radiance image by ray casting the solution.
     """
 
     scene: object
@@ -58,6 +60,7 @@ class Solution:
     stats: dict = field(default_factory=dict)
     fields: dict = field(default_factory=dict)
     link_error: np.ndarray | None = None
+    images: dict = field(default_factory=dict)
 
     @classmethod
     def from_state(cls, scene, config, state, T, B, peak_mb):
@@ -187,7 +190,10 @@ class Solution:
         return mesh
 
     def save(self, folder, links_max=None):
-        """Write solution.vtp and stats.json (and links.vtp with sensors) into ``folder``.
+        """Write solution.vtp and stats.json into ``folder``.
+
+        With importance sources also links.vtp, and image_NAME.npy, the
+        (h, w, 3) radiance image of each camera, W/(m^2 sr).
 
         Every file is written under a temporary name first and renamed once all
         are complete, so a failure leaves earlier output untouched.
@@ -210,6 +216,8 @@ class Solution:
                    "stats.json": lambda p: p.write_text(json.dumps(self.stats, indent=2))}
         if self.link_error is not None:
             writers["links.vtp"] = lambda p: self.links_polydata(links_max).save(p)
+        for name, image in self.images.items():
+            writers[f"image_{name}.npy"] = lambda p, image=image: np.save(p, image)
         return write_atomically(folder, writers)
 
 

@@ -10,7 +10,7 @@ from tqdm import tqdm
 from .config import BYTES_PER_LINK, DEFAULT_TOL, SolverConfig
 from .errors import BudgetError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
-from .importance_sources import combine_sources, image_mean, object_importance, sensor_hits
+from .importance_sources import combine_sources, object_importance, render_radiance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
@@ -308,8 +308,9 @@ def add_sensors(solution, state, T, B):
             "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
             "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
         if isinstance(src, Camera):
-            sensors[src.name]["image_mean"] = rgb(image_mean(
-                src, state.h, state.tris, state.occluders, T.leaves, B)).tolist()
+            image = rgb(render_radiance(src, state.h, state.tris, state.occluders, T.leaves, B))
+            solution.images[src.name] = image
+            sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
     error = link_error_channels(state, T, I_all).mean(axis=1)
