@@ -26,7 +26,7 @@ class SceneError(ValueError):
     """
 
     def __init__(self, path, message, where=None, field=None):
-        self.path, self.where, self.field = str(path), where, field
+        self.path, self.where, self.field = str(path) or "<code>", where, field
         parts = [self.path]
         if where is not None:
             parts.append(where)

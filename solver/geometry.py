@@ -128,7 +128,7 @@ def random_points(poly, count, rng, shrink=0.0, dtype=np.float64):
     count : int
         Points per polygon.
     rng : numpy.random.Generator
-    shrink : float
+    shrink : float or (n,) float
         Each fan triangle is shrunk about its centroid by this fraction, so
         that no ray starts on a shared edge, where float32 rounding could put
         it inside the neighbour.
@@ -147,6 +147,7 @@ def random_points(poly, count, rng, shrink=0.0, dtype=np.float64):
     u, v, pick = rng.random((3, n, count), dtype=dtype)
     flip = u + v > 1
     u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
+    shrink = np.asarray(shrink, dtype=dtype).reshape(-1, 1)
     u, v = (1 - shrink) * u + shrink / 3, (1 - shrink) * v + shrink / 3
     # fan triangle t = (v0, v_t+1, v_t+2), picked with its share of the area
     t = (pick[..., None] * cumulative[:, None, -1:] > cumulative[:, None, :]).sum(axis=2)

@@ -197,10 +197,11 @@ def _cast(lit, seen, n_r, n_s, k, occluders, rng):
         kernel vanishes, each ray weighs 1).
     """
     L, m = lit.shape[:2]
-    f32, shrink = np.float32, TOLERANCES.sample_shrink
-    start = geometry.random_points(lit.reshape(L * m, lit.shape[2], 3), k, rng, shrink, f32)
+    f32 = np.float32
+    cells = lit.reshape(L * m, lit.shape[2], 3)
+    start = geometry.random_points(cells, k, rng, _shrink(cells, occluders.offset), f32)
     start = start.reshape(L, m * k, 3)
-    end = geometry.random_points(seen, m * k, rng, shrink, f32)
+    end = geometry.random_points(seen, m * k, rng, _shrink(seen, occluders.offset), f32)
     clear = occluders.segments_clear(start, end, n_r.astype(f32)[:, None],
                                      n_s.astype(f32)[:, None]).reshape(L, m, k)
     d = (end - start).astype(np.float64)
@@ -210,6 +211,19 @@ def _cast(lit, seen, n_r, n_s, k, occluders, rng):
     G = (cos_r * cos_s / np.where(r2 > 0, r2 * r2, 1.0)).reshape(L, m, k)
     G = np.where(G.sum(axis=2, keepdims=True) > 0, G, 1.0)
     return (G * clear).sum(axis=2), G.sum(axis=2)
+
+
+def _shrink(poly, offset):
+    """(n,) float64: how far ray ends keep off the edges, as a fraction of each polygon.
+
+    At least TOLERANCES.sample_shrink, and at least a few ray offsets: far
+    from the origin float32 rounding moves a point by up to the offset, which
+    must not carry a ray start across a neighbour's plane (a wall beside a
+    floor element 10 km out).
+    """
+    area, _ = geometry.area_normal(poly)
+    size = np.sqrt(np.maximum(area, 1e-300))
+    return np.clip(np.maximum(TOLERANCES.sample_shrink, 3.0 * offset / size), 0.0, 0.5)
 
 
 def check_finite_links(links):

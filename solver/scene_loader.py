@@ -1,6 +1,6 @@
 """Read a scene file into a validated :class:`solver.scene.Scene`.
 
-Two formats, chosen by the file's extension:
+Three formats, chosen by the file's extension:
 
 ``.toml``
     ``[scene]`` (``name``; ``unit`` = "m" | "cm" | "mm" | "in" | "ft", default "m";
@@ -12,6 +12,8 @@ Two formats, chosen by the file's extension:
 ``.obj``
     An OBJ with its MTL: one surface per material, named after it, ``Kd`` its
     reflectance and ``Ke`` its emission (W/m^2); coordinates are in metres.
+``.mgf``
+    MGF 2.0, read by :func:`solver.mgf.load_mgf` (which documents its conventions).
 
 Every problem is one :class:`~solver.errors.SceneError` naming the file, the table and
 the field. Inline polygons are validated strictly (finite, planar, of non-zero area, not
@@ -41,7 +43,7 @@ from .scene import Camera, CameraPath, ObjectImportance, Scene, Surface, ViewVol
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
 """Metres per scene unit."""
 
-MESH_FORMATS = (".obj", ".ply", ".stl")
+MESH_FORMATS = (".obj", ".ply", ".stl", ".mgf")
 """Extensions of the mesh files a surface's ``mesh`` may name."""
 
 IN_CODE = "<code>"
@@ -591,6 +593,9 @@ def _mesh_file(table):
         raise table.error("mesh", f"{name!r} is not one of the formats {', '.join(MESH_FORMATS)}")
     if not _is_file(file):
         raise table.error("mesh", f"{name!r} does not exist (relative to the scene file)")
+    if file.suffix.lower() == ".mgf":  # all its faces; its materials are not used
+        from .mgf import mgf_geometry  # solver.mgf imports this module
+        return mgf_geometry(file)
     data = _read_polydata(file)
     if data is None or data.GetNumberOfPolys() == 0:
         raise table.error("mesh", f"{name!r} cannot be read as a mesh, or has no faces")
@@ -764,7 +769,7 @@ def _check_unique(path, names, kind):
 
 
 def load_scene(path):
-    """Read and validate a scene file (``.toml`` or ``.obj`` with its MTL).
+    """Read and validate a scene file (``.toml``, ``.obj`` with its MTL, or ``.mgf``).
 
     Parameters
     ----------
@@ -782,12 +787,20 @@ def load_scene(path):
         One line naming the file, the surface or importance source, and the field.
     """
     path = Path(path)
-    reader = {".toml": _toml_scene, ".obj": _obj_scene}.get(path.suffix.lower())
+    readers = {".toml": _toml_scene, ".obj": _obj_scene, ".mgf": _mgf_scene}
+    reader = readers.get(path.suffix.lower())
     if reader is None:
-        raise SceneError(path, f"unknown scene format {path.suffix!r}; expected .toml or .obj")
+        raise SceneError(path, f"unknown scene format {path.suffix!r}; "
+                               "expected .toml, .obj or .mgf")
     if not _is_file(path):
         raise SceneError(path, "no such file")
     return reader(path)
+
+
+def _mgf_scene(path):
+    from .mgf import load_mgf  # solver.mgf imports this module
+
+    return load_mgf(path)
 
 
 def _toml_scene(path):

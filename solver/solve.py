@@ -8,7 +8,7 @@ import numpy as np
 from tqdm import tqdm
 
 from .config import BYTES_PER_LINK, DEFAULT_TOL, SolverConfig
-from .errors import BudgetError, SceneError
+from .errors import BudgetError, NonFiniteError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, render_radiance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
@@ -56,6 +56,11 @@ def materials(scene, grey_channels=True):
     """
     rho = np.array([s.rho for s in scene.surfaces], dtype=np.float64)
     E = np.array([s.E for s in scene.surfaces], dtype=np.float64)
+    bad = ~(np.isfinite(rho).all(axis=1) & np.isfinite(E).all(axis=1))
+    if bad.any():
+        # a Surface built in code skips the loader's checks; NaN would spread to every leaf
+        raise NonFiniteError(f"surface {scene.surfaces[int(np.argmax(bad))].name!r} has a "
+                             "non-finite reflectance or emission")
     grey = np.all(rho == rho[:, :1]) and np.all(E == E[:, :1])
     return (rho[:, :1], E[:, :1]) if grey and grey_channels else (rho, E)
 

@@ -107,15 +107,18 @@ class Transport:
         hemisphere that its links cover (the row sum): a bright leaf under
         the light sends too little, a corner leaf too much, and energy is not
         conserved. Alternating row and column scalings (Sinkhorn) of the
-        operator make both sums equal the row coverage r of the links as built;
-        in a closed furnace r = 1 and the solution is E / (1 - rho) exactly.
+        operator make both sums equal the row coverage r of the links as built
+        (at most 1); in a closed furnace r = 1 and the solution is E / (1 - rho)
+        exactly.
 
         Returns
         -------
         tau, sigma : (n_l,) float64
             ``H = tau * P K R (sigma * B)``.
         """
-        r = self.coverage()
+        # no leaf sees more than its hemisphere: where undersampled visibility
+        # lets a leaf gather both an occluder and what it hides, the excess goes
+        r = np.minimum(self.coverage(), 1.0)
         tau, sigma = np.ones_like(r), np.ones_like(r)
         covered = r > 0
         for _ in range(iterations):
@@ -124,6 +127,10 @@ class Transport:
             got = self._gather(sigma)
             tau = np.where(covered & (got > 0), r / np.where(got > 0, got, 1.0), 0.0)
         return tau, sigma
+
+    def row_sums(self):
+        """(n_l,) float64: each leaf's form factors summed in the balanced operator."""
+        return self.tau * self._gather(self.sigma)
 
     def pull(self, x):
         """Area-weighted mean over each element of leaf values: (n_l, c) -> (n, c)."""
@@ -177,8 +184,10 @@ def solve_fixed_point(bounce, b, x0, rtol, max_iterations):
 
     A = spla.LinearOperator((b.size, b.size), matvec=matvec, dtype=np.float64)
     guess = None if x0 is None else x0.ravel()
-    x, _ = spla.gmres(A, b.ravel(), x0=guess, rtol=rtol, atol=0.0, restart=_RESTART,
-                      maxiter=max(1, max_iterations // _RESTART))
+    # each GMRES cycle spends one bounce on its starting residual and `restart` more
+    restart = max(1, min(_RESTART, max_iterations - 1))
+    x, _ = spla.gmres(A, b.ravel(), x0=guess, rtol=rtol, atol=0.0, restart=restart,
+                      maxiter=max(1, max_iterations // (restart + 1)))
     x = x.reshape(shape)
     residual = np.linalg.norm(x - b - bounce(x)) / norm_b
     return x, count[0], float(residual)
