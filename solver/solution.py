@@ -36,7 +36,8 @@ class Solution:
     H : (n_l, 3) float64, W/m^2
         Irradiance gathered over the links.
     coverage : (n_l,) float64
-        Fraction of each leaf's hemisphere its links cover (``Transport.coverage``).
+        Fraction of each leaf's hemisphere its links cover, as balanced
+        (``Transport.row_sums``).
     stats : dict
         What stats.json holds.
     fields : dict of str to (n_l, ...) ndarray
@@ -70,7 +71,7 @@ class Solution:
         tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
         sol = cls(scene, config, h, state.links, T.leaves, rgb(B),
                   rgb(state.E[h.surface[T.leaves]]), rgb(T.rho), rgb(T.irradiance(B)),
-                  T.coverage())
+                  T.row_sums())
         sol.stats = {
             "scene": scene.name, "method": config.method, "tol": tol,
             "seed": config.seed, "channels": B.shape[1], "elements": len(h),
