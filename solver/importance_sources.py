@@ -208,16 +208,34 @@ class Hits:
     points : (k, 3) float64, m
     n_rays : int
         All rays, misses included (they see black).
+    ray : (k,) int64
+        Which of the rays (in the sensor's ray order) each point belongs to.
     """
 
     node: np.ndarray
     points: np.ndarray
     n_rays: int
+    ray: np.ndarray
 
     def density(self, h):
         """S (n_leaves,) float64, 1/(sr m^2), on the current leaves of ``h``."""
         self.node = locate(h, self.node, self.points)
         return _density(h, self.node, self.n_rays)
+
+    def radiance(self, h, leaves, B):
+        """(n_rays, c) float64, W/(m^2 sr): B / pi of the leaf each ray sees, 0 for misses.
+
+        Parameters
+        ----------
+        h : Hierarchy
+        leaves : (n_l,) int64
+            Sorted leaf element ids, the rows of ``B``.
+        B : (n_l, c) float64, W/m^2
+        """
+        self.node = locate(h, self.node, self.points)
+        image = np.zeros((self.n_rays, B.shape[1]))
+        image[self.ray] = B[np.searchsorted(leaves, self.node)] / np.pi
+        return image
 
 
 def sensor_hits(source, scene, h, tris, occluders, rng):
@@ -252,7 +270,7 @@ def sensor_hits(source, scene, h, tris, occluders, rng):
     for origins, directions in rays:
         leaf, hit, points = _trace(h, tris, occluders, origins, directions)
         front, anything = front or (leaf >= 0).any(), anything or hit.any()
-        hits.append(Hits(leaf[leaf >= 0], points, len(leaf)))
+        hits.append(Hits(leaf[leaf >= 0], points, len(leaf), np.flatnonzero(leaf >= 0)))
     _check_seen(scene, source.name, field, front, anything)
     return hits
 

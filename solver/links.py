@@ -198,10 +198,9 @@ def _cast(lit, seen, n_r, n_s, k, occluders, rng):
     """
     L, m = lit.shape[:2]
     f32 = np.float32
-    cells = lit.reshape(L * m, lit.shape[2], 3)
-    start = geometry.random_points(cells, k, rng, _shrink(cells, occluders.offset), f32)
+    start = _points_on(lit.reshape(L * m, lit.shape[2], 3), k, rng, occluders.offset)
     start = start.reshape(L, m * k, 3)
-    end = geometry.random_points(seen, m * k, rng, _shrink(seen, occluders.offset), f32)
+    end = _points_on(seen, m * k, rng, occluders.offset)
     clear = occluders.segments_clear(start, end, n_r.astype(f32)[:, None],
                                      n_s.astype(f32)[:, None]).reshape(L, m, k)
     d = (end - start).astype(np.float64)
@@ -211,6 +210,21 @@ def _cast(lit, seen, n_r, n_s, k, occluders, rng):
     G = (cos_r * cos_s / np.where(r2 > 0, r2 * r2, 1.0)).reshape(L, m, k)
     G = np.where(G.sum(axis=2, keepdims=True) > 0, G, 1.0)
     return (G * clear).sum(axis=2), G.sum(axis=2)
+
+
+def _points_on(poly, count, rng, offset):
+    """(n, count, 3) float32 random ray ends on clipped polygons (``clip_to_front`` rows).
+
+    Rows the clip left whole are drawn from their first four vertices: half
+    the fan triangles of the padded eight.
+    """
+    k = poly.shape[1] // 2
+    whole = (poly[:, k:] == poly[:, k - 1:k]).all(axis=(1, 2))
+    points = np.empty((len(poly), count, 3), np.float32)
+    for rows, part in ((whole, poly[whole, :k]), (~whole, poly[~whole])):
+        points[rows] = geometry.random_points(part, count, rng, _shrink(part, offset),
+                                              np.float32)
+    return points
 
 
 def _shrink(poly, offset):

@@ -72,6 +72,7 @@ class RefinePass:
     split: int
     at_min_area: int
     budget_reached: bool
+    evaluated: int
 
 
 def choose_split(h, links, min_area):
@@ -148,7 +149,7 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
          _to_children(h, links.source[by_source], links.receiver[by_source])[::-1]], axis=1)
     new = evaluate_batches(h, receiver, source, occluders, rng, config)
     report = RefinePass(int(by_receiver.sum() + by_source.sum()), (len(h) - n_before) // 4,
-                        int((over & ~possible).sum()), bool(budget_reached))
+                        int((over & ~possible).sum()), bool(budget_reached), len(receiver))
     return Links.concat([links.take(~(by_receiver | by_source)), new]), report
 
 

@@ -10,7 +10,7 @@ from tqdm import tqdm
 from .config import BYTES_PER_LINK, DEFAULT_TOL, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
-from .importance_sources import combine_sources, object_importance, render_radiance, sensor_hits
+from .importance_sources import combine_sources, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
@@ -38,6 +38,7 @@ class SolverState:
     timer: PhaseTimer
     sources: tuple = ()
     hits: list | None = None
+    links_evaluated: int = 0
     links: Links | None = None
     B_elements: np.ndarray | None = None
     I_elements: np.ndarray | None = None
@@ -164,6 +165,7 @@ def initial_links(state):
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
                           f"of {link_budget(config)} (raise --max-links or lower --level)")
     with state.timer("links"), _bar(config, len(receiver), "linking") as bar:
+        state.links_evaluated += len(receiver)
         state.links = evaluate_batches(h, receiver, source, state.occluders, state.rng,
                                        config, bar)
 
@@ -208,6 +210,7 @@ def refine_loop(state, min_area, on_pass=None):
                                              state.occluders, state.rng, config, min_area,
                                              link_budget(config))
             state.passes += 1
+            state.links_evaluated += report.evaluated
             state.at_min_area = report.at_min_area
             bar.update(1)
             bar.set_postfix(links=len(state.links), elements=len(state.h))
@@ -278,7 +281,10 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     T, B = solve_radiosity(state)
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
     if state.sources:
-        add_sensors(solution, state, T, B)
+        add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
+    solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
+                          rays=occluders.rays, sensor_rays=occluders.sensor_rays,
+                          rays_per_link=round(occluders.rays / max(state.links_evaluated, 1), 2))
     return solution
 
 
@@ -304,7 +310,7 @@ def add_sensors(solution, state, T, B):
     fields = direct_fields(state)
     E_leaf = state.E[state.h.surface[T.leaves]]
     sensors, importance = {}, []
-    for src, S in zip(state.sources, fields):
+    for src, S, hits in zip(state.sources, fields, state.hits):
         I = solve_importance(state, T, S, warm=False)
         importance.append(I)
         per_channel = link_error_channels(state, T, I)
@@ -313,7 +319,9 @@ def add_sensors(solution, state, T, B):
             "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
             "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
         if isinstance(src, Camera):
-            image = rgb(render_radiance(src, state.h, state.tris, state.occluders, T.leaves, B))
+            # the pixel rays are the camera's importance rays, already traced
+            width, height = src.resolution
+            image = rgb(hits[0].radiance(state.h, T.leaves, B)).reshape(height, width, -1)
             solution.images[src.name] = image
             sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
@@ -324,7 +332,6 @@ def add_sensors(solution, state, T, B):
                            error=T.P @ density * T.leaf_area)
     solution.link_error = error
     solution.stats["sensors"] = sensors
-    solution.stats["rays"] = state.occluders.rays
     for name, mean in zip(solution.stats["surfaces"],
                           solution.surface_mean(solution.fields["importance"])):
         solution.stats["surfaces"][name]["importance"] = mean.tolist()

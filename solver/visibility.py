@@ -32,7 +32,9 @@ class Occluders:
         times the scene diagonal, but never below what float32 can resolve at
         the largest coordinate of the scene.
     rays : int
-        Rays cast so far.
+        Visibility (segment) rays cast so far.
+    sensor_rays : int
+        Primary rays of cameras and audiences cast so far (``first_hits``).
     clear_roots : (r, r) bool or None
         Pairs of root elements no occluder can come between, when known
         (``links.unoccluded_roots``); links between them cast no rays.
@@ -57,6 +59,7 @@ class Occluders:
         self._mesh = TriangleMesh(self.scene, vertices, faces)
         self.threads = threads
         self.rays = 0
+        self.sensor_rays = 0
         self.clear_roots = None
 
     def segments_clear(self, start, end, start_normal=None, end_normal=None):
@@ -77,9 +80,10 @@ class Occluders:
             True where nothing lies between the two ends, N the number of
             segments, flattened in C order.
         """
-        d = end - start
-        length = np.sqrt(np.einsum("...j,...j->...", d, d))[..., None]
-        u = d / np.where(length > 0, length, 1)
+        if start_normal is None or end_normal is None:
+            d = end - start
+            length = np.sqrt(np.einsum("...j,...j->...", d, d))[..., None]
+            u = d / np.where(length > 0, length, 1)
         a = start + self.offset * (u if start_normal is None else start_normal)
         b = end - self.offset * (u if end_normal is None else -end_normal)
         direction = (b - a).reshape(-1, 3)
@@ -110,6 +114,7 @@ class Occluders:
         d = np.ascontiguousarray(np.reshape(directions, (-1, 3)), dtype=np.float32)
         if len(o) == 0:
             return np.empty(0, np.int64), np.empty(0, np.float64)
+        self.sensor_rays += len(o)
         parts = self._map(lambda i: self.scene.run(o[i], d[i], query="INTERSECT", output=1),
                           len(o))
         prim = np.concatenate([p["primID"] for p in parts]).astype(np.int64)
@@ -121,6 +126,7 @@ class Occluders:
         o = np.ascontiguousarray(origins, dtype=np.float32)
         d = np.ascontiguousarray(directions, dtype=np.float32)
         t = np.ascontiguousarray(far, dtype=np.float32)
+        self.rays += len(o)
         hits = self._map(lambda i: self.scene.run(o[i], d[i], dists=t[i], query="OCCLUDED"),
                          len(o))
         return np.concatenate(hits) == -1
@@ -129,13 +135,17 @@ class Occluders:
         """Apply ``query`` (taking an index into the batch) to a batch of ``n`` rays.
 
         One call for a small batch, else one call per thread on consecutive
-        parts; returns the list of the parts' results in order and counts the rays.
+        parts; returns the list of the parts' results in order.
         """
-        self.rays += n
         if n < _THREAD_MIN_RAYS or self.threads < 2:
             return [query(slice(None))]
         # the first call commits the scene; it must not race with the others.
-        # An index array (not a slice) makes copies, so no input is overwritten.
-        query(np.arange(1))
+        # Slices are views: each thread owns its part of the arrays, which are
+        # this call's own float32 copies (embree overwrites the dists it is given).
+        if not self.scene.is_committed:
+            self.scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32),
+                           dists=np.ones(1, np.float32), query="OCCLUDED")
+        bounds = np.linspace(0, n, self.threads + 1).astype(int)
+        parts = [slice(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
         with ThreadPoolExecutor(self.threads) as pool:
-            return list(pool.map(query, np.array_split(np.arange(n), self.threads)))
+            return list(pool.map(query, parts))

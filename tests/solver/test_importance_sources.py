@@ -80,7 +80,7 @@ def test_first_hits_distance_miss_and_ray_count():
     assert prim.dtype == np.int64 and t.dtype == np.float64
     assert prim[0] >= 0 and prim[1] == -1
     assert_allclose(t[0], 2.0, rtol=1e-6)
-    assert occ.rays == 2
+    assert occ.sensor_rays == 2 and occ.rays == 0  # counted apart from visibility rays
 
 
 def test_first_hits_threaded_batches_match_one_call(monkeypatch):
@@ -93,7 +93,7 @@ def test_first_hits_threaded_batches_match_one_call(monkeypatch):
     split = occ.first_hits(origins, directions)
     assert_array_equal(one[0], split[0])
     assert_array_equal(one[1], split[1])
-    assert occ.rays == 1000
+    assert occ.sensor_rays == 1000
 
 
 # ---------------------------------------------------------------- locate
