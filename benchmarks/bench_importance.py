@@ -47,18 +47,21 @@ import solver  # noqa: E402
 SCENE = ROOT / "data" / "museum.toml"
 SOURCES = ("sculpture", "visitor")
 TARGET = 0.02
+ALSO = 0.01   # a second, tighter target printed beside the requested one
 
-HR_TOLS = (2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5)
-IMP_TOLS = (3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4)
-REF_TOL = 2e-5
+HR_TOLS = (2e-2, 1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4)
+IMP_TOLS = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4)
+REF_TOL = 1e-5
+REF_RAYS = 64   # rays per link of the reference and the check (the sweeps use the default)
+CHECK_TOL = 1e-5
 
 
-def run(scene, method, tol, importance):
+def run(scene, method, tol, importance, **settings):
     t0 = time.perf_counter()
-    sol = solver.solve(scene, method=method, tol=tol, importance=importance)
+    sol = solver.solve(scene, method=method, tol=tol, importance=importance, **settings)
     st = sol.stats
     row = {"method": method, "tol": tol, "importance": list(importance),
-           "links": st["links"], "leaves": st["leaves"], "rays": st["rays"],
+           "rays_per_link": sol.config.rays_per_link, "links": st["links"], "leaves": st["leaves"], "rays": st["rays"],
            "time_s": st["time_s"]["total"], "wall_s": round(time.perf_counter() - t0, 3),
            "passes": st["passes"], "budget_reached": st["budget_reached"],
            "peak_memory_mb": st["peak_memory_mb"],
@@ -72,19 +75,27 @@ def sensor_error(direct, reference):
     return float(np.mean(np.abs(d - r) / r))
 
 
-def important_fraction(sol, kind):
-    """Fraction of the leaf area that is important (two-sided surfaces count both sides)."""
+def important_fraction(sol):
+    """Fractions of the leaf area (two-sided surfaces count both sides) that are important.
+
+    Returns
+    -------
+    dict
+        ``direct``: leaves with direct importance S > 0 (what the object is, or
+        what the camera sees); ``one_percent``: leaves whose importance I (the
+        adjoint solution, RGB mean) exceeds 1% of its maximum.
+    """
     area = sol.area
-    if kind == "object":
-        mask = np.asarray(sol.fields["direct_importance"]) > 0
-    else:
-        imp = np.asarray(sol.fields["importance"])
-        imp = imp.mean(axis=1) if imp.ndim == 2 else imp
-        mask = imp > 0.01 * imp.max()
-    return float(area[mask].sum() / area.sum())
+    S = np.asarray(sol.fields["direct_importance"])
+    S = S.mean(axis=1) if S.ndim == 2 else S
+    imp = np.asarray(sol.fields["importance"])
+    imp = imp.mean(axis=1) if imp.ndim == 2 else imp
+    total = area.sum()
+    return {"direct": float(area[S > 0].sum() / total),
+            "one_percent": float(area[imp > 0.01 * imp.max()].sum() / total)}
 
 
-def at_target(rows, key):
+def at_target(rows, key, target=TARGET):
     """``key`` (links or time) interpolated log-log at the 2% error crossing.
 
     Rows are ordered by decreasing tolerance. The crossing is taken after the last
@@ -93,7 +104,7 @@ def at_target(rows, key):
     already meets the target, ">" when no row does.
     """
     errs = [r["error"] for r in rows]
-    above = [i for i, e in enumerate(errs) if e > TARGET]
+    above = [i for i, e in enumerate(errs) if e > target]
     if not above:
         return rows[0][key], "<="
     i = above[-1]
@@ -101,7 +112,7 @@ def at_target(rows, key):
         return rows[-1][key], ">"
     a, b = rows[i], rows[i + 1]
     ea, eb = np.log(a["error"]), np.log(max(b["error"], 1e-12))
-    t = (np.log(TARGET) - ea) / (eb - ea)
+    t = (np.log(target) - ea) / (eb - ea)
     return float(np.exp(np.log(a[key]) + t * (np.log(b[key]) - np.log(a[key])))), ""
 
 
@@ -112,8 +123,13 @@ def fmt_value(value, note, digits=3):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--ref-tol", type=float, default=REF_TOL)
+    parser.add_argument("--ref-rays", type=int, default=REF_RAYS,
+                        help="rays per link of the reference and of the check runs")
     parser.add_argument("--hr-tols", type=float, nargs="+", default=HR_TOLS)
     parser.add_argument("--imp-tols", type=float, nargs="+", default=IMP_TOLS)
+    parser.add_argument("--check-tol", type=float, default=CHECK_TOL,
+                        help="importance at this tolerance per source, to compare with the "
+                             "reference (0 to skip)")
     parser.add_argument("--json", type=Path, help="write every run here as it finishes")
     parser.add_argument("--append", type=Path, help="append the markdown report to this file")
     parser.add_argument("--from-json", type=Path, help="only print the report of saved runs")
@@ -125,13 +141,14 @@ def main(argv=None):
     if args.from_json:
         data = json.loads(args.from_json.read_text())
     else:
-        data = {"ref": None, "hr": [], "importance": {n: [] for n in SOURCES}, "fraction": {}}
+        data = {"ref": None, "hr": [], "importance": {n: [] for n in SOURCES}, "fraction": {},
+                "check": {}, "machine": machine()}
 
         def save():
             if args.json:
                 args.json.write_text(json.dumps(data, indent=1))
 
-        _, data["ref"] = run(scene, "hr", args.ref_tol, SOURCES)
+        _, data["ref"] = run(scene, "hr", args.ref_tol, SOURCES, rays_per_link=args.ref_rays)
         print(f"reference done: {data['ref']['links']} links, {data['ref']['time_s']} s",
               file=sys.stderr)
         save()
@@ -149,13 +166,19 @@ def main(argv=None):
                 print(f"importance[{name}] {tol:g}: {row['links']} links, {row['time_s']} s",
                       file=sys.stderr)
                 save()
-            data["fraction"][name] = important_fraction(finest, kinds[name])
+            data["fraction"][name] = important_fraction(finest)
             save()
-        data["machine"] = machine()
+        if args.check_tol > 0:
+            for name in SOURCES:
+                _, data["check"][name] = run(scene, "importance", args.check_tol, (name,),
+                                             rays_per_link=args.ref_rays)
+                print(f"check importance[{name}] {args.check_tol:g} done", file=sys.stderr)
+                save()
+        data["machine_end"] = machine()
         data["command"] = " ".join([Path(sys.executable).name, *sys.argv])
         save()
 
-    report = render(data)
+    report = render(data, kinds)
     print(report)
     if args.append:
         with open(args.append, "a") as file:
@@ -172,18 +195,39 @@ def machine():
     except OSError:
         pass
     return {"cpu": cpu, "cores": os.cpu_count(), "python": platform.python_version(),
-            "system": f"{platform.system()} {platform.release()}"}
+            "system": f"{platform.system()} {platform.release()}", "git": git_state()}
 
 
-def render(data):
+def git_state():
+    """HEAD and whether solver/ differs from it (read-only git calls)."""
+    import subprocess
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT,
+                              capture_output=True, text=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "solver"], cwd=ROOT,
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "?"
+    import hashlib
+    digest = hashlib.sha1()
+    for file in sorted((ROOT / "solver").glob("*.py")):
+        digest.update(file.read_bytes())
+    return (head + (" with uncommitted changes in solver/" if dirty else "")
+            + f" (solver/*.py sha1 {digest.hexdigest()[:12]})")
+
+
+def render(data, kinds=None):
+    kinds = kinds or {"sculpture": "object", "visitor": "camera"}
     ref = data["ref"]
     out = [f"### Museum: hr vs importance at {TARGET:.0%} sensor error", ""]
     m = data.get("machine", {})
     out.append(f"Machine: {m.get('cpu', '?')}, {m.get('cores', '?')} cores (shared), "
-               f"Python {m.get('python', '?')}, {m.get('system', '?')}. "
+               f"Python {m.get('python', '?')}, {m.get('system', '?')}, solver at "
+               f"{m.get('git', '?')}. "
                f"Command: `{data.get('command', '?')}`.")
     out.append("")
-    out.append(f"Reference: `hr` at tol {ref['tol']:g}: {ref['links']} links, "
+    out.append(f"Reference: `hr` at tol {ref['tol']:g} with {ref.get('rays_per_link', 16)} rays "
+               f"per link (the sweeps use the default 16): {ref['links']} links, "
                f"{ref['leaves']} leaves, {ref['time_s']:.1f} s, {ref['rays']} rays"
                + (" (link budget reached)" if ref["budget_reached"] else "") + ". Reference "
                "sensor values (RGB mean radiance, W/(sr m^2)): "
@@ -206,24 +250,50 @@ def render(data):
                 out.append(f"| {name} | {method} | {r['tol']:g} | {r['links']} | {r['leaves']} "
                            f"| {r['rays']} | {r['time_s']:.2f} | {r['error']:.4f} |")
     out.append("")
-    out.append(f"At {TARGET:.0%} sensor error (log-log interpolation between the bracketing "
+    out.append(f"At {TARGET:.0%} (and {ALSO:.0%}) sensor error (log-log interpolation between the bracketing "
                "sweep points; `<=` the coarsest point already meets it, `>` no point does):")
     out.append("")
-    out.append("| source | important area fraction | hr links | importance links | links ratio "
-               "| hr time (s) | importance time (s) | time ratio |")
-    out.append("|---|---|---|---|---|---|---|---|")
+    out.append("| source | target | important area fraction | hr links | importance links "
+               "| links ratio | hr time (s) | importance time (s) | time ratio |")
+    out.append("|---|---|---|---|---|---|---|---|---|")
     for name in SOURCES:
         hr_rows, imp_rows = sweeps[name]
         if not hr_rows or not imp_rows:
             continue
-        hl, hln = at_target(hr_rows, "links")
-        il, iln = at_target(imp_rows, "links")
-        ht, htn = at_target(hr_rows, "time_s")
-        it, itn = at_target(imp_rows, "time_s")
         frac = data["fraction"].get(name)
-        out.append(f"| {name} | {'?' if frac is None else f'{frac:.4f}'} "
-                   f"| {fmt_value(hl, hln)} | {fmt_value(il, iln)} | {hl / il:.2f} "
-                   f"| {fmt_value(ht, htn)} | {fmt_value(it, itn)} | {ht / it:.2f} |")
+        if frac is None:
+            shown = "?"
+        elif not isinstance(frac, dict):
+            shown = f"{frac:.4f}"
+        elif kinds.get(name) == "object":
+            shown = f"{frac['direct']:.4f} (S > 0)"
+        else:
+            shown = f"{frac['one_percent']:.4f} (I > 1% max; seen: {frac['direct']:.4f})"
+        for target in (TARGET, ALSO):
+            hl, hln = at_target(hr_rows, "links", target)
+            il, iln = at_target(imp_rows, "links", target)
+            ht, htn = at_target(hr_rows, "time_s", target)
+            it, itn = at_target(imp_rows, "time_s", target)
+            out.append(f"| {name} | {target:.0%} | {shown} "
+                       f"| {fmt_value(hl, hln)} | {fmt_value(il, iln)} | {hl / il:.2f} "
+                       f"| {fmt_value(ht, htn)} | {fmt_value(it, itn)} | {ht / it:.2f} |")
+    if data.get("check"):
+        out.append("")
+        out.append("Reference check: `importance` at a small tolerance against the `hr` reference:")
+        out.append("")
+        out.append("| source | tol | rays per link | links | time (s) | direct "
+                   "| difference from reference |")
+        out.append("|---|---|---|---|---|---|---|")
+        for name, r in data["check"].items():
+            out.append(f"| {name} | {r['tol']:g} | {r.get('rays_per_link', 16)} | {r['links']} "
+                       f"| {r['time_s']:.1f} "
+                       f"| [{', '.join(f'{v:.5g}' for v in r['direct'][name])}] "
+                       f"| {sensor_error(r['direct'][name], ref['direct'][name]):.4f} |")
+    end = data.get("machine_end", {}).get("git")
+    if end and end != m.get("git"):
+        out.append("")
+        out.append(f"Note: solver/ changed on disk during the run (ended at {end}); the "
+                   "running process used the modules it imported at the start.")
     return "\n".join(out)
 
 

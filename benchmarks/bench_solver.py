@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import inspect
 import os
 import platform
 import resource
@@ -182,10 +183,10 @@ def relative_errors(surfaces, reference):
 def bench_cornell(quick):
     spec = ("file", str(CORNELL))
     runs_n = 1 if quick else 3
-    ref_tol = 1e-4 if quick else REFERENCE_TOL
-    lines = ["## 1. Cornell box, method hr, default tolerance", ""]
-
     from solver.config import DEFAULT_TOL
+
+    ref_tol = DEFAULT_TOL["hr"] / 3 if quick else REFERENCE_TOL
+    lines = ["## 1. Cornell box, method hr, default tolerance", ""]
     ref = solve_fresh(spec, tol=ref_tol, seed=0)
     runs = [solve_fresh(spec, seed=0) for _ in range(runs_n)]
     other_seeds = [] if quick else [solve_fresh(spec, seed=s) for s in (1, 2)]
@@ -305,16 +306,6 @@ def _segment_inputs(occ, start, end, n_start, n_end):
             np.ascontiguousarray(far, dtype=np.float32))
 
 
-def _best_of(fn, reps):
-    """Median seconds of ``reps`` calls, and the last result."""
-    times, out = [], None
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 def bench_visibility(quick):
     from solver import geometry
     from solver.config import TOLERANCES, SolverConfig
@@ -369,8 +360,9 @@ def bench_visibility(quick):
     ratio = med["raw"] / med["project"]
 
     lines = ["## 2. Visibility throughput", "",
-             f"{n_rays:,} segments: {per_link} between uniform random points (float32, "
-             f"shrunk by {TOLERANCES.sample_shrink:g} as `links.evaluate` draws them) on each of "
+             f"{n_rays:,} segments: {per_link} between uniform random points (float32, kept "
+             f"{TOLERANCES.sample_shrink:g} of the polygon off its edges, "
+             "`geometry.random_points` as `links.evaluate` calls it) on each of "
              f"{n_links:,} random pairs of facing Cornell roots (with replacement from "
              f"{len(np.unique(np.stack([r, s]), axis=1).T)} distinct pairs); start/end arrays "
              f"(L, {per_link}, 3) float32 and normals (L, 1, 3) float32, as `links.evaluate` "
@@ -405,11 +397,13 @@ def bench_visibility(quick):
             vis_time[0] += time.perf_counter() - t0
 
     occ.segments_clear = timed_segments  # this instance only: the share spent in visibility
+    # evaluate(..., rng, rays_per_link, quadrature_level) or evaluate(..., rng, config)
+    evaluate_settings = ((config,) if "config" in inspect.signature(evaluate).parameters
+                         else (config.rays_per_link, config.quadrature_level))
     rows = []
     for label, call in (
             (f"`links.evaluate`, one batch of {n_eval:,}",
-             lambda g: evaluate(h, re_, se_, occ, g, config.rays_per_link,
-                                config.quadrature_level)),
+             lambda g: evaluate(h, re_, se_, occ, g, *evaluate_settings)),
             (f"`links.evaluate_batches`, link_chunk {config.link_chunk}",
              lambda g: evaluate_batches(h, re_, se_, occ, g, config))):
         ts, vis, rays = [], [], []
@@ -422,15 +416,16 @@ def bench_visibility(quick):
             vis.append(vis_time[0])
             rays.append(occ.rays - rays0)
         tm = statistics.median(ts)
-        rows.append([label, f"{tm:.3f} s", fmt_rate(n_eval / tm).replace("M/s", "M links/s"),
-                     fmt_rate(rays[0] / tm).replace("M/s", "M rays/s"), f"{rays[0]:,}",
+        rows.append([label, f"{tm:.3f} s", f"{n_eval / tm / 1e3:.1f} k/s",
+                     f"{rays[0] / tm / 1e6:.2f} M/s", f"{rays[0]:,}",
                      f"{len(links):,}", f"{100 * statistics.median(vis) / tm:.0f}%"])
     occ.segments_clear = inner
     lines += [f"Whole `links.evaluate` (includes the facing cull, quadrature, clipping, the "
               f"closed-form point-to-polygon form factors, ray-end sampling, visibility and the "
               f"kernel weighting) on {n_eval:,} random ordered pairs of distinct Cornell roots "
               f"(non-facing pairs are culled before any ray), {config.rays_per_link} rays per "
-              f"link, quadrature level {config.quadrature_level}; median of {reps}:", "",
+              f"link (partly visible links: {getattr(config, 'partial_rays', 1)} times as many), "
+              f"quadrature level {config.quadrature_level}; median of {reps}:", "",
               table(["call", "median time", "pairs/s", "rays/s", "rays", "links kept",
                      "share in segments_clear"], rows), ""]
     summary = {"project": n_rays / med["project"], "raw": n_rays / med["raw"],
@@ -512,7 +507,7 @@ def header(argv):
             f"Versions: numpy {np.__version__}, embreex {embree_version}  ",
             f"Load average at start (1, 5, 15 min): {_load()} (other work on the machine "
             "shares its cores)  ",
-            f"Commit: {_git('rev-parse', '--short', 'HEAD') or '?'}"
+            f"Commit: {_git('rev-parse', '--short', 'HEAD') or '? (not a git checkout)'}"
             + (f" with uncommitted changes to {', '.join(changed.split())}" if changed else ""),
             ""]
 

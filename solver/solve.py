@@ -38,6 +38,7 @@ class SolverState:
     timer: PhaseTimer
     sources: tuple = ()
     hits: list | None = None
+    pass_importance: tuple | None = None
     links_evaluated: int = 0
     links: Links | None = None
     B_elements: np.ndarray | None = None
@@ -186,6 +187,7 @@ def pass_error(state, T, B):
     S = combine_sources(direct_fields(state), state.scene.combine)
     I = solve_importance(state, T, S)
     state.I_elements = T.pull(I)
+    state.pass_importance = S, I
     sensor = float((T.leaf_area * S) @ B.mean(axis=1))
     error = link_error(h, state.links, state.B_elements, state.rho, state.I_elements,
                        oracle=config.oracle)
@@ -204,7 +206,10 @@ def refine_loop(state, min_area, on_pass=None):
             T, B = solve_radiosity(state)
             error, threshold = pass_error(state, T, B)
             if on_pass is not None:
-                on_pass(Solution.from_state(state.scene, config, state, T, B, peak_memory_mb()))
+                snapshot = Solution.from_state(state.scene, config, state, T, B, peak_memory_mb())
+                if state.pass_importance is not None:
+                    attach_importance(snapshot, state, T, *state.pass_importance)
+                on_pass(snapshot)
             with state.timer("links"):
                 state.links, report = refine(state.h, state.links, error, threshold,
                                              state.occluders, state.rng, config, min_area,
@@ -242,7 +247,8 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     config : SolverConfig, optional
         Base settings; ``method``, ``tol`` and ``settings`` override them.
     on_pass : callable, optional
-        Called with the Solution of every refinement pass (radiosity only).
+        Called with the Solution of every refinement pass (radiosity, and for
+        the importance method its importance, direct importance and error).
     **settings
         Any other ``SolverConfig`` field, e.g. ``seed=1`` or ``level=3``.
 
@@ -326,15 +332,32 @@ def add_sensors(solution, state, T, B):
             sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
-    error = link_error_channels(state, T, I_all).mean(axis=1)
-    density = np.bincount(state.links.receiver, error, minlength=len(state.h)) / state.h.area
-    solution.fields.update(importance=rgb(I_all), direct_importance=S_all,
-                           error=T.P @ density * T.leaf_area)
-    solution.link_error = error
+    attach_importance(solution, state, T, S_all, I_all)
     solution.stats["sensors"] = sensors
     for name, mean in zip(solution.stats["surfaces"],
                           solution.surface_mean(solution.fields["importance"])):
         solution.stats["surfaces"][name]["importance"] = mean.tolist()
+
+
+def attach_importance(solution, state, T, S, I):
+    """The cell fields ``importance``, ``direct_importance`` and ``error`` of a solution.
+
+    ``error`` is the link error each leaf receives, shared by area among the
+    leaves under a link's receiver; ``solution.link_error`` keeps it per link.
+
+    Parameters
+    ----------
+    solution : Solution
+    state : SolverState
+    T : Transport
+    S : (n_l,) float64, 1/(sr m^2)
+    I : (n_l, c) float64, 1/(sr m^2)
+    """
+    error = link_error_channels(state, T, I).mean(axis=1)
+    density = np.bincount(state.links.receiver, error, minlength=len(state.h)) / state.h.area
+    solution.fields.update(importance=rgb(I), direct_importance=S,
+                           error=T.P @ density * T.leaf_area)
+    solution.link_error = error
 
 
 def link_error_channels(state, T, I):

@@ -6,9 +6,12 @@ import sys
 
 from solver.errors import BudgetError, NonFiniteError, SceneError
 
-from . import prepare, solve
+from hradviz.results import ResultError
+from hradviz.sweep import SweepError
 
-SUBCOMMANDS = (solve, prepare)
+from . import animate, batch, chart, demo, figure, prepare, render, solve, view
+
+SUBCOMMANDS = (solve, prepare, render, figure, animate, view, demo, chart, batch)
 
 
 class UsageError(Exception):
@@ -36,6 +39,7 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return args.run(args) or 0
-    except (SceneError, UsageError, NonFiniteError, BudgetError, OSError) as error:
+    except (SceneError, UsageError, ResultError, SweepError, NonFiniteError, BudgetError,
+            OSError) as error:
         print(f"hradviz {args.command}: error: {error}", file=sys.stderr)
         return 2

@@ -1,0 +1,238 @@
+"""``hradviz demo``: the main job on the example scenes, one per kind of importance source.
+
+For each scene: an importance solve (solution.vtp, stats.json, links.vtp and
+the cameras' images, as ``hradviz solve`` writes them), the 2x2 figure
+(``hradviz figure``), the radiance from the scene's view and the importance
+from outside with the importance sources drawn. The scenes ship with the
+package (installed under ``<prefix>/share/hradviz/data``) or are read from
+``data/`` of a clone.
+"""
+from __future__ import annotations
+
+import os
+import site
+import sys
+import sysconfig
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+#: Environment variable naming a folder of scenes to use instead.
+DATA_ENV = "HRADVIZ_DATA"
+
+
+def _camera(name, eye, target, fov):
+    """A view (not an importance source) with +z up."""
+    from solver.scene import Camera
+
+    return Camera(name, np.array(eye, float), np.array(target, float), np.array([0.0, 0, 1]),
+                  float(fov), (320, 240))
+
+
+@dataclass(frozen=True)
+class Demo:
+    """One example scene and how the demo solves and shows it.
+
+    Attributes
+    ----------
+    name : str
+        Scene file stem and output folder.
+    mode : str
+        The kind of importance source it shows: camera, object, volume or path.
+    tol, quick_tol : float
+        Importance tolerance of the demo and of ``--quick``.
+    about : str
+    figure_view, radiance_view, importance_view : str or callable
+        Where figure.png, radiance.png and importance.png are seen from: a
+        camera source name, ``PATH[i]``, ``"isometric"``, or a function
+        returning a Camera (a view that is not an importance source).
+    aspect : float
+        Width / height of the figure's panels.
+    """
+
+    name: str
+    mode: str
+    tol: float
+    quick_tol: float
+    about: str
+    figure_view: object = None
+    radiance_view: object = None
+    importance_view: object = "isometric"
+    aspect: float = 1.0
+
+
+#: The demo scenes, in order; those whose file is missing are left out with a message.
+DEMOS = (
+    Demo("cornell", "camera", 1e-4, 3e-2, "the Cornell box seen by its camera",
+         figure_view="camera", radiance_view="camera"),
+    Demo("museum", "object", 3e-4, 3e-2,
+         "a museum: the sculpture (object importance) and a visitor's camera",
+         figure_view="visitor", radiance_view="visitor"),
+    Demo("theater", "volume", 1e-4, 3e-2, "a theatre: the audience's eyes (volume importance)",
+         # from the back wall, above the last row; and from the front left, outside
+         figure_view=lambda: _camera("balcony", (10, 0.3, 7), (10, 22, 3.5), 55),
+         radiance_view=lambda: _camera("balcony", (10, 0.3, 7), (10, 22, 3.5), 55),
+         importance_view=lambda: _camera("outside", (-30, -22, 28), (10, 15, 3), 38)),
+    Demo("gallery", "path", 3e-4, 3e-2,
+         "a gallery corridor: a walk down it (camera-path importance)",
+         # from above the south-west corner, outside; the radiance as the walker sees it
+         figure_view=lambda: _camera("above", (2, -16, 17), (15, 2, 0.5), 36),
+         radiance_view="walk[6]",
+         importance_view=lambda: _camera("above", (2, -16, 17), (15, 2, 0.5), 36),
+         aspect=1.75),
+)
+
+
+def add_parser(subparsers):
+    """Register the ``demo`` subcommand on ``subparsers`` (from add_subparsers)."""
+    parser = subparsers.add_parser(
+        "demo", help="solve and draw the example scenes (the main job)",
+        description="Solve the example scenes with importance (" + "; ".join(
+            f"{d.name}: {d.about}" for d in DEMOS) + ") and write, for each, "
+            "DIR/SCENE/ with the solution files, figure.png (radiance, importance, refinement, "
+            "link error), radiance.png (from the scene's view) and importance.png (from "
+            "outside, with the importance sources drawn). Prints every file it writes.")
+    parser.add_argument("--out", default="out/demo", metavar="DIR",
+                        help="output folder (default out/demo)")
+    parser.add_argument("--size", default=None, metavar="WxH",
+                        help="size of each picture in pixels (default 1200x1200, with "
+                             "--quick 320x320; the gallery's is lower, to fit the corridor); "
+                             "the figure's panels are half of it each way")
+    parser.add_argument("--quick", action="store_true",
+                        help="coarse tolerances and small pictures (seconds, for tests)")
+    parser.add_argument("--scenes", nargs="+", default=None, metavar="NAME",
+                        help=f"only these ({', '.join(d.name for d in DEMOS)})")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(run=run)
+
+
+# --------------------------------------------------------------------------- scenes
+
+def data_candidates():
+    """Folders where the example scenes may be, in the order they are tried."""
+    here = Path(__file__).resolve()
+    folders = []
+    if os.environ.get(DATA_ENV):
+        folders.append(Path(os.environ[DATA_ENV]))
+    folders.append(here.parents[2] / "data")  # a clone, or an editable install
+    share = Path("share") / "hradviz" / "data"
+    for prefix in (sys.prefix, sysconfig.get_path("data"), site.getuserbase(),
+                   sys.base_prefix):
+        if prefix:
+            folders.append(Path(prefix) / share)
+    seen, unique = set(), []
+    for folder in folders:
+        if folder not in seen:
+            seen.add(folder)
+            unique.append(folder)
+    return unique
+
+
+def data_folder():
+    """The folder holding the example scenes (cornell.toml, ...).
+
+    Raises
+    ------
+    UsageError
+        None of ``data_candidates()`` has them.
+    """
+    from hradviz.cli import UsageError
+
+    folders = data_candidates()
+    for folder in folders:
+        if (folder / "cornell.toml").is_file():
+            return folder
+    raise UsageError("the example scenes are not installed (looked in "
+                     f"{', '.join(map(str, folders))}; set {DATA_ENV} to a folder with them)")
+
+
+def view_of(view):
+    """A Demo view as ``plot`` takes it: a name, "isometric" or a Camera."""
+    return view() if callable(view) else view
+
+
+# --------------------------------------------------------------------------- pictures
+
+def save_picture(plotter, path):
+    """The plotter's picture to ``path`` (PNG), atomically; the plotter is closed."""
+    from .render import save
+    return save(plotter, path)
+
+
+def draw_demo(demo, result, folder, size):
+    """figure.png, radiance.png and importance.png of one solved demo; their paths.
+
+    ``size`` is the size of each picture, its height divided by ``demo.aspect``;
+    the figure's panels are half of that each way.
+    """
+    from hradviz.plotting import figure, new_plotter, plot
+
+    width, height = size[0], max(16, round(size[1] / demo.aspect))
+    written = []
+    panel = (width // 2, height // 2)
+    plotter = figure(result, size_per_panel=panel, camera=view_of(demo.figure_view))
+    written.append(save_picture(plotter, folder / "figure.png"))
+    pictures = (("radiance.png", "radiosity", demo.radiance_view, False, False,
+                 f"radiance, {result.mesh.n_cells} elements"),
+                ("importance.png", "importance", demo.importance_view, True, True,
+                 "importance of " + " + ".join(s.name for s in result.sources)))
+    for name, field, view, edges, overlays, title in pictures:
+        plotter = new_plotter((width, height), off_screen=True)
+        try:
+            plot(result, field, camera=view_of(view), edges=edges, overlays=overlays,
+                 plotter=plotter, title=title)
+        except BaseException:
+            plotter.close()
+            raise
+        written.append(save_picture(plotter, folder / name))
+    return written
+
+
+# --------------------------------------------------------------------------- command
+
+def run(args):
+    """Solve and draw every demo scene, printing each file written; returns the exit status."""
+    import pyvista as pv
+
+    from hradviz.cli import UsageError
+    from hradviz.results import Result
+    from solver.scene_loader import load_scene
+    from solver.solve import solve
+
+    from .render import parse_size
+    from .solve import summary
+
+    size = parse_size(args.size or ("320x320" if args.quick else "1200x1200"))
+    names = [d.name for d in DEMOS]
+    if args.scenes:
+        unknown = [s for s in args.scenes if s not in names]
+        if unknown:
+            raise UsageError(f"no demo scene {unknown[0]!r} (choose from {', '.join(names)})")
+    chosen = [d for d in DEMOS if not args.scenes or d.name in args.scenes]
+    data = data_folder()
+    out = Path(args.out)
+    print(f"scenes from {data}")
+    before, pv.OFF_SCREEN = pv.OFF_SCREEN, True
+    try:
+        for demo in chosen:
+            path = data / f"{demo.name}.toml"
+            if not path.is_file():
+                print(f"{demo.name}: skipped ({path} is missing)")
+                continue
+            start = time.perf_counter()
+            tol = demo.quick_tol if args.quick else demo.tol
+            print(f"{demo.name}: {demo.about}; importance solve at tol {tol:g}", flush=True)
+            solution = solve(load_scene(str(path)), method="importance", tol=tol,
+                             progress=not args.quiet)
+            folder = out / demo.name
+            files = list(solution.save(folder).values())
+            print(summary(solution.stats))
+            files += draw_demo(demo, Result.from_solution(solution), folder, size)
+            for written in files:
+                print(f"wrote {written}")
+            print(f"{demo.name}: {time.perf_counter() - start:.1f} s", flush=True)
+    finally:
+        pv.OFF_SCREEN = before
+    return 0

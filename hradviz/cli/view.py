@@ -1,0 +1,361 @@
+"""``hradviz view DIR``: an interactive window on a solution, with keys for what is drawn.
+
+Keys: ``f`` cycles the fields, ``e`` toggles the element mesh, ``l`` the links
+(links.vtp, coloured by their error at the sensor on a log scale), ``i`` the
+importance-source overlays, ``s`` saves a screenshot, ``h`` prints the keys
+(``q`` closes the window, as in every pyvista window). ``build_viewer`` does all
+the work and can run off screen (the tests drive it through its state object);
+``run`` only opens the window.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+#: Key, method of ViewerState, what it does, and its word in the window's key list.
+KEYS = (("f", "cycle_field", "next field", "field"),
+        ("e", "toggle_edges", "element mesh on/off", "mesh"),
+        ("l", "toggle_links", "links (coloured by their error) on/off", "links"),
+        ("i", "toggle_overlays", "importance sources on/off", "sources"),
+        ("s", "save_screenshot", "save a screenshot", "screenshot"),
+        ("h", "print_help", "print this help", "help"))
+#: Title of the links' scalar bar.
+LINKS_TITLE = "link error\nW/(m² sr)"
+#: Names of the text actors.
+KEYS_TEXT, STATUS_TEXT = "hradviz-keys", "hradviz-status"
+
+
+def add_parser(subparsers):
+    """Register the ``view`` subcommand on ``subparsers`` (from add_subparsers)."""
+    parser = subparsers.add_parser(
+        "view", help="an interactive window on a solution",
+        description="Open a window on the solution in DIR (written by 'hradviz solve'). "
+                    + "; ".join(f"'{k}': {what}" for k, _, what, _ in KEYS)
+                    + "; 'q': close. Screenshots go to DIR unless --screenshots says where.")
+    parser.add_argument("dir", help="result folder: solution.vtp and stats.json")
+    parser.add_argument("--field", default="radiosity", metavar="FIELD",
+                        help="the field shown first (default radiosity)")
+    parser.add_argument("--camera", default=None,
+                        help="camera to start from, as for 'hradviz render'")
+    parser.add_argument("--size", default="1000x800", metavar="WxH",
+                        help="window width x height in pixels (default 1000x800)")
+    parser.add_argument("--screenshots", default=None, metavar="FOLDER",
+                        help="where 's' writes screenshot_FIELD_NN.png (default DIR)")
+    parser.set_defaults(run=run)
+
+
+@dataclass
+class ViewerState:
+    """What the viewer draws, and the key callbacks that change it.
+
+    Attributes
+    ----------
+    plotter : pyvista.Plotter
+    result : Result
+    fields : list of str
+        The fields of ``result`` that ``f`` cycles through.
+    field_index : int
+    edges, links, overlays : bool
+        Whether the element mesh, the links and the importance sources are shown.
+    camera : Camera or None
+        The view the window opened with (None: the outside view).
+    screenshot_dir : pathlib.Path
+    keys : dict of str to callable
+        The key callbacks, as registered with the plotter.
+    field_actors : list of str
+        Names of the actors of the current field (its mesh).
+    overlay_actors : list of str
+    edge_actor, links_actor : pyvista.Actor or None
+    screenshots : list of pathlib.Path
+        Written so far.
+    """
+
+    plotter: object
+    result: object
+    fields: list
+    field_index: int = 0
+    edges: bool = False
+    links: bool = False
+    overlays: bool = True
+    camera: object = None
+    screenshot_dir: Path = Path(".")
+    keys: dict = field(default_factory=dict)
+    field_actors: list = field(default_factory=list)
+    overlay_actors: list = field(default_factory=list)
+    edge_actor: object = None
+    links_actor: object = None
+    screenshots: list = field(default_factory=list)
+    messages: list = field(default_factory=list)
+
+    @property
+    def field(self):
+        """str: the field shown."""
+        return self.fields[self.field_index]
+
+    @property
+    def field_actor(self):
+        """pyvista.Actor: the mesh of the current field."""
+        import pyvista as pv
+
+        return next(actor for actor in map(self.plotter.actors.get, self.field_actors)
+                    if isinstance(actor, pv.Actor))
+
+    # ----------------------------------------------------------------- drawing
+
+    def _say(self, text):
+        self.messages.append(text)
+        print(text, flush=True)
+
+    def _new_actors(self, draw):
+        """Run ``draw()``; the names of the actors it added."""
+        before = set(self.plotter.actors)
+        draw()
+        return [name for name in self.plotter.actors if name not in before]
+
+    def draw_field(self):
+        """(Re)draw the current field, keeping the camera where the user left it."""
+        from hradviz.plotting import plot
+
+        plotter = self.plotter
+        first = not self.field_actors
+        if not first:
+            position, angle = plotter.camera_position, plotter.camera.view_angle
+        for name in self.field_actors:
+            plotter.remove_actor(name, render=False)
+        for title in [t for t in plotter.scalar_bars.keys() if t != LINKS_TITLE]:
+            plotter.remove_scalar_bar(title, render=False)
+        self.field_actors = self._new_actors(lambda: plot(
+            self.result, field=self.field,
+            camera=self.camera if self.camera is not None else "isometric",
+            overlays=False, edges=False, plotter=plotter))
+        if not first:
+            plotter.camera_position = position
+            plotter.camera.view_angle = angle
+            plotter.renderer.reset_camera_clipping_range()
+        self.update_text()
+
+    def draw_edges(self):
+        """The edges of the leaves that face the camera now (drawn or removed as ``edges``)."""
+        from hradviz.plotting import EDGE_COLOR, front_edges
+
+        if self.edge_actor is not None:
+            self.plotter.remove_actor(self.edge_actor, render=False)
+            self.edge_actor = None
+        if self.edges:
+            self.edge_actor = self.plotter.add_mesh(
+                front_edges(self.result.mesh, self.plotter.camera.position), color=EDGE_COLOR,
+                line_width=1, lighting=False, reset_camera=False, pickable=False,
+                name="hradviz-edges")
+
+    def draw_links(self):
+        """The links with a positive error, coloured by it on a log scale; None if none."""
+        from hradviz.plotting import _log_clim
+
+        links = self.result.links
+        error = np.asarray(links.cell_data["error"], float)
+        keep = np.flatnonzero(np.isfinite(error) & (error > 0))
+        if len(keep) == 0:
+            return None
+        shown = links.extract_cells(keep)
+        bar = dict(title=LINKS_TITLE, vertical=True, position_x=0.86, position_y=0.3,
+                   width=0.06, height=0.45, fmt="%.0e", n_labels=3,
+                   color=self._text_color())
+        return self.plotter.add_mesh(shown, scalars="error", log_scale=True,
+                                     clim=_log_clim(error[keep]), cmap="inferno",
+                                     line_width=1, opacity=0.6, lighting=False,
+                                     reset_camera=False, pickable=False, name="hradviz-links",
+                                     scalar_bar_args=bar)
+
+    def _text_color(self):
+        from hradviz.plotting import _text_color
+        return _text_color(self.plotter)
+
+    def update_text(self):
+        """The key list and the current state, top left."""
+        on = {True: "on", False: "off"}
+        keys = "   ".join(f"{k} {word}" for k, _, _, word in KEYS)
+        status = (f"{self.field}   mesh {on[self.edges]}   links {on[self.links]}   "
+                  f"sources {on[self.overlays]}")
+        width, height = self.plotter.window_size
+        text = self.plotter.add_text(f"{keys}   q quit\n{status}", position=(0.01, 0.99),
+                                     viewport=True, color=self._text_color(), name=KEYS_TEXT,
+                                     font_size=int(np.clip(round(min(width, 1.6 * height) / 75),
+                                                           6, 14)))
+        text.prop.justification_vertical = "top"
+
+    def visible_actors(self):
+        """Names of the actors drawn now (visible), for tests."""
+        return [name for name, actor in self.plotter.actors.items()
+                if actor.GetVisibility()]
+
+    # ----------------------------------------------------------------- keys
+
+    def cycle_field(self):
+        """``f``: the next field of the result."""
+        self.field_index = (self.field_index + 1) % len(self.fields)
+        self.draw_field()
+        self._say(f"field: {self.field}")
+        self.plotter.render()
+
+    def toggle_edges(self):
+        """``e``: the element mesh on or off."""
+        self.edges = not self.edges
+        self.draw_edges()
+        self.update_text()
+        self.plotter.render()
+
+    def toggle_links(self):
+        """``l``: the links on or off (a message if the result has no links.vtp)."""
+        if self.result.links is None:
+            self._say(f"no links.vtp in {self.result.folder or 'the solution'} (an importance "
+                      "solve writes it)")
+            return
+        if self.links_actor is None and not self.links:
+            self.links_actor = self.draw_links()
+            if self.links_actor is None:
+                self._say("no link has a positive error at the sensor: nothing to draw")
+                return
+        self.links = not self.links
+        self.links_actor.SetVisibility(self.links)
+        if LINKS_TITLE in self.plotter.scalar_bars:
+            self.plotter.scalar_bars[LINKS_TITLE].SetVisibility(self.links)
+        self.update_text()
+        self.plotter.render()
+
+    def toggle_overlays(self):
+        """``i``: the importance-source overlays on or off."""
+        from hradviz.plotting import add_overlays
+
+        self.overlays = not self.overlays
+        if self.overlays and not self.overlay_actors:
+            self.overlay_actors = self._new_actors(
+                lambda: add_overlays(self.plotter, self.result, self.camera))
+        for name in self.overlay_actors:
+            self.plotter.actors[name].SetVisibility(self.overlays)
+        if not self.result.sources:
+            self._say("the result has no importance sources")
+        self.update_text()
+        self.plotter.render()
+
+    def save_screenshot(self):
+        """``s``: the window as screenshot_FIELD_NN.png in ``screenshot_dir``; returns the path."""
+        from solver.solution import write_atomically
+
+        folder = Path(self.screenshot_dir)
+        folder.mkdir(parents=True, exist_ok=True)
+        k = 0
+        while (folder / f"screenshot_{self.field}_{k:02d}.png").exists():
+            k += 1
+        name = f"screenshot_{self.field}_{k:02d}.png"
+        path = write_atomically(folder, {name: lambda p: self.plotter.screenshot(str(p))})[name]
+        self.screenshots.append(path)
+        self._say(f"wrote {path}")
+        return path
+
+    def print_help(self):
+        """``h``: the keys, on stdout."""
+        self._say("\n".join(["keys:"] + [f"  {k}  {what}" for k, _, what, _ in KEYS]
+                            + ["  q  close the window",
+                               "  mouse: left drag rotates, right drag or wheel zooms, "
+                               "middle drag (or shift + left) pans"]))
+
+
+def available_fields(result):
+    """The fields of FIELDS that ``result`` has, in FIELDS' order."""
+    from hradviz.plotting import FIELDS
+
+    return [name for name, spec in FIELDS.items() if spec.array in result.mesh.cell_data]
+
+
+def _guard_vtk_keys(plotter, keys):
+    """Stop VTK's own key handling for ``keys`` ('e' would close the window, 'f' fly)."""
+    iren = plotter.iren
+    style = getattr(iren, "style", None) if iren is not None else None
+    if style is None:
+        return
+
+    def on_char(obj, _event):
+        if iren.interactor.GetKeySym() not in keys:
+            obj.OnChar()
+
+    # a style with a CharEvent observer calls it instead of its own OnChar
+    style.AddObserver("CharEvent", on_char)
+
+
+def build_viewer(result, off_screen=False, field="radiosity", camera=None, size=(1000, 800),
+                 screenshot_dir=None):
+    """The viewer's plotter with the solution drawn and the keys registered.
+
+    Parameters
+    ----------
+    result : Result, str, os.PathLike or solver.Solution
+    off_screen : bool
+        Render off screen (tests, or no display).
+    field : str
+        The field shown first.
+    camera : str or Camera, optional
+        As for ``plot``.
+    size : (int, int)
+        Window width and height, pixels.
+    screenshot_dir : str or os.PathLike, optional
+        Where ``s`` writes (default the result's folder, else the working folder).
+
+    Returns
+    -------
+    plotter : pyvista.Plotter
+    state : ViewerState
+        Its methods are the key callbacks.
+
+    Raises
+    ------
+    ResultError
+        An unreadable result, a field it does not have, an unknown camera.
+    """
+    from hradviz.plotting import field_values, find_camera, new_plotter
+    from hradviz.results import as_result
+
+    result = as_result(result)
+    field_values(result, field)  # ResultError for an unknown or missing field
+    view = find_camera(result, camera)
+    fields = available_fields(result)
+    plotter = new_plotter(size, off_screen=off_screen)
+    plotter.title = f"hradviz view {result.folder or ''}".strip()
+    if screenshot_dir is None:
+        screenshot_dir = result.folder if result.folder is not None else Path(".")
+    state = ViewerState(plotter, result, fields, fields.index(field), camera=view,
+                        screenshot_dir=Path(screenshot_dir))
+    state.draw_field()
+    state.overlays = False
+    state.toggle_overlays()  # drawn at the start
+    for key, method, _, _ in KEYS:
+        state.keys[key] = getattr(state, method)
+        plotter.add_key_event(key, state.keys[key])
+    _guard_vtk_keys(plotter, set(state.keys))
+    if plotter.iren is not None:
+        # the mesh shows the leaves facing the camera: redraw it once the camera has moved
+        plotter.iren.add_observer("EndInteractionEvent",
+                                  lambda *_: state.edges and state.draw_edges())
+    state.messages.clear()
+    return plotter, state
+
+
+def run(args):
+    """Open the window; returns the exit status once it is closed."""
+    from hradviz.cli import UsageError
+    from hradviz.plotting import _display_available
+    from hradviz.results import load_result
+
+    from .render import parse_size
+
+    size = parse_size(args.size)
+    result = load_result(args.dir)
+    if not _display_available():
+        raise UsageError("no display to open a window on (DISPLAY is not set); "
+                         "'hradviz render' and 'hradviz figure' draw off screen")
+    plotter, state = build_viewer(result, field=args.field, camera=args.camera, size=size,
+                                  screenshot_dir=args.screenshots)
+    state.print_help()
+    plotter.show()
+    return 0

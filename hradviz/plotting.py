@@ -1,0 +1,872 @@
+"""Pictures of a solution: tone-mapped radiance, importance and error fields, the refinement mesh.
+
+Radiosity is shown as radiance L = B / pi, exposed and sRGB-encoded into an RGB
+cell array drawn with lighting off: the solution is the shading. Importance,
+direct importance, the link error, element area and irradiance are drawn on a
+logarithmic colour scale (cells at 0 in a neutral dark grey), the refinement
+level on a discrete linear one. Importance sources are drawn as overlays:
+cameras as frusta, camera paths as a polyline through the eyes with small
+frusta, audience volumes as a wireframe box with their cone axis as an arrow,
+object surfaces as a contrasting outline.
+
+Back faces are culled: each leaf is drawn on its front side only, the side the
+solver lights (two-sided surfaces have a leaf for each side), so an outside
+view of a closed room looks into it through the walls that face away.
+"""
+from __future__ import annotations
+
+import os
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+
+from solver.importance_sources import path_cameras
+from solver.scene import Camera, CameraPath, ObjectImportance, ViewVolume
+
+from .results import ResultError, as_result, cell_values
+
+__all__ = ["FIELDS", "conforming_triangulation", "figure", "plot", "tone_map"]
+
+#: Rec. 709 / sRGB luminance weights of linear RGB.
+LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
+#: Colour of cells whose value is 0 on a logarithmic scale (no importance, no error).
+ZERO_COLOR = (0.25, 0.25, 0.25)
+#: Colours of the overlays.
+FRUSTUM_COLOR = "#ff8c00"
+PATH_COLOR = "#00bcd4"
+VOLUME_COLOR = "#ffd400"
+OBJECT_COLOR = "#ff00ff"
+EDGE_COLOR = (0.1, 0.1, 0.1)
+
+
+@dataclass(frozen=True)
+class FieldSpec:
+    """How one cell array is shown.
+
+    Attributes
+    ----------
+    kind : {"rgb", "log", "level"}
+    title : str
+        Scalar bar title, with the unit.
+    cmap : str
+    array : str
+        The solution.vtp cell array it comes from.
+    """
+
+    kind: str
+    title: str
+    cmap: str | None
+    array: str
+
+
+#: The fields ``plot`` can show. (n, 3) arrays other than radiosity are shown
+#: by their channel mean.
+FIELDS = {
+    "radiosity": FieldSpec("rgb", "radiance L = B/pi, W/(m² sr)", None, "radiosity"),
+    "importance": FieldSpec("log", "importance, 1/(sr m²)", "viridis", "importance"),
+    "direct_importance": FieldSpec("log", "direct importance, 1/(sr m²)", "viridis",
+                                   "direct_importance"),
+    "error": FieldSpec("log", "error at the sensor, W/(m² sr)", "inferno", "error"),
+    "level": FieldSpec("level", "level", "viridis", "level"),
+    "area": FieldSpec("log", "element area, m²", "cividis", "area"),
+    "irradiance": FieldSpec("log", "irradiance, W/m²", "plasma", "irradiance"),
+}
+
+
+# --------------------------------------------------------------------------- tone mapping
+
+def srgb_encode(linear):
+    """The sRGB transfer curve (IEC 61966-2-1) of linear values in [0, 1] (clipped)."""
+    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
+    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+
+
+def _weighted_percentile(values, weights, q):
+    """The ``q``-th percentile (0-100) of ``values`` weighted by ``weights``."""
+    order = np.argsort(values)
+    v, w = values[order], weights[order]
+    cum = np.cumsum(w)
+    if cum[-1] <= 0:
+        return float(np.percentile(values, q))
+    return float(v[min(np.searchsorted(cum, q / 100 * cum[-1]), len(v) - 1)])
+
+
+def auto_exposure(radiance, emission=None, area=None, percentile=99.0):
+    """The exposure that maps the ``percentile`` of non-emitter luminance to 1.
+
+    Parameters
+    ----------
+    radiance : (n, 3) float64, W/(m² sr)
+    emission : (n, 3) float64, optional
+        Cells that emit are left out (they would set the exposure to the lamp).
+    area : (n,) float64, m², optional
+        Percentile weights (so that a finely refined corner does not count more).
+    percentile : float
+
+    Returns
+    -------
+    float, m² sr / W
+        1 if every cell is black.
+
+    Examples
+    --------
+    >>> auto_exposure(np.array([[0.5, 0.5, 0.5], [2.0, 2.0, 2.0]]), percentile=100)
+    0.5
+    """
+    radiance = np.asarray(radiance, dtype=np.float64).reshape(len(radiance), -1)
+    lum = radiance @ LUMINANCE if radiance.shape[1] == 3 else radiance.mean(axis=1)
+    keep = np.ones(len(lum), bool)
+    if emission is not None:
+        keep = ~(np.asarray(emission).reshape(len(lum), -1) > 0).any(axis=1)
+        keep = keep if keep.any() else np.ones(len(lum), bool)
+    weights = np.ones(len(lum)) if area is None else np.asarray(area, float)
+    level = _weighted_percentile(lum[keep], weights[keep], percentile)
+    if not np.isfinite(level) or level <= 0:
+        level = float(lum.max()) if len(lum) else 0.0
+    return 1.0 / level if np.isfinite(level) and level > 0 else 1.0
+
+
+def tone_map(radiance, exposure):
+    """Linear radiance to display sRGB: ``srgb_encode(exposure * radiance)`` as uint8.
+
+    Parameters
+    ----------
+    radiance : (n, 3) float64, W/(m² sr)
+    exposure : float, m² sr / W
+        Radiance times exposure is the linear display value; 1 is full white.
+
+    Returns
+    -------
+    (n, 3) uint8
+
+    Examples
+    --------
+    >>> tone_map(np.array([[0.0, 0.5, 4.0]]), 0.5).tolist()
+    [[0, 137, 255]]
+    """
+    return np.round(255 * srgb_encode(exposure * np.asarray(radiance, float))).astype(np.uint8)
+
+
+# --------------------------------------------------------------------------- smooth display
+
+def _polygons(mesh):
+    """Offsets (n+1,) and connectivity of the polygon cells of a PolyData, int64."""
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
+    polys = mesh.GetPolys()
+    offsets = vtk_to_numpy(polys.GetOffsetsArray()).astype(np.int64)
+    conn = vtk_to_numpy(polys.GetConnectivityArray()).astype(np.int64)
+    return offsets, conn
+
+
+def _newell(points, conn, nxt, cell_of, n_cells):
+    """Unit normals (n, 3) and twice the areas (n,) of polygons, by Newell's method."""
+    newell = np.cross(points[conn], points[conn[nxt]])
+    normal = np.stack([np.bincount(cell_of, newell[:, c], minlength=n_cells) for c in range(3)],
+                      axis=1)
+    double_area = np.linalg.norm(normal, axis=1)
+    return normal / np.maximum(double_area, 1e-300)[:, None], double_area
+
+
+def cell_normals(mesh):
+    """Unit normals (n, 3) of the polygon cells, by the right-hand rule on their vertex order."""
+    offsets, conn = _polygons(mesh)
+    n_cells = len(offsets) - 1
+    sizes = np.diff(offsets)
+    nxt = np.arange(len(conn)) + 1
+    nxt[offsets[1:] - 1] = offsets[:-1]
+    cell_of = np.repeat(np.arange(n_cells), sizes)
+    return _newell(np.asarray(mesh.points, float), conn, nxt, cell_of, n_cells)[0]
+
+
+def subset(mesh, cells):
+    """The polygon cells ``cells`` of a PolyData as a new PolyData (same points, arrays kept)."""
+    import pyvista as pv
+
+    offsets, conn = _polygons(mesh)
+    cells = np.asarray(cells, np.int64)
+    sizes = np.diff(offsets)[cells]
+    index = np.concatenate([np.arange(offsets[c], offsets[c + 1]) for c in cells]) if len(cells) \
+        else np.zeros(0, np.int64)
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    faces = np.insert(conn[index], starts, sizes) if len(cells) else np.zeros(0, np.int64)
+    part = pv.PolyData(np.asarray(mesh.points), faces=faces)
+    for name in mesh.cell_data:
+        part.cell_data[name] = np.asarray(mesh.cell_data[name])[cells]
+    return part
+
+
+def front_edges(mesh, eye):
+    """Edges (lines) of the cells whose front faces ``eye``: the others are culled."""
+    centres = np.asarray(mesh.cell_centers().points, float)
+    front = np.einsum("ij,ij->i", np.asarray(eye, float) - centres, cell_normals(mesh)) > 0
+    return subset(mesh, np.flatnonzero(front)).extract_all_edges()
+
+
+def _components(n, i, j):
+    """Connected components of n nodes joined by the pairs (i, j): (n,) int64 labels."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    graph = coo_matrix((np.ones(len(i)), (i, j)), shape=(n, n))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+def conforming_triangulation(mesh, crease_angle=30.0):
+    """A crack-free triangle mesh of a leaf mesh with T-vertices, and its interpolation weights.
+
+    Coincident points are merged; every merged point lying inside an edge of a
+    neighbouring larger polygon (a hanging node) is inserted into that polygon's
+    boundary; each polygon is then split into a fan of triangles from its
+    centroid, so that neighbouring leaves share every edge. Vertices are
+    duplicated per smoothing group (cells of one surface joined across edges
+    whose normals differ by less than ``crease_angle``), so values do not bleed
+    across surfaces or around the corners of a box.
+
+    Parameters
+    ----------
+    mesh : pyvista.PolyData
+        Convex polygon cells (a solution.vtp); optional cell arrays ``surface``
+        (smoothing never crosses surfaces) and ``area`` (m², the weights; computed
+        if missing).
+    crease_angle : float, degrees
+
+    Returns
+    -------
+    triangles : pyvista.PolyData
+        Triangles with the orientation of their cells; cell array ``cell`` (the
+        polygon each came from) and point array ``point_id`` (the merged geometric
+        point, equal for the copies of one point in different groups; centroids
+        get ids after the merged points).
+    weights : scipy.sparse.csr_matrix, (n_points, n_cells)
+        ``weights @ cell_values`` are the vertex values: the area-weighted mean of
+        the group's cells that have the vertex on their boundary; a centroid gets
+        the mean of its polygon's corners.
+
+    Examples
+    --------
+    >>> import pyvista as pv
+    >>> big = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
+    >>> small = [[[1 + x, y, 0], [1.5 + x, y, 0], [1.5 + x, y + .5, 0], [1 + x, y + .5, 0]]
+    ...          for x in (0, .5) for y in (0, .5)]
+    >>> pts = np.array([big] + small, float).reshape(-1, 3)
+    >>> mesh = pv.PolyData(pts, faces=np.hstack([[4, *range(4 * k, 4 * k + 4)] for k in range(5)]))
+    >>> tri, w = conforming_triangulation(mesh)
+    >>> tri.n_cells   # 5 for the big square (one hanging node), 4 for each small one
+    21
+    """
+    import pyvista as pv
+    from scipy.sparse import coo_matrix, csr_matrix, diags, vstack
+    from scipy.spatial import cKDTree
+
+    offsets, conn = _polygons(mesh)
+    n_cells = len(offsets) - 1
+    sizes = np.diff(offsets)
+    cell_of = np.repeat(np.arange(n_cells), sizes)
+    points = np.asarray(mesh.points, dtype=np.float64)
+    tol = 1e-6 * max(float(mesh.length), 1e-300)
+
+    # 1. merge coincident points
+    pairs = cKDTree(points).query_pairs(tol, output_type="ndarray")
+    pid = _components(len(points), pairs[:, 0], pairs[:, 1])
+    n_merged = int(pid.max()) + 1 if len(pid) else 0
+    count = np.bincount(pid, minlength=n_merged)
+    merged = np.stack([np.bincount(pid, points[:, c], minlength=n_merged) for c in range(3)],
+                      axis=1) / np.maximum(count, 1)[:, None]
+    corner = pid[conn]
+
+    # 2. the edges of every polygon, in order: corner k -> corner k + 1
+    pos = np.arange(len(conn))
+    nxt = pos + 1
+    nxt[offsets[1:] - 1] = offsets[:-1]
+    a, b = corner, corner[nxt]
+    pa, pb = merged[a], merged[b]
+    d = pb - pa
+    length2 = np.einsum("ij,ij->i", d, d)
+
+    # 3. hanging nodes: merged points strictly inside an edge
+    tree = cKDTree(merged)
+    near = tree.query_ball_point((pa + pb) / 2, np.sqrt(length2) / 2 + tol, return_sorted=False)
+    counts = np.fromiter((len(h) for h in near), np.int64, len(near))
+    edge = np.repeat(pos, counts)
+    cand = (np.concatenate([np.asarray(h, np.int64) for h in near]) if counts.sum()
+            else np.zeros(0, np.int64))
+    rel = merged[cand] - pa[edge]
+    t = np.einsum("ij,ij->i", rel, d[edge]) / np.maximum(length2[edge], 1e-300)
+    off_line = np.linalg.norm(rel - t[:, None] * d[edge], axis=1)
+    keep = (cand != a[edge]) & (cand != b[edge]) & (off_line < tol) & (t > 1e-9) & (t < 1 - 1e-9)
+    edge, cand, t = edge[keep], cand[keep], t[keep]
+
+    # 4. each polygon's boundary ring: its corners with the hanging nodes of each edge, in order
+    ring_edge = np.concatenate([pos, edge])
+    ring_t = np.concatenate([np.zeros(len(pos)), t])
+    ring_pt = np.concatenate([corner, cand])
+    is_corner = np.concatenate([np.ones(len(pos), bool), np.zeros(len(edge), bool)])
+    order = np.lexsort((ring_t, ring_edge))
+    ring_pt, is_corner = ring_pt[order], is_corner[order]
+    ring_cell = cell_of[ring_edge[order]]
+    ring_off = np.concatenate([[0], np.cumsum(np.bincount(ring_cell, minlength=n_cells))])
+    r_nxt = np.arange(len(ring_pt)) + 1
+    r_nxt[ring_off[1:] - 1] = ring_off[:-1]
+
+    # 5. smoothing groups: cells of one surface sharing a point, normals within the crease angle
+    normal, double_area = _newell(points, conn, nxt, cell_of, n_cells)
+    surface = (np.asarray(mesh.cell_data["surface"], np.int64) if "surface" in mesh.cell_data
+               else np.zeros(n_cells, np.int64))
+    area = (np.asarray(mesh.cell_data["area"], np.float64) if "area" in mesh.cell_data
+            else double_area / 2)
+    incidence = csr_matrix((np.ones(len(ring_pt)), (ring_cell, ring_pt)),
+                           shape=(n_cells, n_merged))
+    incidence.data[:] = 1.0
+    share = (incidence @ incidence.T).tocoo()
+    i, j = share.row, share.col
+    join = ((i < j) & (surface[i] == surface[j])
+            & (np.einsum("ij,ij->i", normal[i], normal[j]) >= np.cos(np.radians(crease_angle))))
+    group = _components(n_cells, i[join], j[join])
+
+    # 6. vertices: one per (merged point, group), valued by the group's cells around it
+    n_group = int(group.max()) + 1 if n_cells else 1
+    key = ring_pt * n_group + group[ring_cell]
+    unique, vid = np.unique(key, return_inverse=True)
+    n_v = len(unique)
+    weights = coo_matrix((area[ring_cell], (vid, ring_cell)), shape=(n_v, n_cells)).tocsr()
+    weights = diags(1.0 / np.maximum(np.asarray(weights.sum(axis=1)).ravel(), 1e-300)) @ weights
+    at = ring_cell[is_corner]
+    corners = coo_matrix((1.0 / sizes[at], (at, vid[is_corner])), shape=(n_cells, n_v)).tocsr()
+    weights = vstack([weights, corners @ weights]).tocsr()
+    centroid = np.stack([np.bincount(cell_of, points[conn, c], minlength=n_cells)
+                         for c in range(3)], axis=1) / np.maximum(sizes, 1)[:, None]
+    out_points = np.vstack([merged[unique // n_group], centroid])
+    tris = np.column_stack([np.full(len(ring_pt), 3), n_v + ring_cell, vid, vid[r_nxt]])
+    triangles = pv.PolyData(out_points, faces=tris.ravel())
+    triangles.cell_data["cell"] = ring_cell
+    triangles.point_data["point_id"] = np.concatenate([unique // n_group,
+                                                       n_merged + np.arange(n_cells)])
+    return triangles, weights
+
+
+# --------------------------------------------------------------------------- overlays
+
+def _camera_frame(camera):
+    """Eye, unit forward, right and up vectors of a Camera (as ``camera_rays``)."""
+    eye = np.asarray(camera.eye, float)
+    forward = np.asarray(camera.target, float) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(camera.up, float))
+    right /= np.linalg.norm(right)
+    return eye, forward, right, np.cross(right, forward)
+
+
+def frustum(camera, distance):
+    """A camera's view pyramid as lines: eye to the corners of its image at ``distance``.
+
+    Parameters
+    ----------
+    camera : Camera
+    distance : float, m
+
+    Returns
+    -------
+    pyvista.PolyData
+        Lines: the four edges from the eye, the image rectangle, and a small
+        triangle on its top edge that shows which way is up.
+
+    Examples
+    --------
+    >>> cam = Camera("c", np.zeros(3), np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), 90.0, (2, 1))
+    >>> frustum(cam, 1.0).n_lines
+    11
+    """
+    import pyvista as pv
+
+    eye, forward, right, up = _camera_frame(camera)
+    width, height = camera.resolution
+    hh = np.tan(np.radians(camera.fov) / 2) * distance
+    hw = hh * width / height
+    centre = eye + distance * forward
+    corners = [centre + sx * hw * right + sy * hh * up for sx, sy in
+               ((-1, 1), (1, 1), (1, -1), (-1, -1))]
+    tick = [centre + hh * up - 0.3 * hw * right, centre + 1.35 * hh * up,
+            centre + hh * up + 0.3 * hw * right]
+    points = np.array([eye, *corners, *tick])
+    segments = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1),
+                (5, 6), (6, 7), (7, 5)]
+    lines = np.column_stack([np.full(len(segments), 2), np.array(segments)])
+    return pv.PolyData(points, lines=lines.ravel())
+
+
+def _box_lines(lo, hi):
+    """The 12 edges of the axis-aligned box [lo, hi] as a PolyData of lines."""
+    import pyvista as pv
+
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
+                        for k in (0, 1) for j in (0, 1) for i in (0, 1)])
+    segments = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7),
+                (0, 4), (1, 5), (2, 6), (3, 7)]
+    lines = np.column_stack([np.full(12, 2), np.array(segments)])
+    return pv.PolyData(corners, lines=lines.ravel())
+
+
+def _same_view(a, b):
+    """Whether two cameras share their eye and target (the view camera and a source)."""
+    return (np.allclose(a.eye, b.eye, rtol=0, atol=1e-12)
+            and np.allclose(a.target, b.target, rtol=0, atol=1e-12))
+
+
+def _object_outline(mesh, names, surfaces):
+    """Outline of the cells of the named surfaces: boundary and crease edges, or None."""
+    ids = [names.index(s) for s in surfaces if s in names]
+    if not ids or "surface" not in mesh.cell_data:
+        return None
+    cells = np.flatnonzero(np.isin(mesh.cell_data["surface"], ids))
+    if len(cells) == 0:
+        return None
+    triangles, _ = conforming_triangulation(subset(mesh, cells))
+    # vertices are duplicated per smoothing group: group borders are boundary edges
+    return triangles.extract_feature_edges(boundary_edges=True, feature_edges=False,
+                                           manifold_edges=False, non_manifold_edges=False)
+
+
+def add_overlays(plotter, result, view=None, line_width=2):
+    """Draw the result's importance sources into the plotter's active renderer.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+    result : Result
+    view : Camera, optional
+        The camera the picture is seen from: its own frustum (and a path frame's
+        own frustum) is not drawn.
+    line_width : float, pixels
+
+    Returns
+    -------
+    list of str
+        The names of the sources drawn.
+    """
+    import pyvista as pv
+
+    size = max(float(result.mesh.length), 1e-9)
+    names, drawn = result.surface_names, []
+    style = dict(lighting=False, line_width=line_width, reset_camera=False, pickable=False)
+    for src in result.sources:
+        if isinstance(src, Camera):
+            if view is not None and _same_view(view, src):
+                continue
+            plotter.add_mesh(frustum(src, 0.25 * size), color=FRUSTUM_COLOR, **style)
+        elif isinstance(src, CameraPath):
+            cams = path_cameras(src)
+            eyes = np.array([c.eye for c in cams])
+            if len(eyes) > 1:
+                plotter.add_mesh(pv.lines_from_points(eyes), color=PATH_COLOR, **style)
+            shown = np.unique(np.linspace(0, len(cams) - 1, min(len(cams), 6)).round().astype(int))
+            for k in shown:
+                if view is not None and _same_view(view, cams[k]):
+                    continue
+                plotter.add_mesh(frustum(cams[k], 0.08 * size), color=FRUSTUM_COLOR, **style)
+        elif isinstance(src, ViewVolume):
+            plotter.add_mesh(_box_lines(src.lo, src.hi), color=VOLUME_COLOR, **style)
+            if src.direction is not None:
+                lo, hi = np.asarray(src.lo, float), np.asarray(src.hi, float)
+                direction = np.asarray(src.direction, float)
+                arrow = pv.Arrow(start=(lo + hi) / 2,
+                                 direction=direction / np.linalg.norm(direction),
+                                 scale=0.2 * size, shaft_radius=0.03, tip_radius=0.08)
+                plotter.add_mesh(arrow, color=VOLUME_COLOR, lighting=False, reset_camera=False,
+                                 pickable=False)
+        elif isinstance(src, ObjectImportance):
+            outline = _object_outline(result.mesh, names, src.surfaces)
+            if outline is None or outline.n_cells == 0:
+                continue
+            plotter.add_mesh(outline, color=OBJECT_COLOR, lighting=False,
+                             line_width=line_width + 1, reset_camera=False, pickable=False)
+        else:
+            continue
+        drawn.append(src.name)
+    return drawn
+
+
+# --------------------------------------------------------------------------- cameras
+
+def camera_names(result):
+    """The names ``plot(camera=...)`` accepts: Camera sources and the frames of paths."""
+    names = []
+    for src in result.sources:
+        if isinstance(src, Camera):
+            names.append(src.name)
+        elif isinstance(src, CameraPath):
+            names.append(f"{src.name}[0..{src.frames - 1}]")
+    return names
+
+
+def find_camera(result, camera):
+    """The Camera to view from: None (first camera or isometric), a name, or a Camera.
+
+    Returns
+    -------
+    Camera or None
+        None for the isometric view of the whole scene.
+
+    Raises
+    ------
+    ResultError
+        An unknown name; the message lists the available ones.
+    """
+    if camera is None:
+        return next((s for s in result.sources if isinstance(s, Camera)), None)
+    if isinstance(camera, Camera):
+        return camera
+    if not isinstance(camera, str):
+        raise TypeError(f"camera must be a name, a Camera or None, not {type(camera).__name__}")
+    for src in result.sources:
+        if isinstance(src, Camera) and src.name == camera:
+            return src
+        if isinstance(src, CameraPath) and camera.startswith(f"{src.name}[") and camera[-1] == "]":
+            frames = path_cameras(src)
+            try:
+                return frames[int(camera[len(src.name) + 1:-1])]
+            except (ValueError, IndexError):
+                pass
+    if camera == "isometric":
+        return None
+    available = ", ".join(camera_names(result) + ["isometric"])
+    raise ResultError(f"no camera named {camera!r} in {_where(result)} (available: {available})")
+
+
+def _rotate(v, axis, degrees):
+    """``v`` rotated about the unit ``axis`` by ``degrees`` (Rodrigues)."""
+    c, s = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    return v * c + np.cross(axis, v) * s + axis * (axis @ v) * (1 - c)
+
+
+def overview_direction(result):
+    """View vector (focal point to eye) and up of the outside view of ``plot(camera="isometric")``.
+
+    From behind and above the first camera (or the first frame of a path): its
+    backward direction turned 40 degrees about its up and raised 30 degrees, with
+    its up; without cameras the isometric (1, 1, 1) with +z up.
+    """
+    cams = [s for s in result.sources if isinstance(s, Camera)]
+    cams += [path_cameras(s)[0] for s in result.sources if isinstance(s, CameraPath)]
+    if not cams:
+        return np.array([1.0, 1.0, 1.0]) / np.sqrt(3), np.array([0.0, 0.0, 1.0])
+    _, forward, _, up = _camera_frame(cams[0])
+    turned = _rotate(-forward, up, 40.0)
+    view = np.cos(np.radians(30)) * turned + np.sin(np.radians(30)) * up
+    return view / np.linalg.norm(view), up
+
+
+def set_view(plotter, camera, result=None):
+    """Point the active renderer's camera.
+
+    Parameters
+    ----------
+    plotter : pyvista.Plotter
+    camera : Camera or None
+        A Camera's pose and vertical fov; None: the outside view of
+        ``overview_direction(result)``, fitted to everything drawn.
+    result : Result, optional
+        For the outside view.
+    """
+    if camera is None:
+        if result is None:
+            plotter.view_isometric()
+        else:
+            view, up = overview_direction(result)
+            plotter.view_vector(view, viewup=up)
+        plotter.reset_camera()
+    else:
+        plotter.camera_position = [tuple(map(float, camera.eye)), tuple(map(float, camera.target)),
+                                   tuple(map(float, camera.up))]
+        plotter.camera.view_angle = float(camera.fov)
+        plotter.camera.OrthogonalizeViewUp()
+    plotter.renderer.reset_camera_clipping_range()
+
+
+# --------------------------------------------------------------------------- plot
+
+def _where(result):
+    return str(result.folder) if result.folder is not None else "the solution"
+
+
+def _display_available():
+    """Whether an on-screen window can be opened (no DISPLAY on Linux: no)."""
+    if sys.platform.startswith("linux"):
+        return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+    return True
+
+
+def new_plotter(size=(800, 800), shape=(1, 1), off_screen=None, background="white"):
+    """A Plotter off screen when ``pyvista.OFF_SCREEN`` is set or there is no display.
+
+    Parameters
+    ----------
+    size : (int, int)
+        Window width and height, pixels.
+    shape : (int, int)
+        Subplot rows and columns.
+    off_screen : bool, optional
+    background : color
+
+    Returns
+    -------
+    pyvista.Plotter
+    """
+    import pyvista as pv
+    from vtkmodules.vtkCommonCore import vtkObject
+
+    if off_screen is None:
+        off_screen = bool(pv.OFF_SCREEN) or not _display_available()
+    shown = vtkObject.GetGlobalWarningDisplay()
+    if off_screen:
+        # pyvista's first Plotter probes for an X server and VTK prints "bad X server
+        # connection" on stderr when there is none; off screen (EGL) it does not matter
+        vtkObject.GlobalWarningDisplayOff()
+    try:
+        plotter = pv.Plotter(off_screen=off_screen, window_size=tuple(int(s) for s in size),
+                             shape=shape, border=False)
+    finally:
+        vtkObject.SetGlobalWarningDisplay(shown)
+    plotter.set_background(background)
+    return plotter
+
+
+def _text_color(plotter):
+    """Black on a light background, white on a dark one."""
+    rgb = np.asarray(plotter.renderer.background_color.float_rgb)
+    return "black" if rgb @ LUMINANCE > 0.5 else "white"
+
+
+def field_values(result, field):
+    """The cell values a field is drawn from: (n, 3) radiance for radiosity, else (n,).
+
+    Raises
+    ------
+    ResultError
+        An unknown field, or one the result does not have.
+    """
+    if field not in FIELDS:
+        raise ResultError(f"unknown field {field!r} (choose one of {', '.join(FIELDS)})")
+    spec = FIELDS[field]
+    if spec.array not in result.mesh.cell_data:
+        hint = (" (solve with --method importance and an importance source)"
+                if field in ("importance", "direct_importance", "error") else "")
+        raise ResultError(f"{_where(result)} has no {field!r} field{hint}")
+    values = cell_values(result.mesh, spec.array)
+    if spec.kind == "rgb":
+        values = values.reshape(len(values), -1) / np.pi
+        return np.repeat(values, 3, axis=1) if values.shape[1] == 1 else values
+    return values.mean(axis=1) if values.ndim > 1 else values
+
+
+def result_exposure(result, exposure=None):
+    """The exposure a radiance picture of ``result`` uses: ``exposure`` or ``auto_exposure``."""
+    if exposure is not None:
+        exposure = float(exposure)
+        if not np.isfinite(exposure) or exposure <= 0:
+            raise ResultError(f"exposure must be a positive number, not {exposure}")
+        return exposure
+    mesh = result.mesh
+    return auto_exposure(field_values(result, "radiosity"), cell_values(mesh, "emission"),
+                         cell_values(mesh, "area"))
+
+
+def _log_clim(values):
+    """Colour limits from the positive finite values (a decade if there are none)."""
+    positive = values[np.isfinite(values) & (values > 0)]
+    if len(positive) == 0:
+        return 1.0, 10.0
+    lo, hi = float(positive.min()), float(positive.max())
+    if hi <= lo * (1 + 1e-9):
+        lo, hi = lo / np.sqrt(10), hi * np.sqrt(10)
+    return lo, hi
+
+
+def _custom_labels(plotter, title, values):
+    """Put the labels of the scalar bar ``title`` at ``values``."""
+    from vtkmodules.vtkCommonCore import vtkDoubleArray
+
+    bar = plotter.scalar_bars[title]
+    labels = vtkDoubleArray()
+    for value in values:
+        labels.InsertNextValue(float(value))
+    bar.SetUseCustomLabels(True)
+    bar.SetCustomLabels(labels)
+
+
+def plot(result_or_folder_or_solution, field="radiosity", camera=None, size=(800, 800),
+         edges=False, smooth=False, overlays=True, exposure=None, plotter=None, title=None):
+    """Draw one field of a solution.
+
+    Parameters
+    ----------
+    result_or_folder_or_solution : Result, str, os.PathLike or solver.Solution
+        A loaded result, a folder written by ``hradviz solve``, or a solution in memory.
+    field : {"radiosity", "importance", "direct_importance", "error", "level", "area", "irradiance"}
+        ``radiosity`` is shown as tone-mapped radiance B / pi (lighting off).
+        ``importance`` (1/(sr m²), channel mean), ``direct_importance``, ``error``
+        (W/(m² sr) at the sensor), ``area`` (m²) and ``irradiance`` (W/m², channel
+        mean) on a log colour scale, zeros in dark grey; ``level`` linear, one
+        colour per level.
+    camera : str or Camera, optional
+        Name of a Camera importance source of the result, ``"PATH[i]"`` (frame i
+        of a camera path), ``"isometric"`` (an outside view fitted to the whole
+        scene and its overlays: from behind and above the first camera, or along
+        (1, 1, 1) with +z up when there is none), or a Camera. None: the first
+        Camera source if any, else ``"isometric"``. Position, focal point, up and
+        vertical view angle are the camera's.
+    size : (int, int)
+        Window width and height, pixels (ignored with ``plotter``).
+    edges : bool
+        Draw the element mesh in thin dark lines.
+    smooth : bool
+        Interpolate cell values to the vertices of a conforming triangulation
+        (``conforming_triangulation``: no cracks at T-vertices, no bleeding across
+        surfaces). The default flat display shows the exact constant elements.
+    overlays : bool
+        Draw the importance sources (``add_overlays``); never the viewing camera's
+        own frustum.
+    exposure : float, optional, m² sr / W
+        Radiance times exposure is the linear display value (1 is white) before
+        the sRGB curve. Default: the area-weighted 99th percentile of the
+        luminance of non-emitting cells maps to 1.
+    plotter : pyvista.Plotter, optional
+        Draw into its active renderer (e.g. a subplot) instead of a new plotter.
+    title : str, optional
+        Text at the top edge.
+
+    Returns
+    -------
+    pyvista.Plotter
+        Off screen when ``pyvista.OFF_SCREEN`` is set or there is no display;
+        call ``screenshot`` or ``show``.
+
+    Raises
+    ------
+    ResultError
+        An unreadable result folder, an unknown or missing field, an unknown camera.
+
+    Examples
+    --------
+    >>> import hradviz
+    >>> p = hradviz.plot("out/cornell", field="importance", size=(400, 400))  # doctest: +SKIP
+    >>> p.screenshot("importance.png")                                       # doctest: +SKIP
+    """
+    result = as_result(result_or_folder_or_solution)
+    spec = FIELDS.get(field)
+    values = field_values(result, field)
+    view = find_camera(result, camera)
+    if spec.kind == "rgb":
+        gain = result_exposure(result, exposure)
+    if plotter is None:
+        plotter = new_plotter(size)
+    text_color = _text_color(plotter)
+
+    mesh = result.mesh
+    if smooth:
+        shown, weights = conforming_triangulation(mesh)
+        values = weights @ values
+        data = shown.point_data
+    else:
+        shown = mesh.copy(deep=False)
+        shown.clear_data()
+        data = shown.cell_data
+    style = dict(lighting=False, culling="back", reset_camera=False)
+    width, height = (np.asarray(plotter.window_size) / np.asarray(plotter.shape)[::-1])
+    bar = dict(title=spec.title, color=text_color, vertical=False, fmt="%.2g",
+               position_x=0.15, position_y=0.02, width=0.7, height=0.15,
+               n_labels=3 if width < 400 else 5,
+               title_font_size=int(np.clip(round(height / 20), 8, 24)),
+               label_font_size=int(np.clip(round(height / 23), 7, 20)))
+    if spec.kind == "rgb":
+        data["display_rgb"] = tone_map(values, gain)
+        actor = plotter.add_mesh(shown, scalars="display_rgb", rgb=True, **style)
+    elif spec.kind == "log":
+        clim = _log_clim(values)
+        data[field] = np.where(values > 0, values, np.nan)
+        actor = plotter.add_mesh(shown, scalars=field, log_scale=True, clim=clim,
+                                 cmap=spec.cmap, nan_color=ZERO_COLOR, scalar_bar_args=bar,
+                                 **style)
+    else:  # level: integers, one colour each
+        lo, hi = int(np.floor(values.min())), int(np.ceil(values.max()))
+        count = hi - lo + 1
+        data[field] = values
+        actor = plotter.add_mesh(shown, scalars=field, clim=(lo - 0.5, hi + 0.5),
+                                 cmap=spec.cmap, n_colors=count,
+                                 scalar_bar_args=dict(bar, fmt="%.0f"), **style)
+        # one label at the middle of each colour (every other one past 9 levels)
+        _custom_labels(plotter, spec.title, range(lo, hi + 1, 1 if count <= 9 else 2))
+    # lines drawn on the cells (edges, outlines) win the depth test against them
+    actor.mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(2, 8)
+    if overlays:
+        add_overlays(plotter, result, view)
+    if title:
+        text = plotter.add_text(title, position=(0.5, 0.985), viewport=True,
+                                font_size=int(np.clip(round(height / 40), 5, 24)),
+                                color=text_color)
+        text.prop.justification_horizontal = "center"
+        text.prop.justification_vertical = "top"
+    set_view(plotter, view, result)
+    if edges:
+        # the leaves' own edges as lines, of the cells not culled from this viewpoint
+        # (VTK's show_edges would also hint at the diagonal each quad is rasterised with)
+        plotter.add_mesh(front_edges(mesh, plotter.camera.position), color=EDGE_COLOR,
+                         line_width=1, lighting=False, reset_camera=False, pickable=False)
+    return plotter
+
+
+def figure(result, size_per_panel=(600, 600), camera=None, exposure=None):
+    """A 2x2 figure for a paper: radiance, importance, refinement mesh, link error.
+
+    Every panel is seen from the same camera (the views are linked) and titled.
+    A result without importance fields shows radiance, refinement level, element
+    area and irradiance instead, and its first title says so.
+
+    Parameters
+    ----------
+    result : Result, str, os.PathLike or solver.Solution
+    size_per_panel : (int, int)
+        Width and height of each panel, pixels; the window is twice each.
+    camera : str or Camera, optional
+        As for ``plot``.
+    exposure : float, optional
+        As for ``plot``; the same on every radiance panel.
+
+    Returns
+    -------
+    pyvista.Plotter
+
+    Examples
+    --------
+    >>> import hradviz
+    >>> p = hradviz.figure("out/cornell", size_per_panel=(400, 400))   # doctest: +SKIP
+    >>> p.screenshot("cornell_figure.png")                             # doctest: +SKIP
+    """
+    result = as_result(result)
+    view = find_camera(result, camera)
+    exposure = result_exposure(result, exposure)
+    if result.has_importance:
+        panels = [("radiosity", False, "radiance"),
+                  ("importance", False, "importance"),
+                  ("radiosity", True, f"refinement: {result.mesh.n_cells} leaves"),
+                  ("error", False, "link error at the sensor")]
+    else:
+        method = result.stats.get("method", "no importance sources")
+        panels = [("radiosity", False, f"radiance (no importance fields: {method})"),
+                  ("level", False, "refinement level (no importance)"),
+                  ("area", False, "element area (no link error)"),
+                  ("irradiance", False, "irradiance")]
+    w, h = size_per_panel
+    plotter = new_plotter((2 * w, 2 * h), shape=(2, 2))
+    for k, (field, edges, title) in enumerate(panels):
+        plotter.subplot(k // 2, k % 2)
+        plot(result, field, camera=view if view is not None else "isometric", edges=edges,
+             exposure=exposure, plotter=plotter, title=title)
+    plotter.link_views()
+    plotter.subplot(0, 0)
+    set_view(plotter, view, result)
+    for renderer in plotter.renderers:
+        renderer.reset_camera_clipping_range()
+    return plotter

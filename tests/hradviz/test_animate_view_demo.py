@@ -1,0 +1,303 @@
+"""``hradviz animate``, ``view`` (driven off screen) and ``demo`` (end to end, --quick)."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+import pyvista as pv
+from PIL import Image
+
+import solver
+from hradviz.cli import main
+from hradviz.cli.demo import DEMOS, data_folder
+from hradviz.cli.view import KEYS, LINKS_TITLE, build_viewer
+from hradviz.results import Result
+
+pv.OFF_SCREEN = True
+
+ROOT = Path(__file__).resolve().parents[2]
+TOL = "1e-2"
+
+#: A floor, a back wall, a side wall and a lamp (z up), seen by a camera and a 4-frame walk.
+TINY = """
+[scene]
+name = "tiny"
+unit = "m"
+
+[[surface]]
+name = "floor"
+reflectance = 0.6
+polygons = [[[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0]]]
+
+[[surface]]
+name = "wall"
+reflectance = [0.6, 0.3, 0.2]
+polygons = [[[0, 2, 0], [2, 2, 0], [2, 2, 1.5], [0, 2, 1.5]]]
+
+[[surface]]
+name = "side"
+reflectance = [0.2, 0.5, 0.3]
+polygons = [[[0, 0, 0], [0, 2, 0], [0, 2, 1.5], [0, 0, 1.5]]]
+
+[[surface]]
+name = "light"
+reflectance = 0.5
+emission = 10.0
+polygons = [[[0.7, 0.7, 1.5], [0.7, 1.3, 1.5], [1.3, 1.3, 1.5], [1.3, 0.7, 1.5]]]
+
+[[importance]]
+type = "camera"
+name = "eye"
+eye = [1.0, -1.5, 1.0]
+target = [1.0, 1.0, 0.4]
+up = [0.0, 0.0, 1.0]
+fov = 50.0
+resolution = [24, 24]
+
+[[importance]]
+type = "path"
+name = "walk"
+keyframes = [
+    { eye = [0.4, -1.2, 0.9], target = [1.0, 1.5, 0.3] },
+    { eye = [1.6, -1.2, 0.9], target = [1.0, 1.5, 0.3] },
+]
+up = [0.0, 0.0, 1.0]
+fov = 50.0
+resolution = [24, 24]
+frames = 4
+"""
+
+
+@pytest.fixture(scope="module")
+def tiny_scene(tmp_path_factory):
+    path = tmp_path_factory.mktemp("scene") / "tiny.toml"
+    path.write_text(TINY)
+    return path
+
+
+@pytest.fixture(scope="module")
+def passes(tiny_scene):
+    """The solutions ``on_pass`` sees for the tiny scene at TOL, and the final one."""
+    seen = []
+    final = solver.solve(solver.load_scene(str(tiny_scene)), method="importance",
+                         tol=float(TOL), on_pass=lambda s: seen.append(Result.from_solution(s)))
+    assert len(seen) >= 2, "the tiny scene should refine at least once"
+    return seen, final
+
+
+def animate(scene, out, *options):
+    return main(["animate", str(scene), "--out", str(out), "--size", "96x96", "--tol", TOL,
+                 "--quiet", *options])
+
+
+# --------------------------------------------------------------------------- animate
+
+def test_animate_writes_a_gif_with_one_frame_per_pass(tiny_scene, passes, tmp_path, capsys):
+    out = tmp_path / "movie" / "tiny.gif"
+    assert animate(tiny_scene, out, "--fps", "5") == 0
+    with Image.open(out) as gif:
+        assert gif.n_frames == len(passes[0])
+        assert gif.size == (96, 96)
+        assert gif.info["duration"] == 200
+        frames = []
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            frames.append(np.asarray(gif.convert("RGB"), int))
+    # the frames differ (the mesh and the caption change) and are not blank
+    assert all(np.abs(a - b).sum() > 0 for a, b in zip(frames, frames[1:]))
+    assert all(f.std() > 10 for f in frames)
+    assert f"wrote {out}" in capsys.readouterr().out
+    assert [p.name for p in out.parent.iterdir()] == ["tiny.gif"], "temporary file left behind"
+
+
+def test_animate_importance_frames_carry_each_pass_importance(passes):
+    seen, final = passes
+    for result in seen:
+        mesh = result.mesh
+        for name in ("importance", "direct_importance", "error"):
+            values = np.asarray(mesh.cell_data[name])
+            assert len(values) == mesh.n_cells and np.all(np.isfinite(values))
+            assert values.min() >= 0 and values.max() > 0, name
+    # each pass's fields are its own: later passes have more, smaller elements
+    assert seen[-1].mesh.n_cells > seen[0].mesh.n_cells
+
+
+def test_animate_importance_field_gif(tiny_scene, passes, tmp_path):
+    out = tmp_path / "importance.gif"
+    assert animate(tiny_scene, out, "--field", "importance", "--camera", "isometric") == 0
+    with Image.open(out) as gif:
+        assert gif.n_frames == len(passes[0])
+
+
+def test_animate_writes_an_mp4_with_the_walk(tiny_scene, passes, tmp_path):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg",
+                                         reason="imageio-ffmpeg is not installed: no MP4")
+    try:
+        imageio_ffmpeg.get_ffmpeg_exe()
+    except RuntimeError as error:
+        pytest.skip(f"no ffmpeg from imageio-ffmpeg: {error}")
+    out = tmp_path / "tiny.mp4"
+    # an odd size: H.264 in yuv420p needs even ones, the frames are padded
+    assert main(["animate", str(tiny_scene), "--out", str(out), "--size", "95x71",
+                 "--tol", TOL, "--path", "walk", "--fps", "4", "--quiet"]) == 0
+    frames, seconds = imageio_ffmpeg.count_frames_and_secs(str(out))
+    assert frames == len(passes[0]) + 4
+    assert seconds == pytest.approx(frames / 4, abs=0.3)
+    reader = imageio_ffmpeg.read_frames(str(out))
+    assert next(reader)["size"] == (96, 72)
+    reader.close()
+
+
+@pytest.mark.parametrize("options, message", [
+    (["--out", "movie.avi"], "unknown movie format '.avi'"),
+    (["--out", "movie"], "unknown movie format '(no suffix)'"),
+    (["--out", "m.gif", "--camera", "nowhere"], "no camera named 'nowhere'"),
+    (["--out", "m.gif", "--path", "eye"], "no camera path named 'eye' (available: walk)"),
+    (["--out", "m.gif", "--field", "nonsense"], "cannot be animated"),
+    (["--out", "m.gif", "--field", "error", "--method", "hr"], "needs --method importance"),
+    (["--out", "m.gif", "--field", "importance", "--method", "hr"], "needs --method importance"),
+    (["--out", "m.gif", "--fps", "0"], "--fps"),
+    (["--out", "m.gif", "--size", "10x10"], "--size"),
+])
+def test_animate_bad_arguments_are_one_line_exit_2(tiny_scene, tmp_path, capsys, monkeypatch,
+                                                   options, message):
+    monkeypatch.chdir(tmp_path)
+    assert main(["animate", str(tiny_scene), "--quiet", *options]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("hradviz animate: error: ") and err.count("\n") == 1, err
+    assert message in err
+    assert list(tmp_path.iterdir()) == [], "nothing is written"
+
+
+# --------------------------------------------------------------------------- view
+
+def test_view_build_viewer_off_screen(passes, tmp_path):
+    result = Result.from_solution(passes[1])
+    plotter, state = build_viewer(result, off_screen=True, camera="isometric", size=(300, 240),
+                                  screenshot_dir=tmp_path)
+    try:
+        # every key is registered with the interactor
+        callbacks = plotter.iren._key_press_event_callbacks
+        for key, method, _, _ in KEYS:
+            assert getattr(state, method) in callbacks[key], key
+            assert state.keys[key] == getattr(state, method)
+
+        # f: the next field, drawn with its own scalars
+        assert state.field == "radiosity"
+        assert state.field_actor.mapper.GetArrayName() == "display_rgb"
+        state.cycle_field()
+        assert state.field == state.fields[1] == "importance"
+        assert state.field_actor.mapper.GetArrayName() == "importance"
+        assert "importance, 1/(sr m²)" in plotter.scalar_bars.keys()
+
+        # e: the mesh is one more actor
+        drawn = len(state.visible_actors())
+        state.toggle_edges()
+        assert state.edges and len(state.visible_actors()) == drawn + 1
+        assert state.edge_actor.mapper.dataset.n_lines > 0
+        state.toggle_edges()
+        assert not state.edges and len(state.visible_actors()) == drawn
+
+        # l: the links, coloured by error on a log scale, with their own scalar bar
+        state.toggle_links()
+        assert state.links and state.links_actor.GetVisibility()
+        assert state.links_actor.mapper.GetArrayName() == "error"
+        assert state.links_actor.mapper.GetLookupTable().GetScale() == 1  # VTK_SCALE_LOG10
+        assert state.links_actor.mapper.dataset.n_cells == int(
+            (np.asarray(result.links.cell_data["error"]) > 0).sum())
+        assert plotter.scalar_bars[LINKS_TITLE].GetVisibility()
+        state.toggle_links()
+        assert not state.links_actor.GetVisibility()
+
+        # i: the camera frustum and the walk are drawn from outside, and hidden
+        assert state.overlays and len(state.overlay_actors) >= 2
+        before = len(state.visible_actors())
+        state.toggle_overlays()
+        assert len(state.visible_actors()) == before - len(state.overlay_actors)
+        state.toggle_overlays()
+        assert len(state.visible_actors()) == before
+
+        # a real key press reaches the same callbacks
+        plotter.iren.interactor.SetKeySym("f")
+        plotter.iren.interactor.InvokeEvent("KeyPressEvent")
+        assert state.field == state.fields[2]
+        assert state.field_actor.mapper.GetArrayName() == state.field
+
+        # s and h
+        path = state.save_screenshot()
+        assert path.parent == tmp_path and path.name.startswith("screenshot_")
+        with Image.open(path) as image:
+            assert image.size == (300, 240)
+        state.print_help()
+        assert "s  save a screenshot" in state.messages[-1]
+        # the key list is drawn
+        assert "f field" in plotter.actors["hradviz-keys"].input
+    finally:
+        plotter.close()
+
+
+def test_view_keeps_the_camera_when_the_field_changes(passes):
+    plotter, state = build_viewer(Result.from_solution(passes[1]), off_screen=True,
+                                  size=(200, 200))
+    try:
+        plotter.camera.azimuth = 25.0
+        where = plotter.camera_position
+        state.cycle_field()
+        assert np.allclose(plotter.camera_position.position, where.position)
+    finally:
+        plotter.close()
+
+
+def test_view_without_links_says_so(tmp_path):
+    folder = tmp_path / "hr"
+    solution = solver.solve(solver.load_scene(str(ROOT / "data" / "two_squares.toml")),
+                            method="hr", tol=1e-2)
+    solution.save(folder)
+    plotter, state = build_viewer(str(folder), off_screen=True, size=(200, 200))
+    try:
+        assert "importance" not in state.fields
+        state.toggle_links()
+        assert not state.links and "no links.vtp" in state.messages[-1]
+    finally:
+        plotter.close()
+
+
+def test_view_errors_are_exit_2(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "missing")]) == 2
+    assert "no such result folder" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- demo
+
+def test_demo_data_is_found():
+    folder = data_folder()
+    assert (folder / "cornell.toml").is_file()
+
+
+def test_demo_quick_end_to_end(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--quick", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    written = [Path(p) for p in re.findall(r"^wrote (.+)$", printed, flags=re.M)]
+    assert written and all(p.is_file() for p in written), printed
+    present = [d for d in DEMOS if (data_folder() / f"{d.name}.toml").is_file()]
+    assert {"cornell", "museum", "theater"} <= {d.name for d in present}
+    for demo in present:
+        folder = out / demo.name
+        for name in ("solution.vtp", "stats.json", "links.vtp", "figure.png", "radiance.png",
+                     "importance.png"):
+            assert folder / name in written, f"{demo.name}/{name} not written"
+        with Image.open(folder / "figure.png") as image:
+            assert image.size[0] == 320
+            assert np.asarray(image.convert("RGB")).std() > 10
+        with Image.open(folder / "importance.png") as image:
+            assert image.size == (320, round(320 / demo.aspect))
+    assert (out / "cornell" / "image_camera.npy") in written
+    assert (out / "museum" / "image_visitor.npy") in written
+
+
+def test_demo_unknown_scene_is_exit_2(tmp_path, capsys):
+    assert main(["demo", "--quick", "--out", str(tmp_path), "--scenes", "atlantis"]) == 2
+    assert "no demo scene 'atlantis'" in capsys.readouterr().err

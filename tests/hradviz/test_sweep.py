@@ -1,0 +1,230 @@
+"""``hradviz.sweep`` (one solve per process, through dask), ``hradviz chart`` and ``hradviz batch``.
+
+Every solve here is a few hundred links: the time goes to starting Python and
+the local dask cluster, so the tests keep the number of solves small.
+"""
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from hradviz.cli import main
+from hradviz.cli.chart import COLUMNS
+from hradviz.sweep import Job, local_cluster, reused_row, run_job, run_jobs
+
+ROOT = Path(__file__).resolve().parents[2]
+TWO_SQUARES = str(ROOT / "data" / "two_squares.toml")
+PNG = b"\x89PNG\r\n\x1a\n"
+
+#: Two squares (as data/two_squares.toml) and a small camera between them looking down.
+SQUARES_WITH_CAMERA = """
+[scene]
+name = "squares_camera"
+
+[[surface]]
+name = "emitter"
+reflectance = 0.0
+emission = 1.0
+polygons = [[[0.0, 1.0, 1.0], [1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [0.0, 0.0, 1.0]]]
+
+[[surface]]
+name = "receiver"
+reflectance = [0.5, 0.4, 0.3]
+polygons = [[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]]]
+
+[[importance]]
+type = "camera"
+name = "cam"
+eye = [0.5, 0.5, 0.6]
+target = [0.5, 0.5, 0.0]
+up = [0.0, 1.0, 0.0]
+fov = 60.0
+resolution = [16, 16]
+"""
+
+
+def assert_one_line_error(err, command, *expected):
+    """``err`` is one ``hradviz COMMAND: error:`` line holding every ``expected`` string."""
+    assert err.count("\n") == 1 and err.endswith("\n"), err
+    assert err.startswith(f"hradviz {command}: error: "), err
+    assert "Traceback" not in err
+    for text in expected:
+        assert text in err, (text, err)
+
+
+@pytest.fixture(scope="module")
+def scheduler():
+    """The address of a LocalCluster of 2 worker processes that chart and batch share.
+
+    Starting a cluster takes seconds; ``run_jobs``'s own default cluster is
+    tested once, in ``test_run_jobs_on_a_local_cluster_keeps_the_job_order``.
+    """
+    cluster = local_cluster(2)
+    try:
+        yield cluster.scheduler_address
+    finally:
+        cluster.close()
+
+
+@pytest.fixture
+def camera_scene(tmp_path):
+    path = tmp_path / "squares_camera.toml"
+    path.write_text(SQUARES_WITH_CAMERA)
+    return str(path)
+
+
+def test_run_job_returns_the_row_of_its_stats(tmp_path):
+    out = tmp_path / "hr"
+    row = run_job(Job(TWO_SQUARES, "hr", tol=1e-3, out=str(out)))
+    stats = json.loads((out / "stats.json").read_text())
+    assert row["error"] is None and row["exit_status"] == 0
+    assert (row["method"], row["parameter"], row["tol"]) == ("hr", "tol", 1e-3)
+    for key in ("links", "leaves", "rays", "passes", "peak_memory_mb"):
+        assert row[key] == stats[key], key
+    assert row["time_s"] == stats["time_s"]["total"] > 0
+    assert row["process_s"] >= row["time_s"]
+    assert row["peak_memory_mb"] > 0 and row["links"] > 2
+
+    # --reuse: the same job's row again from its folder, without solving (nor a cluster)
+    (again,) = run_jobs([Job(TWO_SQUARES, "hr", tol=1e-3, out=str(out))], reuse=True)
+    assert again["reused"] and again["links"] == row["links"]
+    assert again["process_s"] == row["process_s"] and again["time_s"] == row["time_s"]
+    assert reused_row(Job(TWO_SQUARES, "hr", tol=2e-3, out=str(out))) is None
+    assert reused_row(Job(TWO_SQUARES, "hr", tol=1e-3, seed=1, out=str(out))) is None
+
+
+def test_a_failing_job_gives_a_row_with_its_error_and_does_not_raise(tmp_path):
+    row = run_job(Job(str(tmp_path / "missing.toml"), "hr", out=str(tmp_path / "x")))
+    assert row["exit_status"] == 2
+    assert row["error"].startswith("hradviz solve: error: ") and "no such file" in row["error"]
+    assert "\n" not in row["error"]
+    assert row["time_s"] is None and row["sensors"] == {}
+
+
+def test_run_jobs_on_a_local_cluster_keeps_the_job_order(tmp_path):
+    jobs = [Job(TWO_SQUARES, "uniform", level=2, out=str(tmp_path / "u2")),
+            Job(str(tmp_path / "missing.toml"), "hr", out=str(tmp_path / "bad")),
+            Job(TWO_SQUARES, "uniform", level=0, out=str(tmp_path / "u0"))]
+    rows = run_jobs(jobs, workers=2, progress=False)
+    assert [r["out"] for r in rows] == [str(tmp_path / name) for name in ("u2", "bad", "u0")]
+    assert [r["level"] for r in rows[::2]] == [2, 0]
+    # 16 leaves a side at level 2: 16 * 16 * 2 ordered pairs; level 0: the two roots
+    assert [r["links"] for r in rows[::2]] == [512, 2]
+    assert rows[0]["error"] is None and rows[2]["error"] is None
+    assert rows[1]["exit_status"] == 2 and "no such file" in rows[1]["error"]
+
+
+def test_chart_writes_the_png_and_the_csv(tmp_path, camera_scene, scheduler, capsys):
+    out, table = tmp_path / "chart.png", tmp_path / "chart.csv"
+    status = main(["chart", camera_scene, "--sensor", "cam", "--methods", "uniform,importance",
+                   "--levels", "0,1", "--tols", "importance=1e-2,1e-3", "--reference-factor",
+                   "1", "--out", str(out), "--csv", str(table), "--work", str(tmp_path / "runs"),
+                   "--scheduler", scheduler, "--quiet"])
+    stdout, _ = capsys.readouterr()
+    assert status == 0, stdout
+    assert out.read_bytes().startswith(PNG)
+    with open(table, newline="") as file:
+        rows = list(csv.DictReader(file))
+    assert tuple(rows[0]) == COLUMNS
+    assert [(r["role"], r["method"], r["parameter"]) for r in rows] == [
+        ("sweep", "uniform", "level"), ("sweep", "uniform", "level"),
+        ("sweep", "importance", "tol"), ("sweep", "importance", "tol"),
+        ("reference", "hr", "tol")]
+    assert [r["default"] for r in rows[2:4]] == ["False", "True"]  # importance's 1e-3
+    for r in rows:
+        assert r["error"] == "" and int(r["links"]) > 0 and float(r["time_s"]) >= 0
+        assert float(r["sensor_value"]) > 0
+        assert float(r["sensor_error"]) >= 0 and float(r["image_rms_error"]) >= 0
+    assert float(rows[-1]["sensor_error"]) == 0.0  # the reference against itself
+    assert "reference: hr at tol 0.0001 (1/1 of its default" in stdout
+    assert f"wrote {out}" in stdout and "importance  tol 0.001 *" in stdout
+
+
+def test_chart_rejects_an_unknown_sensor_and_a_missing_reference(tmp_path, camera_scene,
+                                                                  capsys):
+    args = ["chart", camera_scene, "--out", str(tmp_path / "c.png")]
+    assert main([*args, "--sensor", "nobody"]) == 2
+    assert_one_line_error(capsys.readouterr().err, "chart", "nobody", "cam")
+    assert main([*args, "--sensor", "cam", "--reference", str(tmp_path / "none")]) == 2
+    assert_one_line_error(capsys.readouterr().err, "chart", "stats.json", "no such file")
+    assert not (tmp_path / "c.png").exists()
+
+
+def test_batch_reports_every_job_and_exits_1_when_one_fails(tmp_path, scheduler, capsys):
+    jobs = tmp_path / "jobs.toml"
+    jobs.write_text(f"""
+[[job]]
+scene = "{TWO_SQUARES}"
+method = "uniform"
+level = [1]
+out = "runs/{{scene}}_{{param}}"
+screenshots = [{{field = "level", out = "level.png", size = [64, 64]}}]
+
+[[job]]
+scene = "missing.toml"
+out = "runs/missing"
+""")
+    assert main(["batch", str(jobs), "--scheduler", scheduler, "--quiet"]) == 1
+    stdout, _ = capsys.readouterr()
+    lines = stdout.splitlines()
+    assert lines[0].split()[:3] == ["#", "job", "links"]
+    assert "two_squares uniform level 1" in lines[1] and " 32 " in lines[1]
+    assert "missing" in lines[2] and "failed (2): hradviz solve: error:" in lines[2]
+    assert "1 of 2 jobs ok, 1 failed" in stdout
+    assert json.loads((tmp_path / "runs" / "two_squares_level1" / "stats.json").read_text())
+    shot = tmp_path / "runs" / "two_squares_level1" / "level.png"
+    assert shot.read_bytes().startswith(PNG) and "1/1" in lines[1]
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("[[job]]\nscene = 'a.toml'\nout = 'x'\nmethod = 'fast'\n", ["job 1", "'method'", "fast"]),
+    ("[[job]]\nscene = 'a.toml'\n", ["job 1", "'out'", "required"]),
+    ("[[job]]\nscene = 'a.toml'\nout = 'x'\ntol = -1.0\n", ["'tol'", "positive"]),
+    ("[[job]]\nscene = 'a.toml'\nout = 'x'\ncolour = 1\n", ["'colour'", "unknown key"]),
+    ("[[job]]\nscene = 'a.toml'\nout = 'x_{speed}'\n", ["'out'", "{speed}"]),
+    ("[[job]]\nscene = 'a.toml'\nout = 'x'\ntol = [1e-3, 1e-4]\n", ["'out'", "two jobs"]),
+    ("[[job]]\nscene = 'a.toml'\nout = 'x'\nscreenshots = [{field = 'heat', out = 'a.png'}]\n",
+     ["'screenshots[0].field'", "heat"]),
+    ("[[job]\nscene = 'a.toml'\n", ["not valid TOML"]),
+    ("[job]\nscene = 'a.toml'\n", ["'job'", "no [[job]] tables"]),
+])
+def test_a_bad_jobs_file_is_one_line_naming_the_file_and_the_field(tmp_path, capsys, text,
+                                                                    expected):
+    jobs = tmp_path / "jobs.toml"
+    jobs.write_text(text)
+    assert main(["batch", str(jobs)]) == 2
+    assert_one_line_error(capsys.readouterr().err, "batch", str(jobs), *expected)
+
+
+def test_batch_expands_lists_into_one_job_per_combination(tmp_path, capsys):
+    jobs = tmp_path / "jobs.toml"
+    jobs.write_text("[[job]]\nscene = 'cornell.toml'\nmethod = ['uniform', 'hr', 'importance']\n"
+                    "tol = [1e-3, 3e-4]\nlevel = [0, 1]\nimportance = 'camera'\n"
+                    "out = 'out/{method}_{param}'\n")
+    assert main(["batch", str(jobs), "--dry-run"]) == 0
+    commands = capsys.readouterr().out.splitlines()
+    assert len(commands) == 6
+    assert commands[0].startswith("hradviz solve ") and "--level 0" in commands[0]
+    assert "--method hr" in commands[2] and "--tol 0.001" in commands[2]
+    assert all(c.endswith("--importance camera") for c in commands)
+    assert f"--out {tmp_path / 'out' / 'importance_tol0.0003'}" in commands[5]
+
+
+def test_the_tolerance_series_holds_the_default_and_seeds_are_pooled_per_point():
+    from hradviz.cli.chart import aggregate, image_rms_error, tolerance_series
+
+    series = tolerance_series(1e-3, steps=2, ratio=10.0)
+    assert series[2] == 1e-3 and series[0] > series[-1] and len(series) == 5
+    runs = [{"value": 1e-3, "links": n, "sensor_error": e, "default": True, "parameter": "tol"}
+            for n, e in [(100, 0.03), (300, 0.04)]]
+    (point,) = aggregate(runs, "links", "sensor_error")
+    assert point["x"] == 200 and point["n"] == 2 and point["default"]
+    assert point["y"] == pytest.approx((0.5 * (0.03**2 + 0.04**2)) ** 0.5)
+    assert (point["lo"], point["hi"]) == (0.03, 0.04)
+    import numpy as np
+    reference = np.full((2, 2, 3), 2.0)
+    assert image_rms_error(reference + 0.5, reference) == pytest.approx(0.25)
+    assert np.isnan(image_rms_error(None, reference))
