@@ -37,6 +37,9 @@ import numpy as np  # noqa: E402
 
 CORNELL = ROOT / "data" / "cornell.toml"
 REFERENCE_TOL = 1e-5
+# The reference also takes more rays per link: at the default ray count the
+# visibility estimate itself is biased by 1-2% on the Cornell box.
+REFERENCE_RAYS = 64
 
 
 # --- Scenes ---------------------------------------------------------------------------
@@ -112,7 +115,7 @@ def peak_rss_mb():
     return None, maxrss
 
 
-def _solve_job(spec, method, tol, seed):
+def _solve_job(spec, method, tol, seed, settings):
     """Run in a spawned child: one warm-up solve of two squares, then the measured solve."""
     from solver.analytic import parallel_squares
     from solver.solve import solve
@@ -121,7 +124,7 @@ def _solve_job(spec, method, tol, seed):
     solve(parallel_squares(), method="hr")  # first-call costs (lazy imports, embree init)
     baseline, _ = peak_rss_mb()
     t0 = time.perf_counter()
-    sol = solve(scene, method=method, tol=tol, seed=seed)
+    sol = solve(scene, method=method, tol=tol, seed=seed, **settings)
     wall = time.perf_counter() - t0
     peak, maxrss = peak_rss_mb()
     if peak is None:
@@ -135,10 +138,10 @@ def _solve_job(spec, method, tol, seed):
                                   "iterations", "budget_reached", "time_s", "surfaces")}}
 
 
-def solve_fresh(spec, method="hr", tol=None, seed=0):
+def solve_fresh(spec, method="hr", tol=None, seed=0, **settings):
     """``_solve_job`` in a new spawned process (so ru_maxrss is this solve's)."""
     with ProcessPoolExecutor(1, mp_context=get_context("spawn")) as pool:
-        return pool.submit(_solve_job, spec, method, tol, seed).result()
+        return pool.submit(_solve_job, spec, method, tol, seed, settings).result()
 
 
 # --- Formatting -----------------------------------------------------------------------
@@ -187,10 +190,11 @@ def bench_cornell(quick):
 
     ref_tol = DEFAULT_TOL["hr"] / 3 if quick else REFERENCE_TOL
     lines = ["## 1. Cornell box, method hr, default tolerance", ""]
-    ref = solve_fresh(spec, tol=ref_tol, seed=0)
+    ref = solve_fresh(spec, tol=ref_tol, seed=0, rays_per_link=REFERENCE_RAYS)
     runs = [solve_fresh(spec, seed=0) for _ in range(runs_n)]
     other_seeds = [] if quick else [solve_fresh(spec, seed=s) for s in (1, 2)]
-    ref_check = None if quick else solve_fresh(spec, tol=ref_tol, seed=1)
+    ref_check = None if quick else solve_fresh(spec, tol=ref_tol, seed=1,
+                                               rays_per_link=REFERENCE_RAYS)
 
     same = all(r["links"] == runs[0]["links"] and r["rays"] == runs[0]["rays"] for r in runs)
     phases = phase_medians(runs)
@@ -225,7 +229,8 @@ def bench_cornell(quick):
              ["runs identical (links, rays)", "yes" if same else "NO"]]
     lines += [table(["quantity", "value"], rows), ""]
 
-    lines += [f"Reference: hr, tol {ref_tol:g}, seed 0: {ref['links']} links, {ref['leaves']} "
+    lines += [f"Reference: hr, tol {ref_tol:g}, {REFERENCE_RAYS} rays per link, seed 0: "
+              f"{ref['links']} links, {ref['leaves']} "
               f"leaves, {ref['rays']} rays, {ref['passes']} passes, wall {ref['wall']:.2f} s "
               f"(time_s.total {ref['time_s']['total']:.2f} s), peak RSS (VmHWM) {ref['peak_mb']:.1f} MB"
               f"{', budget reached' if ref['budget_reached'] else ''}.", ""]

@@ -115,7 +115,7 @@ class SolverConfig:
     method: str = "hr"
     tol: float | None = None
     level: int = 2
-    rays_per_link: int = 16
+    rays_per_link: int = 32
     partial_rays: int = 2
     shaft_test: bool = True
     quadrature_level: int = 1

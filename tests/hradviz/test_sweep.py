@@ -87,11 +87,13 @@ def test_run_job_returns_the_row_of_its_stats(tmp_path):
     assert row["time_s"] == stats["time_s"]["total"] > 0
     assert row["process_s"] >= row["time_s"]
     assert row["peak_memory_mb"] > 0 and row["links"] > 2
+    assert len(row["solver"]) == 12  # the fingerprint of the solver sources and the scene
 
     # --reuse: the same job's row again from its folder, without solving (nor a cluster)
     (again,) = run_jobs([Job(TWO_SQUARES, "hr", tol=1e-3, out=str(out))], reuse=True)
     assert again["reused"] and again["links"] == row["links"]
     assert again["process_s"] == row["process_s"] and again["time_s"] == row["time_s"]
+    assert again["solver"] == row["solver"]
     assert reused_row(Job(TWO_SQUARES, "hr", tol=2e-3, out=str(out))) is None
     assert reused_row(Job(TWO_SQUARES, "hr", tol=1e-3, seed=1, out=str(out))) is None
 
