@@ -20,6 +20,7 @@ Examples
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -137,6 +138,23 @@ def _subprocess_env():
     return env
 
 
+def solver_fingerprint(*files):
+    """12 hex digits of a SHA-1 over the solver's source files (``solver/*.py``) and ``files``.
+
+    Recorded with every run (with its scene file), so that a sweep whose runs were
+    solved by different versions of the solver or the scene (files edited while it
+    ran) can say so. A file that cannot be read counts as empty.
+    """
+    digest = hashlib.sha1()
+    for path in [*sorted((PACKAGE_ROOT / "solver").glob("*.py")), *map(Path, files)]:
+        digest.update(path.name.encode())
+        try:
+            digest.update(path.read_bytes())
+        except OSError:
+            pass
+    return digest.hexdigest()[:12]
+
+
 def last_line(text):
     """The last non-empty line of ``text`` (a command's one-line error), or ''."""
     lines = [line.strip() for line in text.splitlines() if line.strip()]
@@ -151,7 +169,7 @@ def base_row(job):
             "tol": job.tol, "level": job.level, "seed": job.seed,
             "importance": list(job.importance) if job.importance else None, "out": job.out,
             "error": None, "exit_status": 0, "process_s": None, "time_s": None,
-            "sensors": {}, "screenshots": []}
+            "sensors": {}, "screenshots": [], "solver": None}
 
 
 def stats_row(job, stats):
@@ -199,6 +217,8 @@ def run_job(job, timeout=None):
     """
     row = base_row(job)
     command = [sys.executable, "-m", "hradviz.cli", *job.command()]
+    fingerprint = solver_fingerprint(job.scene)
+    row["solver"] = fingerprint
     t0 = time.perf_counter()
     try:
         done = subprocess.run(command, capture_output=True, text=True, env=_subprocess_env(),
@@ -221,8 +241,11 @@ def run_job(job, timeout=None):
     except (OSError, ValueError, KeyError) as error:
         row.update(error=f"no usable stats.json in {job.out}: {error}", exit_status=1)
     row["process_s"] = process_s
+    row["solver"] = fingerprint
+    if fingerprint != solver_fingerprint(job.scene):
+        row["solver"] = f"{fingerprint} (changed during the run)"
     if row["error"] is None:
-        _write_record(job, process_s)
+        _write_record(job, process_s, row["solver"])
     row["screenshots"] = [take_screenshot(job, shot) for shot in job.screenshots]
     failed = [s for s in row["screenshots"] if s["error"]]
     if failed and row["error"] is None:
@@ -230,15 +253,17 @@ def run_job(job, timeout=None):
     return row
 
 
-#: Written beside stats.json by ``run_job``: the command and its process wall time.
+#: Written beside stats.json by ``run_job``: the command, its process wall time and
+#: the ``solver_fingerprint`` it ran with.
 RECORD = "sweep.json"
 
 
-def _write_record(job, process_s):
+def _write_record(job, process_s, fingerprint):
     """Write ``RECORD`` into the job's folder (kept by ``reused_row``); never raises."""
     from solver.solution import write_atomically
 
-    text = json.dumps({"command": job.command(), "process_s": process_s}, indent=2)
+    text = json.dumps({"command": job.command(), "process_s": process_s,
+                       "solver": fingerprint}, indent=2)
     try:
         write_atomically(Path(job.out), {RECORD: lambda path: path.write_text(text)})
     except OSError:
@@ -314,8 +339,9 @@ def reused_row(job):
         return None
     row["reused"] = True
     try:
-        row["process_s"] = json.loads((Path(job.out) / RECORD).read_text())["process_s"]
-    except (OSError, ValueError, KeyError, TypeError):
+        record = json.loads((Path(job.out) / RECORD).read_text())
+        row["process_s"], row["solver"] = record.get("process_s"), record.get("solver")
+    except (OSError, ValueError, AttributeError):
         pass
     return row
 

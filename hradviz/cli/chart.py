@@ -24,6 +24,7 @@ import json
 import math
 import os
 import platform
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +32,7 @@ import numpy as np
 #: The CSV columns, in order.
 COLUMNS = ("role", "method", "parameter", "value", "seed", "default", "time_s", "process_s",
            "peak_memory_mb", "links", "leaves", "rays", "sensor_value", "sensor_error",
-           "image_rms_error", "budget_reached", "exit_status", "error", "out")
+           "image_rms_error", "budget_reached", "exit_status", "error", "solver", "out")
 #: Line colours per method (colour-blind safe: Okabe-Ito).
 COLORS = {"uniform": "#555555", "hr": "#0072B2", "importance": "#D55E00"}
 MARKERS = {"uniform": "s", "hr": "o", "importance": "^"}
@@ -233,6 +234,10 @@ class Reference:
         self.value = sensor_value(stats.get("sensors"), sensor)
         self.image = load_image(folder, sensor)
         self.description = description
+        try:
+            self.solver = json.loads((self.folder / "sweep.json").read_text()).get("solver")
+        except (OSError, ValueError, AttributeError):
+            self.solver = None  # solved by hand: the solver version is not known
 
     @classmethod
     def from_folder(cls, folder, scene, sensor):
@@ -273,7 +278,7 @@ def reference_row(reference, sensor):
             "sensor_value": reference.value, "sensor_error": 0.0,
             "image_rms_error": 0.0 if reference.image is not None else float("nan"),
             "budget_reached": stats.get("budget_reached"), "exit_status": 0, "error": "",
-            "out": str(reference.folder), "reused": False}
+            "solver": reference.solver, "out": str(reference.folder), "reused": False}
 
 
 def chart_row(row, sensor, reference, role="sweep"):
@@ -289,7 +294,8 @@ def chart_row(row, sensor, reference, role="sweep"):
             "leaves": row.get("leaves"), "rays": row.get("rays"), "sensor_value": value,
             "sensor_error": error, "image_rms_error": image_rms_error(image, reference.image),
             "budget_reached": row.get("budget_reached"), "exit_status": row["exit_status"],
-            "error": row["error"] or "", "out": row["out"], "reused": row.get("reused", False)}
+            "error": row["error"] or "", "solver": row.get("solver"), "out": row["out"],
+            "reused": row.get("reused", False)}
 
 
 # --------------------------------------------------------------------------- output
@@ -602,6 +608,12 @@ def run(args):
            "seeds of the error, bars its range, time and links their means.")
         + (f" {failed} run(s) failed and are not drawn." if failed else ""),
     ]
+    versions = {r["solver"] for r in results if r["solver"]}
+    if len(versions) > 1 or any("changed" in v for v in versions):
+        note = (f"the solver's source changed while the sweep ran: {len(versions)} versions "
+                "(CSV column 'solver'); the runs are not comparable")
+        print(f"hradviz chart: warning: {note}", file=sys.stderr)
+        caption[-1] += f" Warning: {note}."
     exact = sum(1 for r in results if r["role"] == "sweep" and r["sensor_error"] == 0)
     if exact:
         caption[-1] += (f" {exact} run(s) match the reference's sensor value exactly (zero "
