@@ -27,6 +27,7 @@ import os
 import subprocess
 import sys
 import time
+import uuid
 from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import asdict, dataclass, replace
 from io import StringIO
@@ -408,8 +409,11 @@ def run_jobs(jobs, scheduler=None, workers=2, progress=True, timeout=None, reuse
     cluster = None if scheduler is not None else local_cluster(max(1, int(workers)))
     try:
         with Client(scheduler if scheduler is not None else cluster) as client:
-            futures = [client.submit(run_job, jobs[k], timeout, pure=False, key=f"job-{k}")
-                       for k in todo]
+            # keys unique to this call: a shared scheduler would hand another sweep's
+            # "job-0" result back for a key it already holds
+            tag = uuid.uuid4().hex[:12]
+            futures = [client.submit(run_job, jobs[k], timeout, pure=False,
+                                     key=f"hradviz-solve-{tag}-{k}") for k in todo]
             index = {future.key: k for k, future in zip(todo, futures)}
             failed = 0
             with tqdm(total=len(todo), desc="solves", unit="job", file=sys.stderr,
