@@ -25,6 +25,8 @@ import string
 import tomllib
 from pathlib import Path
 
+from .chart import add_cluster_options
+
 JOB_KEYS = ("scene", "method", "tol", "level", "importance", "seed", "out", "screenshots",
             "name")
 SHOT_KEYS = ("field", "out", "camera", "size", "edges")
@@ -40,12 +42,7 @@ def add_parser(subparsers):
                     "then its screenshots; print a summary table. Exit status 1 if any job "
                     "failed (it is in the table), 2 for a JOBS.toml that cannot be used.")
     parser.add_argument("jobs", metavar="JOBS.toml", help="the job file")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="a running dask scheduler (default: a local cluster)")
-    parser.add_argument("--workers", type=int, default=2,
-                        help="solves at a time on the local cluster (default 2)")
-    parser.add_argument("--timeout", type=float, default=None, metavar="S",
-                        help="seconds after which a solve is stopped and reported failed")
+    add_cluster_options(parser)
     parser.add_argument("--dry-run", action="store_true",
                         help="print the expanded jobs' commands and stop")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

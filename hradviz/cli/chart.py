@@ -89,18 +89,23 @@ def add_parser(subparsers):
                              "(default 0; the reference uses the first)")
     parser.add_argument("--work", default=None, metavar="DIR",
                         help="folder for the solves (default out/chart_<scene>_<sensor>)")
-    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="a running dask scheduler (default: a local cluster)")
-    parser.add_argument("--workers", type=int, default=2,
-                        help="solves at a time on the local cluster (default 2)")
-    parser.add_argument("--timeout", type=_positive_float, default=None, metavar="S",
-                        help="seconds after which a solve is stopped and reported failed")
+    add_cluster_options(parser)
     parser.add_argument("--reuse", action="store_true",
                         help="take the solves already in --work (same method, tolerance, "
                              "seed and sensor) from their stats.json instead of solving "
                              "again, e.g. to redraw the chart or to extend a sweep")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=run)
+
+
+def add_cluster_options(parser):
+    """--scheduler, --workers and --timeout, shared by ``chart`` and ``batch``."""
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="a running dask scheduler (default: a local cluster)")
+    parser.add_argument("--workers", type=int, default=2,
+                        help="solves at a time on the local cluster (default 2)")
+    parser.add_argument("--timeout", type=_positive_float, default=None, metavar="S",
+                        help="seconds after which a solve is stopped and reported failed")
 
 
 def _positive_float(text):
