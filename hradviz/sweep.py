@@ -89,6 +89,9 @@ class Job:
         Pictures rendered from the solution once it is written.
     label : str
         A name for tables (default: method and parameter).
+    options : tuple of str
+        Further ``hradviz solve`` arguments, e.g. a command-line camera's ``--eye X Y Z
+        --target X Y Z`` (``hradviz.cli.solve.camera_arguments``).
     """
 
     scene: str
@@ -100,6 +103,7 @@ class Job:
     out: str = "out"
     screenshots: tuple[Screenshot, ...] = ()
     label: str = ""
+    options: tuple[str, ...] = ()
 
     @property
     def parameter(self):
@@ -116,7 +120,7 @@ class Job:
             args += ["--tol", repr(float(self.tol))]
         if self.importance:
             args += ["--importance", *self.importance]
-        return args
+        return args + list(self.options)
 
     def absolute(self):
         """The same job with the scene, output and screenshot paths made absolute."""
@@ -319,13 +323,18 @@ def reused_row(job):
 
     The stats must be of the same method, seed and tolerance and hold the job's
     sensors (a uniform run's level is not in stats.json: its folder is trusted).
-    Jobs with screenshots are never reused.
+    A job with ``options`` must also have been run with the same command (its
+    ``RECORD``), since stats.json does not hold them all. Jobs with screenshots are
+    never reused.
     """
     if job.screenshots:
         return None
     try:
         stats = json.loads((Path(job.out) / "stats.json").read_text())
+        record = json.loads((Path(job.out) / RECORD).read_text()) if job.options else {}
     except (OSError, ValueError):
+        return None
+    if job.options and (not isinstance(record, dict) or record.get("command") != job.command()):
         return None
     if stats.get("method") != job.method or stats.get("seed") != job.seed:
         return None

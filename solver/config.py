@@ -38,6 +38,13 @@ class Tolerances:
     parallel : float
         Smallest sine of the angle between a camera's up vector and its view
         direction.
+    cluster_size : int
+        Most roots in a cluster at the bottom of the cluster tree.
+    cluster_separation : float
+        A link with a cluster at one end is made when the ends are farther
+        apart than this many times the clusters' radii (``clusters.initial_pairs``):
+        the 1/r^2 of its Monte Carlo point pairs then varies by at most
+        ((s + 1) / (s - 1))^2, 25 at 1.5.
     """
 
     planarity: float = 1e-4
@@ -49,6 +56,8 @@ class Tolerances:
     shaft_test_size: int = 20_000_000
     max_coordinate: float = 1e50
     parallel: float = 1e-9
+    cluster_size: int = 8
+    cluster_separation: float = 1.5
 
 
 TOLERANCES = Tolerances()
@@ -105,6 +114,14 @@ class SolverConfig:
         Names of the scene's importance sources to use; None for all.
     grey_channels : bool
         Solve one channel instead of three when every material is grey.
+    clusters : bool or None
+        Start from a cluster tree above the roots (``solver.clusters``)
+        instead of linking every pair of roots; None clusters scenes of more
+        than ``cluster_roots`` roots (hr and importance; uniform never).
+    cluster_roots : int
+    cluster_points : int
+        Point pairs that estimate the unoccluded form factor of a link with a
+        cluster at one end (``rays_per_link`` of them also cast a ray).
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -133,6 +150,9 @@ class SolverConfig:
     importance: tuple[str, ...] | None = None
     oracle: str = "spread"
     grey_channels: bool = True
+    clusters: bool | None = None
+    cluster_roots: int = 256
+    cluster_points: int = 32
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of

@@ -19,14 +19,24 @@ class SceneError(ValueError):
     field : str, optional
         The key at fault, e.g. ``"reflectance"``.
 
+    Attributes
+    ----------
+    path, message, where, field : str (where and field may be None)
+        The parameters (``path`` as a string), for callers that word the error
+        their own way (the command line names its options).
+
     Examples
     --------
-    >>> str(SceneError("a.toml", "must be in [0, 1)", "surface 'floor'", "reflectance"))
+    >>> error = SceneError("a.toml", "must be in [0, 1)", "surface 'floor'", "reflectance")
+    >>> str(error)
     "a.toml: surface 'floor': field 'reflectance': must be in [0, 1)"
+    >>> error.message
+    'must be in [0, 1)'
     """
 
     def __init__(self, path, message, where=None, field=None):
         self.path, self.where, self.field = str(path) or "<code>", where, field
+        self.message = message
         parts = [self.path]
         if where is not None:
             parts.append(where)

@@ -156,3 +156,29 @@ def random_points(poly, count, rng, shrink=0.0, dtype=np.float64):
     rows = np.arange(n)[:, None]
     return (v0.astype(dtype)[:, None, :] + u[..., None] * e[rows, t]
             + v[..., None] * e[rows, t + 1])
+
+
+def distance_to_polygon(points, poly):
+    """Euclidean distance from points to convex planar polygons (their closed areas).
+
+    Parameters
+    ----------
+    points : (n, 3) float64, m
+    poly : (n, k, 3) float64, m
+        One polygon per point; repeated vertices are allowed.
+
+    Returns
+    -------
+    (n,) float64, m
+    """
+    _, normal = area_normal(poly)
+    height = np.einsum("nj,nj->n", points - poly[:, 0], normal)
+    foot = points - height[:, None] * normal
+    start, edge = poly, np.roll(poly, -1, axis=1) - poly
+    # the foot is inside when it lies left of every edge (zero-length edges agree)
+    side = np.einsum("nkj,nj->nk", np.cross(edge, foot[:, None] - start), normal)
+    inside = (side >= 0).all(axis=1)
+    t = np.einsum("nkj,nkj->nk", points[:, None] - start, edge)
+    t = np.clip(t / np.maximum(np.einsum("nkj,nkj->nk", edge, edge), 1e-300), 0.0, 1.0)
+    to_edge = np.linalg.norm(points[:, None] - (start + t[..., None] * edge), axis=2).min(axis=1)
+    return np.where(inside, np.abs(height), to_edge)

@@ -1,9 +1,9 @@
 """The element hierarchy: rows of parallel arrays, roots first, children in blocks of four.
 
 Each input face is a root. A split appends the four children of every element
-split in that pass as one block, so refinement is array code. Elements are
-rows; ``first_child`` and ``n_children`` (not a fixed four) leave room for
-clusters of roots above them.
+split in that pass as one block, so refinement is array code. Above the roots
+may sit clusters (``solver.clusters``): rows with ``surface`` -1 whose
+``n_children`` children (clusters or roots) are consecutive rows.
 """
 from __future__ import annotations
 
@@ -25,19 +25,27 @@ class Hierarchy:
         Triangles repeat their last vertex.
     is_tri : (n,) bool
     parent : (n,) int64
-        -1 for roots.
+        -1 for roots (or for the top cluster when there are clusters).
     first_child : (n,) int64
         -1 for leaves.
     n_children : (n,) int64
     level : (n,) int64
-        0 for roots.
+        0 for roots, -1 for clusters.
     surface : (n,) int64
-        Index of the scene surface the element lies on.
+        Index of the scene surface the element lies on; -1 for clusters.
     root : (n,) int64
-        The root element each element descends from.
+        The root element each element descends from; -1 for clusters.
     area : (n,) float64, m^2
+        A cluster's is the total area of the roots in it.
     normal : (n, 3) float64
+        Zero for clusters.
     centroid : (n, 3) float64, m
+        A cluster's is the centre of its bounding box.
+    radius : (n,) float64, m
+        Largest distance from the centroid to a vertex (for a cluster, half
+        the diagonal of its bounding box).
+    span : (n, 2) int64
+        The roots ``span[i, 0] <= root < span[i, 1]`` the element covers.
     """
 
     vertices: np.ndarray
@@ -51,6 +59,8 @@ class Hierarchy:
     area: np.ndarray
     normal: np.ndarray
     centroid: np.ndarray
+    radius: np.ndarray
+    span: np.ndarray
 
     @classmethod
     def from_roots(cls, vertices, is_tri, surface):
@@ -65,12 +75,24 @@ class Hierarchy:
         n = len(vertices)
         area, normal = geometry.area_normal(vertices)
         minus = np.full(n, -1, dtype=np.int64)
+        centroid = geometry.centroid(vertices)
         return cls(vertices, is_tri, minus, minus.copy(), np.zeros(n, np.int64),
                    np.zeros(n, np.int64), np.asarray(surface, np.int64), np.arange(n), area,
-                   normal, geometry.centroid(vertices))
+                   normal, centroid, _radius(vertices, centroid),
+                   np.stack([np.arange(n), np.arange(1, n + 1)], axis=1))
 
     def __len__(self):
         return len(self.area)
+
+    @property
+    def is_cluster(self):
+        """(n,) bool: the rows that are clusters of roots."""
+        return self.surface < 0
+
+    @property
+    def roots(self):
+        """(r,) int64: the input faces (level 0)."""
+        return np.flatnonzero(self.level == 0)
 
     @property
     def leaves(self):
@@ -110,12 +132,25 @@ class Hierarchy:
         self.root = np.concatenate([self.root, np.repeat(self.root[ids], 4)])
         self.area = np.concatenate([self.area, area])
         self.normal = np.concatenate([self.normal, normal])
-        self.centroid = np.concatenate([self.centroid, geometry.centroid(children)])
+        centroid = geometry.centroid(children)
+        self.centroid = np.concatenate([self.centroid, centroid])
+        self.radius = np.concatenate([self.radius, _radius(children, centroid)])
+        self.span = np.concatenate([self.span, np.repeat(self.span[ids], 4, axis=0)])
         return self.first_child
 
     def children(self, ids):
-        """(len(ids), 4) int64: the children of split elements, row by row."""
-        return self.first_child[ids][:, None] + np.arange(4)
+        """The children of split elements or clusters (any number each).
+
+        Returns
+        -------
+        kids : (k,) int64
+        owner : (k,) int64
+            Position in ``ids`` of each kid's parent.
+        """
+        n = self.n_children[ids]
+        owner = np.repeat(np.arange(len(ids)), n)
+        offset = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
+        return self.first_child[ids][owner] + offset, owner
 
     def push_matrix(self):
         """Sparse ancestry of the leaves.
@@ -139,6 +174,11 @@ class Hierarchy:
         rows, cols = np.concatenate(rows), np.concatenate(cols)
         P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(leaves), len(self)))
         return leaves, P
+
+
+def _radius(vertices, centroid):
+    """(n,) float64, m: largest vertex distance from the centroid of (n, 4, 3) polygons."""
+    return np.linalg.norm(vertices - centroid[:, None], axis=2).max(axis=1)
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ def camera_rays(camera):
     Returns
     -------
     origins : (N, 3) float64, m
-        The eye, once per pixel; N = width * height.
+        On the near plane (the eye when ``near`` is 0), once per pixel; N = width * height.
     directions : (N, 3) float64
         Unit directions in row-major pixel order, pixel (0, 0) top left and
         rows top to bottom, so that per-pixel values reshape to (height, width).
@@ -47,7 +47,8 @@ def camera_rays(camera):
     d = forward + x[None, :, None] * right + y[:, None, None] * up
     d = d.reshape(-1, 3)
     d /= np.linalg.norm(d, axis=1)[:, None]
-    return np.broadcast_to(eye, d.shape).copy(), d
+    near = camera.near / (d @ forward)
+    return eye + near[:, None] * d, d
 
 
 def _hermite(points, s):

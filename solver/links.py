@@ -11,6 +11,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from . import geometry
+from .clusters import orientation_weights
 from .config import TOLERANCES
 from .errors import NonFiniteError
 from .form_factors import clip_to_front, point_factors
@@ -85,6 +86,127 @@ def facing(h, receiver, source):
 def evaluate(h, receiver, source, occluders, rng, config):
     """Form factors and visibility of new links (one batch, one embree call per round).
 
+    Links between faces are integrated at the receiver's cells
+    (``_evaluate_faces``); links with a cluster at one end by Monte Carlo
+    over point pairs (``_evaluate_clustered``).
+
+    Parameters
+    ----------
+    h : Hierarchy
+    receiver, source : (L,) int64
+    occluders : Occluders
+    rng : numpy.random.Generator
+    config : SolverConfig
+
+    Returns
+    -------
+    Links
+        Pairs that cannot exchange light are dropped.
+    """
+    clustered = h.is_cluster[receiver] | h.is_cluster[source]
+    links = Links.concat([method(h, receiver[mask], source[mask], occluders, rng, config)
+                          for method, mask in ((_evaluate_faces, ~clustered),
+                                               (_evaluate_clustered, clustered)) if mask.any()]
+                         or [Links.empty()])
+    check_finite_links(links)
+    return links.take(links.F > 0)
+
+
+def _evaluate_clustered(h, receiver, source, occluders, rng, config):
+    """Links with a cluster at one end: Monte Carlo over point pairs.
+
+    x on the receiver's surfaces and y on the source's are drawn half
+    uniformly in area and half in proportion to how much each root faces the
+    other end (``clusters.orientation_weights``): a defensive mixture
+    (Hesterberg 1995), so that the few faces of a cluster turned towards the
+    other end carry the estimate, and no weight exceeds twice the uniform
+    one. F0 = A_source * mean(g_x g_y cos_x cos_y / (pi r^2)), g the ratio of
+    the uniform density to the mixture, is an unbiased estimate of the
+    unoccluded form factor between the two sets of faces; it takes
+    ``cluster_points`` pairs, which cost no rays. Visibility is the
+    kernel-weighted share of the first ``rays_per_link`` pairs that face
+    each other whose segment is clear (the ratio estimator of ``_cast``). A
+    cluster has no receiver cells to spread over: ``spread`` is F itself,
+    the whole transfer being in doubt (Hanrahan's bound).
+    """
+    ahead = _ahead_of_faces(h, receiver, source)
+    receiver, source = receiver[ahead], source[ahead]
+    n = max(config.cluster_points, config.rays_per_link)
+    x, n_x, g_x = _sample_surfaces(h, receiver, source, n, rng, occluders.offset)
+    y, n_y, g_y = _sample_surfaces(h, source, receiver, n, rng, occluders.offset)
+    d = (y - x).astype(np.float64)
+    r2 = np.maximum(np.einsum("lkj,lkj->lk", d, d), 1e-300)
+    G = (np.maximum(np.einsum("lkj,lkj->lk", d, n_x), 0.0)
+         * np.maximum(-np.einsum("lkj,lkj->lk", d, n_y), 0.0) / (np.pi * r2 * r2))
+    G *= g_x * g_y
+    # where point pairs come very close, 1/r^2 can carry the mean past the bound 1
+    F0 = np.minimum(h.area[source] * G.mean(axis=1), 1.0)
+    # the rays go to the first pairs that face each other: no ray is wasted
+    rank = np.cumsum(G > 0, axis=1)
+    cast = (G > 0) & (rank <= config.rays_per_link)
+    clear = np.zeros_like(cast)
+    clear[cast] = occluders.segments_clear(x[cast], y[cast], n_x[cast].astype(np.float32),
+                                           n_y[cast].astype(np.float32))
+    weight = np.where(cast, G, 0.0).sum(axis=1)
+    V = np.where(clear, G, 0.0).sum(axis=1) / np.where(weight > 0, weight, 1.0)
+    F = F0 * V
+    return Links(receiver, source, F, F0, F.copy(), V)
+
+
+def _sample_surfaces(h, ids, others, count, rng, offset):
+    """Random points on the surfaces of link ends, from the mixture of ``_evaluate_clustered``.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    ids : (L,) int64
+        The ends sampled: a face element draws on itself, a cluster on its roots.
+    others : (L,) int64
+        The other end of each link.
+    count : int
+        Points per end, stratified over the mixture.
+    rng : numpy.random.Generator
+    offset : float, m
+        The ray offset; points keep off the edges by ``shrink_for_area``.
+
+    Returns
+    -------
+    points : (L, count, 3) float32, m
+    normal : (L, count, 3) float64
+        Of the face each point lies on.
+    g : (L, count) float64
+        Uniform density over the mixture's at each point (at most 2).
+    """
+    q, l, w = orientation_weights(h, ids, h.centroid[others], h.radius[others])
+    # mixture mass of each (root, link) entry; each link's entries sum to 1
+    mass = h.area[q] * (0.5 + 0.5 * w) / h.area[ids][l]
+    cumulative = np.concatenate([[0.0], np.cumsum(mass)])
+    first = np.searchsorted(l, np.arange(len(ids)))
+    last = np.append(first[1:], len(l)) - 1
+    # stratified, in random order: pairs of two draws stay independent
+    strata = rng.permuted(np.arange(count) + rng.random((len(ids), count)), axis=1) / count
+    start, total = cumulative[first], cumulative[last + 1] - cumulative[first]
+    target = start[:, None] + strata * total[:, None]
+    entry = np.clip(np.searchsorted(cumulative, target, side="right") - 1,
+                    first[:, None], last[:, None]).ravel()
+    face = q[entry]
+    points = geometry.random_points(h.vertices[face], 1, rng,
+                                    shrink_for_area(h.area[face], offset), np.float32)
+    return (points.reshape(len(ids), count, 3), h.normal[face].reshape(len(ids), count, 3),
+            (1.0 / (0.5 + 0.5 * w[entry])).reshape(len(ids), count))
+
+
+def _ahead_of_faces(h, receiver, source):
+    """(L,) bool: no face end has the other end's bounding sphere wholly behind it."""
+    def ahead(face, other):
+        height = np.einsum("lj,lj->l", h.centroid[other] - h.vertices[face, 0], h.normal[face])
+        return h.is_cluster[face] | (height + h.radius[other] > 0)
+    return ahead(receiver, source) & ahead(source, receiver)
+
+
+def _evaluate_faces(h, receiver, source, occluders, rng, config):
+    """Links between faces: point-to-polygon factors at the receiver's cells.
+
     Parameters
     ----------
     h : Hierarchy
@@ -105,6 +227,8 @@ def evaluate(h, receiver, source, occluders, rng, config):
         cannot see at all, are dropped.
     """
     pairs = facing(h, receiver, source)
+    if not pairs.any():
+        return Links.empty()
     receiver, source = receiver[pairs], source[pairs]
     x, w, lit, seen, straddles = _integration_domain(h, receiver, source, config.quadrature_level)
     L, m = w.shape
@@ -129,10 +253,8 @@ def evaluate(h, receiver, source, occluders, rng, config):
     lit_cells = w > 0
     spread = (np.where(lit_cells, visible, -np.inf).max(axis=1)
               - np.where(lit_cells, visible, np.inf).min(axis=1))
-    links = Links(receiver, source, (w * visible).sum(axis=1), (w * F_points).sum(axis=1),
-                  np.where(lit_cells.any(axis=1), spread, 0.0), V_cells.mean(axis=1))
-    check_finite_links(links)
-    return links.take(links.F > 0)
+    return Links(receiver, source, (w * visible).sum(axis=1), (w * F_points).sum(axis=1),
+                 np.where(lit_cells.any(axis=1), spread, 0.0), V_cells.mean(axis=1))
 
 
 def _integration_domain(h, receiver, source, quadrature_level):
@@ -230,12 +352,20 @@ def _points_on(poly, count, rng, offset):
 def _shrink(poly, offset):
     """(n,) float64: how far ray ends keep off the edges, as a fraction of each polygon.
 
+    See ``shrink_for_area``.
+    """
+    area, _ = geometry.area_normal(poly)
+    return shrink_for_area(area, offset)
+
+
+def shrink_for_area(area, offset):
+    """(n,) float64: ``_shrink`` of polygons of the given areas (m^2).
+
     At least TOLERANCES.sample_shrink, and at least a few ray offsets: far
     from the origin float32 rounding moves a point by up to the offset, which
     must not carry a ray start across a neighbour's plane (a wall beside a
     floor element 10 km out).
     """
-    area, _ = geometry.area_normal(poly)
     size = np.sqrt(np.maximum(area, 1e-300))
     return np.clip(np.maximum(TOLERANCES.sample_shrink, 3.0 * offset / size), 0.0, 0.5)
 
@@ -271,7 +401,7 @@ def unoccluded_roots(h, triangles, max_pairs=TOLERANCES.shaft_test_size):
     -------
     (r, r) bool or None
     """
-    roots = np.flatnonzero(h.parent < 0)
+    roots = h.roots
     if len(roots) * len(triangles) > max_pairs:
         return None
     tol = 1e-9 * np.linalg.norm(np.ptp(triangles.reshape(-1, 3), axis=0))

@@ -37,7 +37,7 @@ def form_factor_error(links, oracle):
     return links.spread + np.where(partial, hidden, 0.0)
 
 
-def link_error(h, links, B, rho_surface, importance=None, oracle="bound"):
+def link_error(h, links, B, rho, importance=None, oracle="bound"):
     """e_ij = A_i I_i rho_i dF_ij B_j per link, averaged over the colour channels.
 
     Parameters
@@ -46,7 +46,8 @@ def link_error(h, links, B, rho_surface, importance=None, oracle="bound"):
     links : Links
     B : (n, c) float64, W/m^2
         Radiosity of every element (pulled from the leaves).
-    rho_surface : (s, c) float64
+    rho : (n, c) float64
+        Reflectance of every element (a cluster's is its area-weighted mean).
     importance : (n, c) float64 or None
         Importance of every element; None is importance 1 everywhere
         (plain hierarchical radiosity, then e is a power in W).
@@ -58,7 +59,7 @@ def link_error(h, links, B, rho_surface, importance=None, oracle="bound"):
     (L,) float64
     """
     r, s = links.receiver, links.source
-    weight = rho_surface[h.surface[r]] * B[s]
+    weight = rho[r] * B[s]
     if importance is not None:
         weight = weight * importance[r]
     return h.area[r] * form_factor_error(links, oracle) * weight.mean(axis=1)
@@ -78,15 +79,21 @@ class RefinePass:
 def choose_split(h, links, min_area):
     """Which end of each link to split: the larger, unless it is at the minimum area.
 
+    Between faces the larger in area; with a cluster at an end, the larger in
+    radius (a cluster's area is that of all its faces). Clusters can always
+    be split.
+
     Returns
     -------
     split_receiver : (L,) bool
     possible : (L,) bool
         False where neither end may be split.
     """
-    can = h.area / 4.0 >= min_area
-    r_ok, s_ok = can[links.receiver], can[links.source]
-    larger_r = h.area[links.receiver] >= h.area[links.source]
+    can = h.is_cluster | (h.area / 4.0 >= min_area)
+    r, s = links.receiver, links.source
+    r_ok, s_ok = can[r], can[s]
+    larger_r = np.where(h.is_cluster[r] | h.is_cluster[s], h.radius[r] >= h.radius[s],
+                        h.area[r] >= h.area[s])
     split_receiver = np.where(r_ok & s_ok, larger_r, r_ok)
     return split_receiver, r_ok | s_ok
 
@@ -132,7 +139,11 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     first = np.zeros(len(order), bool)
     by_r = np.where(split_receiver[order], links.receiver[order], -1)
     first[np.unique(by_r, return_index=True)[1]] = True
-    cost = np.where(split_receiver[order], 3 * moved[links.receiver[order]] * first, 3)
+    # a face splits into four; a cluster into the children it has
+    extra = np.where(h.is_cluster, h.n_children, 4) - 1
+    split_end = np.where(split_receiver[order], links.receiver[order], links.source[order])
+    cost = extra[split_end] * np.where(split_receiver[order],
+                                        moved[links.receiver[order]] * first, 1)
     room = max(0, max_links - len(links))
     budget_reached = cost.sum() > room
     if budget_reached:
@@ -154,5 +165,6 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
 
 
 def _to_children(h, split, other):
-    """(2, 4k) int64: each split element's four children paired with the other end."""
-    return np.stack([h.children(split).ravel(), np.repeat(other, 4)])
+    """(2, k) int64: each split element's children paired with the other end."""
+    kids, owner = h.children(split)
+    return np.stack([kids, other[owner]])

@@ -43,7 +43,12 @@ class Surface:
 
 @dataclass(frozen=True)
 class Camera:
-    """A pinhole camera; pixel (0, 0) is the top left, aspect = width / height."""
+    """A pinhole camera; pixel (0, 0) is the top left, aspect = width / height.
+
+    ``near`` (m) is the distance of the near clipping plane, as in OpenGL:
+    what lies closer to the eye along the view direction is not seen (a view
+    set up with an eye just behind a wall, as RenderPark's office view is).
+    """
 
     name: str
     eye: np.ndarray
@@ -51,6 +56,7 @@ class Camera:
     up: np.ndarray
     fov: float
     resolution: tuple[int, int]
+    near: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -134,6 +140,8 @@ def source_from_record(record):
     cls = SOURCE_TYPES[record["type"]]
     values = {}
     for f in fields(cls):
+        if f.name not in record:  # a field with a default, added after the record
+            continue
         value = record[f.name]
         values[f.name] = (tuple(value) if f.name in ("resolution", "surfaces") else
                           np.asarray(value, float) if isinstance(value, list) else value)

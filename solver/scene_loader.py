@@ -9,6 +9,11 @@ Three formats, chosen by the file's extension:
     and ``mesh``, optional ``transform`` {``scale``, ``rotate``, ``translate``} and
     ``remesh``) and ``[[importance]]`` tables of ``type`` "camera", "path", "volume" or
     "object". Geometry, eyes, targets and volume corners are converted to metres.
+    A top-level ``include`` (a file name or an array of them, relative to the TOML file;
+    ``.mgf`` or ``.obj``) brings in whole scenes with their materials, read as
+    :func:`load_scene` reads them (so in their own units, metres): their surfaces come
+    first, in order, then the ``[[surface]]`` tables (optional with an ``include``), and
+    ``[[importance]]`` objects may name them. Surface names must be unique across all.
 ``.obj``
     An OBJ with its MTL: one surface per material, named after it, ``Kd`` its
     reflectance and ``Ke`` its emission (W/m^2); coordinates are in metres.
@@ -46,8 +51,12 @@ UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
 MESH_FORMATS = (".obj", ".ply", ".stl", ".mgf")
 """Extensions of the mesh files a surface's ``mesh`` may name."""
 
+INCLUDE_FORMATS = (".mgf", ".obj")
+"""Extensions of the scene files a TOML scene's ``include`` may name."""
+
 IN_CODE = "<code>"
-"""The file name in errors about surfaces built by :func:`make_surface`."""
+"""The file name in errors about surfaces and cameras built by :func:`make_surface` and
+:func:`make_camera`."""
 
 SURFACE_KEYS = ("name", "reflectance", "emission", "two_sided", "polygons", "mesh",
                 "transform", "remesh")
@@ -369,6 +378,15 @@ def _text(value):
     return value
 
 
+def _file_names(value):
+    """A file name, or a non-empty array of them: list of str."""
+    if isinstance(value, list):
+        return _items(_text, "item", least=1)(value)
+    if not isinstance(value, str):
+        raise _Invalid(f"must be a file name or an array of them, not {_kind(value)}")
+    return [_text(value)]
+
+
 def _items(parse, label, length=None, least=0):
     """A parser of arrays whose items ``parse`` reads; messages name the item."""
     def read(value):
@@ -428,6 +446,7 @@ _scale = _checked(_triple, lambda s: s != 0, "each component must be nonzero")
 _positive = _checked(_real, lambda x: x > 0, "must be > 0")
 _direction = _checked(_vector, lambda v: np.any(v != 0), "must be nonzero")
 _fov = _checked(_real, lambda x: 0 < x < 180, "must be in (0, 180) degrees")
+_distance = _checked(_real, lambda x: x >= 0, "must be >= 0")
 _half_angle = _checked(_real, lambda x: 0 < x <= 180, "must be in (0, 180] degrees")
 _resolution = _checked(_items(_integer, "item", length=2), lambda r: min(r) > 0,
                        "width and height must be > 0")
@@ -513,9 +532,12 @@ class _Draft:
                        vertices=self.vertices, faces=faces, remesh=self.remesh)
 
 
-def _build(drafts):
-    """The Surfaces of a scene's drafts, with the scene-wide zero-area threshold."""
-    diagonal = bounding_diagonal(draft.vertices for draft in drafts)
+def _build(drafts, others=()):
+    """The Surfaces of a scene's drafts, with the zero-area threshold of the whole scene:
+    the drafts and the Surfaces ``others`` it already has."""
+    if not drafts:
+        return ()
+    diagonal = bounding_diagonal([d.vertices for d in drafts] + [s.vertices for s in others])
     return tuple(draft.build(TOLERANCES.min_face_area * diagonal ** 2) for draft in drafts)
 
 
@@ -588,11 +610,7 @@ def _rotation(axis, angle):
 def _mesh_file(table):
     """Vertices (m, 3) float64 (scene units) and Polygons of the file named by ``mesh``."""
     name = table.get("mesh", _text)
-    file = Path(table.path).parent / name
-    if file.suffix.lower() not in MESH_FORMATS:
-        raise table.error("mesh", f"{name!r} is not one of the formats {', '.join(MESH_FORMATS)}")
-    if not _is_file(file):
-        raise table.error("mesh", f"{name!r} does not exist (relative to the scene file)")
+    file = _beside(table, "mesh", name, MESH_FORMATS)
     if file.suffix.lower() == ".mgf":  # all its faces; its materials are not used
         from .mgf import mgf_geometry  # solver.mgf imports this module
         return mgf_geometry(file)
@@ -610,6 +628,22 @@ def _mesh_file(table):
         face = np.searchsorted(polygons.offsets, np.argmax(wrong), side="right") - 1
         raise table.error("mesh", f"{name!r}: face {face} refers to a vertex it does not have")
     return vertices, polygons
+
+
+def _beside(table, key, name, formats):
+    """The Path of the file ``name`` (relative to the scene file) that field ``key`` names,
+    checked to have one of the suffixes ``formats`` and to be a file that can be opened."""
+    file = Path(table.path).parent / name
+    if file.suffix.lower() not in formats:
+        raise table.error(key, f"{name!r} is not one of the formats {', '.join(formats)}")
+    if not _is_file(file):
+        raise table.error(key, f"{name!r} does not exist (relative to the scene file)")
+    try:
+        with open(file, "rb"):
+            pass
+    except OSError as error:
+        raise table.error(key, f"{name!r} cannot be read: {error.strerror}") from None
+    return file
 
 
 def _read_polydata(file):
@@ -697,7 +731,48 @@ def _camera(table, name, unit, surfaces):
     up = table.get("up", _direction)
     _check_view(table, table, eye, target, up)
     return Camera(name, eye, target, up, table.get("fov", _fov),
-                  tuple(table.get("resolution", _resolution)))
+                  tuple(table.get("resolution", _resolution)),
+                  table.get("near", _distance, 0.0) * unit)
+
+
+def make_camera(name, eye, target, up, fov, resolution, near=0.0):
+    """A validated Camera from values given in code, checked as a TOML camera table is.
+
+    Parameters
+    ----------
+    name : str
+    eye, target : (3,) array_like, float, m
+    up : (3,) array_like, float
+        Not parallel to ``target - eye``.
+    fov : float, degrees
+        Vertical field of view, in (0, 180).
+    resolution : (2,) array_like, int
+        Width and height in pixels.
+    near : float, m
+        Distance of the near clipping plane, >= 0.
+
+    Returns
+    -------
+    Camera
+
+    Raises
+    ------
+    SceneError
+        Naming ``<code>``, the source and the field (``error.field``: "name", "eye",
+        "target", "up", "fov", "resolution" or "near"; ``error.message`` the problem alone).
+
+    Examples
+    --------
+    >>> make_camera("c", (0, 0, 1), (0, 0, 0), (0, 1, 0), 45, (16, 9)).resolution
+    (16, 9)
+    """
+    data = {"name": name, "eye": np.asarray(eye, float).tolist(),
+            "target": np.asarray(target, float).tolist(), "up": np.asarray(up, float).tolist(),
+            "fov": np.asarray(fov).item(), "resolution": np.asarray(resolution).tolist(),
+            "near": np.asarray(near).item()}
+    table = _Table(IN_CODE, "importance", data)
+    name = table.get("name", _text)
+    return _camera(replace(table, where=f"importance {name!r}"), name, 1.0, ())
 
 
 def _camera_path(table, name, unit, surfaces):
@@ -737,7 +812,7 @@ def _object(table, name, unit, surfaces):
 
 
 _SOURCES = {
-    "camera": (_camera, ("eye", "target", "up", "fov", "resolution")),
+    "camera": (_camera, ("eye", "target", "up", "fov", "resolution", "near")),
     "path": (_camera_path, ("keyframes", "up", "fov", "resolution", "frames")),
     "volume": (_volume, ("min", "max", "direction", "half_angle", "samples")),
     "object": (_object, ("surfaces",)),
@@ -755,10 +830,15 @@ def _importance(path, index, data, unit, surfaces):
     return read(table, name, unit, surfaces)
 
 
-def _check_unique(path, names, kind):
-    """Raise a SceneError naming the first name used twice."""
+def _check_unique(path, names, kind, included=None):
+    """Raise a SceneError naming the first name used twice, or (``included``: name -> the
+    file of each included surface) used by an included surface."""
+    included = included or {}
     seen = set()
     for name in names:
+        if name in included:
+            raise SceneError(path, f"is also a surface of the included {included[name]!r}; "
+                                   "names must be unique", f"{kind} {name!r}", "name")
         if name in seen:
             raise SceneError(path, "is used twice; names must be unique", f"{kind} {name!r}",
                              "name")
@@ -804,27 +884,49 @@ def _mgf_scene(path):
 
 
 def _toml_scene(path):
-    try:
-        with open(path, "rb") as file:
-            top = _Table(path, None, tomllib.load(file))
-    except tomllib.TOMLDecodeError as error:
-        raise SceneError(path, f"malformed TOML: {error}") from None
-    except UnicodeDecodeError as error:
-        raise SceneError(path, f"not UTF-8 text: {error}") from None
-    top.only("scene", "surface", "importance")
+    top = _toml_document(path)
+    top.only("scene", "include", "surface", "importance")
     header = top.table("scene", where="[scene]")
     header.only("name", "unit", "combine")
     name = header.get("name", _text)
     unit = UNITS[header.get("unit", _choice(*UNITS), "m")]
+    included, origin = _included(top)
+    surfaces = top.get("surface", _items(_table, "surface", least=1),
+                       [] if included else _REQUIRED)
     drafts = [_surface_draft(_Table(path, f"surface #{i}", data), unit)
-              for i, data in enumerate(top.get("surface", _items(_table, "surface", least=1)))]
-    names = [draft.name for draft in drafts]
-    _check_unique(path, names, "surface")
+              for i, data in enumerate(surfaces)]
+    _check_unique(path, [draft.name for draft in drafts], "surface", origin)
+    names = set(origin) | {draft.name for draft in drafts}
     tables = top.get("importance", _items(_table, "importance"), [])
-    sources = tuple(_importance(path, i, data, unit, set(names)) for i, data in enumerate(tables))
+    sources = tuple(_importance(path, i, data, unit, names) for i, data in enumerate(tables))
     _check_unique(path, [source.name for source in sources], "importance")
-    return Scene(name=name, surfaces=_build(drafts), path=str(path),
+    return Scene(name=name, surfaces=included + _build(drafts, included), path=str(path),
                  importance=sources, combine=header.get("combine", _choice("max", "sum"), "max"))
+
+
+def _toml_document(path):
+    """The top-level table of a TOML file."""
+    try:
+        with open(path, "rb") as file:
+            return _Table(path, None, tomllib.load(file))
+    except tomllib.TOMLDecodeError as error:
+        raise SceneError(path, f"malformed TOML: {error}") from None
+    except UnicodeDecodeError as error:
+        raise SceneError(path, f"not UTF-8 text: {error}") from None
+
+
+def _included(top):
+    """The surfaces of the scene files ``include`` names, in order, and the name -> file
+    (as ``include`` gives it) of each of them."""
+    surfaces, origin = [], {}
+    for name in top.get("include", _file_names, []):
+        for surface in load_scene(_beside(top, "include", name, INCLUDE_FORMATS)).surfaces:
+            if surface.name in origin:
+                raise top.error("include", f"{name!r} and {origin[surface.name]!r} both have a "
+                                           f"surface {surface.name!r}; names must be unique")
+            origin[surface.name] = name
+            surfaces.append(surface)
+    return tuple(surfaces), origin
 
 
 def _obj_statements(path):

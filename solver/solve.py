@@ -9,6 +9,8 @@ from tqdm import tqdm
 
 from .config import BYTES_PER_LINK, DEFAULT_TOL, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
+from .clusters import cluster_roots, initial_pairs
+from .config import TOLERANCES
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
@@ -156,12 +158,19 @@ def solve_importance(state, T, S, warm=True):
 
 
 def initial_links(state):
-    """Links of the starting configuration: leaf pairs for uniform, root pairs otherwise."""
+    """Links of the starting configuration.
+
+    Leaf pairs for uniform; with clusters, the top cluster's interaction
+    split until well separated (``clusters.initial_pairs``); else root pairs.
+    """
     h, config = state.h, state.config
     if config.method == "uniform":
         for _ in range(config.level):
             h.split(h.leaves)
-    receiver, source = all_pairs(h.leaves)
+    if h.is_cluster.any():
+        receiver, source = initial_pairs(h, TOLERANCES.cluster_separation)
+    else:
+        receiver, source = all_pairs(h.leaves)
     if len(receiver) > link_budget(config):
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
                           f"of {link_budget(config)} (raise --max-links or lower --level)")
@@ -182,14 +191,15 @@ def pass_error(state, T, B):
     config, h = state.config, state.h
     tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
     if config.method == "hr":
-        emitted = float((h.area[:, None] * state.E[h.surface]).mean(axis=1)[h.parent < 0].sum())
-        return link_error(h, state.links, state.B_elements, state.rho), tol * emitted
+        roots = h.roots
+        emitted = float((h.area[roots, None] * state.E[h.surface[roots]]).mean(axis=1).sum())
+        return link_error(h, state.links, state.B_elements, T.pull(T.rho)), tol * emitted
     S = combine_sources(direct_fields(state), state.scene.combine)
     I = solve_importance(state, T, S)
     state.I_elements = T.pull(I)
     state.pass_importance = S, I
     sensor = float((T.leaf_area * S) @ B.mean(axis=1))
-    error = link_error(h, state.links, state.B_elements, state.rho, state.I_elements,
+    error = link_error(h, state.links, state.B_elements, T.pull(T.rho), state.I_elements,
                        oracle=config.oracle)
     return error, tol * sensor
 
@@ -269,6 +279,8 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     with timer("prepare"):
         prepared, _ = prepare_scene(scene)
         h, triangles = roots_from_scene(prepared)
+        if use_clusters(config, len(h)):
+            h, triangles = cluster_roots(h, triangles, TOLERANCES.cluster_size)
         occluders = Occluders(triangles.triangles, threads=config.threads)
         if config.shaft_test:
             occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
@@ -292,6 +304,13 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
                           rays=occluders.rays, sensor_rays=occluders.sensor_rays,
                           rays_per_link=round(occluders.rays / max(state.links_evaluated, 1), 2))
     return solution
+
+
+def use_clusters(config, roots):
+    """Whether a solve of ``roots`` root elements starts from a cluster tree."""
+    if config.method == "uniform":
+        return False
+    return roots > config.cluster_roots if config.clusters is None else config.clusters
 
 
 def select_sources(scene, config):
@@ -365,5 +384,5 @@ def link_error_channels(state, T, I):
     h, links = state.h, state.links
     I_el = T.pull(I)
     dF = form_factor_error(links, state.config.oracle)
-    weight = state.rho[h.surface[links.receiver]] * state.B_elements[links.source]
+    weight = T.pull(T.rho)[links.receiver] * state.B_elements[links.source]
     return (h.area[links.receiver] * dF)[:, None] * I_el[links.receiver] * weight

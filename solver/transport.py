@@ -10,6 +10,13 @@ and importance, its adjoint under the area-weighted inner product
 (DESIGN.md section 1), flows the other way on the same links:
 
     I <- S + P A^-1 K^T P^T (A rho I).
+
+A link with a cluster at one end does not push or pull uniformly: it is
+``Wr F Ws`` in K, where Ws takes the radiosity of the source's faces
+weighted by their projected area towards the receiver, and Wr hands the
+irradiance to the receiver's faces in proportion to their cosine towards
+the source (Smits, Arvo and Greenberg 1994): a face of a cluster turned away
+from a light receives nothing from it.
 """
 from __future__ import annotations
 
@@ -18,6 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+
+from .clusters import orientation_weights
 
 # Krylov subspace kept between GMRES restarts: enough for reflectance 0.99
 # furnaces to converge without restarting stalls, small enough to be cheap.
@@ -37,7 +46,9 @@ class Transport:
     P : (n_l, n) csr_matrix
         Push (ancestry of the leaves).
     K : (n, n) csr_matrix
-        Link form factors, ``K[receiver, source]``.
+        Form factors of the links between faces, ``K[receiver, source]``.
+    Wr, F_cluster, Ws : (n, Lc) csr_matrix, (Lc,) float64, (Lc, n) csr_matrix
+        The links with a cluster at one end (``cluster_transfer``).
     area : (n,) float64, m^2
         Areas of all elements.
     rho : (n_l, c) float64
@@ -51,6 +62,9 @@ class Transport:
     K: sp.csr_matrix
     area: np.ndarray
     rho: np.ndarray
+    Wr: sp.csr_matrix
+    F_cluster: np.ndarray
+    Ws: sp.csr_matrix
     tau: np.ndarray | None = None
     sigma: np.ndarray | None = None
 
@@ -69,8 +83,11 @@ class Transport:
         """
         leaves, P = h.push_matrix()
         n = len(h)
-        K = sp.csr_matrix((links.F, (links.receiver, links.source)), shape=(n, n))
-        T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]])
+        clustered = h.is_cluster[links.receiver] | h.is_cluster[links.source]
+        faces = links.take(~clustered)
+        K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
+        T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
+                *cluster_transfer(h, links.take(clustered)))
         T.tau, T.sigma = T.balance(balance_iterations)
         return T
 
@@ -89,14 +106,17 @@ class Transport:
 
     def _gather(self, x):
         """Unbalanced ``P K R x`` for leaf values x, (n_l, ...) -> (n_l, ...)."""
-        pulled = (self.P.T @ (self.leaf_area.reshape(-1, *[1] * (x.ndim - 1)) * x))
-        return self.P @ (self.K @ (pulled / self.area.reshape(-1, *[1] * (x.ndim - 1))))
+        shape = (-1, *[1] * (x.ndim - 1))
+        pulled = (self.P.T @ (self.leaf_area.reshape(shape) * x)) / self.area.reshape(shape)
+        clustered = self.Wr @ (self.F_cluster.reshape(shape) * (self.Ws @ pulled))
+        return self.P @ (self.K @ pulled + clustered)
 
     def _scatter(self, y):
         """Unbalanced ``A^-1 (P K R)^T A y``: where the power sent from each leaf lands."""
         shape = (-1, *[1] * (y.ndim - 1))
         W = self.P.T @ (self.leaf_area.reshape(shape) * y)
-        return self.P @ ((self.K.T @ W) / self.area.reshape(shape))
+        clustered = self.Ws.T @ (self.F_cluster.reshape(shape) * (self.Wr.T @ W))
+        return self.P @ ((self.K.T @ W + clustered) / self.area.reshape(shape))
 
     def balance(self, iterations):
         """Scalings that make each leaf's form factors sum to its coverage both ways.
@@ -147,6 +167,44 @@ class Transport:
     def bounce_adjoint(self, I):
         """The adjoint of ``bounce`` under <x, y> = sum A x y: scatter importance."""
         return self.sigma[:, None] * self._scatter(self.tau[:, None] * self.rho * I)
+
+
+def cluster_transfer(h, links):
+    """The oriented push and pull of links with a cluster at one end.
+
+    For a cluster end, each root q in it gets the weight
+    w_q = c_q A / sum(A_q c_q), c_q = cos_q / r_q^2 with cos_q the cosine
+    between its normal and the direction from its centroid to the other
+    end's centroid (0 when it faces away), r_q that distance (at least the
+    other end's radius), A the cluster's area: the area-weighted mean of w over the cluster
+    is 1, so the link's F keeps its meaning (the mean over the cluster). A
+    face end has the single weight 1 on itself. Where no root faces the
+    other end, the weights are uniform.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+        Only links with a cluster at one end.
+
+    Returns
+    -------
+    Wr : (n, Lc) csr_matrix
+        ``Wr[q, l] = w_q`` on the receiver of link l.
+    F : (Lc,) float64
+    Ws : (Lc, n) csr_matrix
+        ``Ws[l, q] = A_q w_q / A`` on the source of link l (the weights of the
+        projected-area mean of the source's radiosity).
+    """
+    n, Lc = len(h), len(links)
+    q_r, l_r, w_r = orientation_weights(h, links.receiver, h.centroid[links.source],
+                                         h.radius[links.source])
+    q_s, l_s, w_s = orientation_weights(h, links.source, h.centroid[links.receiver],
+                                         h.radius[links.receiver])
+    Wr = sp.csr_matrix((w_r, (q_r, l_r)), shape=(n, Lc))
+    Ws = sp.csr_matrix((h.area[q_s] * w_s / h.area[links.source][l_s], (l_s, q_s)),
+                       shape=(Lc, n))
+    return Wr, links.F, Ws
 
 
 def solve_fixed_point(bounce, b, x0, rtol, max_iterations):

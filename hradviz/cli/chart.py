@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .solve import add_camera, add_camera_options, camera_arguments, option_camera
+
 #: The CSV columns, in order.
 COLUMNS = ("role", "method", "parameter", "value", "seed", "default", "time_s", "process_s",
            "peak_memory_mb", "links", "leaves", "rays", "sensor_value", "sensor_error",
@@ -54,10 +56,10 @@ def add_parser(subparsers):
                     "and chart the error at the sensor against solve time and against "
                     "links, relative to a reference solution. Prints the table and writes "
                     "it as CSV. Exit status 1 if a run failed (it stays in the table).")
-    parser.add_argument("scene", help="scene file: .toml, or .obj with its .mtl")
+    parser.add_argument("scene", help="scene file: .toml, .obj with its .mtl, or .mgf")
     parser.add_argument("--sensor", required=True,
                         help="importance source the error is measured at (camera, path, "
-                             "volume or object)")
+                             "volume or object; also the camera of --eye and --target)")
     parser.add_argument("--methods", default="uniform,hr,importance",
                         help="comma-separated methods to sweep (default uniform,hr,importance)")
     parser.add_argument("--out", required=True, help="chart file (.png, .pdf or .svg)")
@@ -95,6 +97,7 @@ def add_parser(subparsers):
                              "seed and sensor) from their stats.json instead of solving "
                              "again, e.g. to redraw the chart or to extend a sweep")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_camera_options(parser)
     parser.set_defaults(run=run)
 
 
@@ -185,10 +188,12 @@ def is_default(method, value):
     return math.isclose(float(value), DEFAULT_TOL[method], rel_tol=1e-6)
 
 
-def sweep_jobs(scene_path, sensor, parameters, work, seeds=(0,)):
-    """One Job per method, parameter and seed, each with its own folder under ``work``."""
+def sweep_jobs(scene_path, sensor, parameters, work, seeds=(0,), options=()):
+    """One Job per method, parameter and seed, each with its own folder under ``work``
+    (``options``: further ``hradviz solve`` arguments of every job)."""
     from hradviz.sweep import Job
 
+    options = tuple(options)
     jobs = []
     for method, values in parameters.items():
         for value in values:
@@ -197,12 +202,12 @@ def sweep_jobs(scene_path, sensor, parameters, work, seeds=(0,)):
                 label_tail = f" seed {seed}" if len(seeds) > 1 else ""
                 if method == "uniform":
                     jobs.append(Job(scene_path, method, level=int(value), importance=(sensor,),
-                                    seed=seed,
+                                    seed=seed, options=options,
                                     out=str(Path(work) / f"uniform_level{int(value)}{tail}"),
                                     label=f"uniform level {int(value)}{label_tail}"))
                 else:
                     jobs.append(Job(scene_path, method, tol=float(value), importance=(sensor,),
-                                    seed=seed,
+                                    seed=seed, options=options,
                                     out=str(Path(work) / f"{method}_tol{value:.3g}{tail}"),
                                     label=f"{method} tol {value:.3g}{label_tail}"))
     return jobs
@@ -530,7 +535,9 @@ def run(args):
                          f"(choose from {', '.join(METHODS)})")
     if args.workers < 1:
         raise UsageError(f"--workers must be >= 1, not {args.workers}")
-    scene = load_scene(args.scene)
+    camera = option_camera(args)
+    scene = add_camera(load_scene(args.scene), camera)
+    options = tuple(camera_arguments(args))
     sources = {src.name: src for src in scene.importance}
     if args.sensor not in sources:
         raise UsageError(f"{args.scene}: no importance source named {args.sensor!r} (the "
@@ -541,7 +548,7 @@ def run(args):
     work = (Path(args.work) if args.work else
             Path("out") / f"chart_{Path(args.scene).stem}_{args.sensor}")
     seeds = list(dict.fromkeys(parse_list(args.seeds, int, "--seeds")))
-    jobs = sweep_jobs(args.scene, args.sensor, parameters, work, seeds)
+    jobs = sweep_jobs(args.scene, args.sensor, parameters, work, seeds, options)
 
     if args.reference is not None:
         given = Reference.from_folder(args.reference, scene, args.sensor)
@@ -555,6 +562,7 @@ def run(args):
         ref_tol = DEFAULT_TOL["hr"] / args.reference_factor
         ref_seeds = seeds if per_seed and len(seeds) > 1 else seeds[:1]
         ref_jobs = [Job(args.scene, "hr", tol=ref_tol, importance=(args.sensor,), seed=seed,
+                        options=options,
                         out=str(work / ("reference" if len(ref_seeds) == 1 else
                                         f"reference_seed{seed}")),
                         label="reference" + (f" seed {seed}" if len(ref_seeds) > 1 else ""))

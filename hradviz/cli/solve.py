@@ -2,12 +2,21 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 
 import numpy as np
 
 from solver.config import SolverConfig
-from solver.scene_loader import load_scene
+from solver.errors import SceneError
+from solver.scene_loader import load_scene, make_camera
 from solver.solve import METHODS, solve
+
+#: The camera options' destinations, in the order ``camera_arguments`` writes them.
+CAMERA_OPTIONS = ("eye", "target", "up", "fov", "resolution", "near", "camera_name")
+#: Defaults of the camera options, the same for every scene: z up (as in the MGF
+#: scenes), 45 degrees of vertical field of view, 16:9 pixels.
+CAMERA_DEFAULTS = {"up": (0.0, 0.0, 1.0), "fov": 45.0, "resolution": (160, 90), "near": 0.0,
+                   "camera_name": "cli_camera"}
 
 
 def positive(kind, least):
@@ -27,7 +36,7 @@ def add_parser(subparsers):
         description="Solve SCENE and write DIR/solution.vtp (one cell per leaf element) and "
                     "DIR/stats.json. Earlier files in DIR are replaced only once the new ones "
                     "are complete.")
-    parser.add_argument("scene", help="scene file: .toml, or .obj with its .mtl")
+    parser.add_argument("scene", help="scene file: .toml, .obj with its .mtl, or .mgf")
     parser.add_argument("--out", required=True, help="output folder (created if missing)")
     parser.add_argument("--method", choices=METHODS, default="hr")
     parser.add_argument("--tol", type=positive(float, 1e-300), default=None,
@@ -42,16 +51,112 @@ def add_parser(subparsers):
                         default=SolverConfig.rays_per_link)
     parser.add_argument("--seed", type=int, default=SolverConfig.seed)
     parser.add_argument("--importance", nargs="+", metavar="NAME", default=None,
-                        help="importance sources to use (default: all in the scene)")
+                        help="importance sources to use (default: all in the scene, and the "
+                             "camera of --eye and --target)")
     parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_camera_options(parser)
     parser.set_defaults(run=run)
+
+
+def add_camera_options(parser):
+    """--eye, --target, --up, --fov, --resolution and --camera-name: a camera importance
+    source given on the command line (``option_camera`` reads them)."""
+    d = CAMERA_DEFAULTS
+    group = parser.add_argument_group(
+        "camera importance source",
+        f"--eye and --target add a camera named --camera-name (default {d['camera_name']}) "
+        "to the scene's importance sources, in metres whatever the scene file's unit")
+    xyz = ("X", "Y", "Z")
+    group.add_argument("--eye", nargs=3, type=float, metavar=xyz, help="its position, m")
+    group.add_argument("--target", nargs=3, type=float, metavar=xyz,
+                       help="the point it looks at, m")
+    group.add_argument("--up", nargs=3, type=float, metavar=xyz,
+                       help=f"up direction (default {_words(d['up'])})")
+    group.add_argument("--fov", type=float, metavar="DEGREES",
+                       help=f"vertical field of view (default {d['fov']:g})")
+    group.add_argument("--resolution", nargs=2, type=int, metavar=("W", "H"),
+                       help=f"pixels (default {_words(d['resolution'])})")
+    group.add_argument("--near", type=float, metavar="M",
+                       help=f"near clipping distance (default {d['near']:g})")
+    group.add_argument("--camera-name", metavar="NAME",
+                       help="its name, as --importance and --sensor select it and "
+                            f"stats.json reports it (default {d['camera_name']})")
+
+
+def _option(dest):
+    """The command-line spelling of an option's destination: camera_name -> --camera-name."""
+    return "--" + dest.replace("_", "-")
+
+
+def _words(values):
+    """Numbers as command-line words, without exponents (argparse reads '-1e-05' as an
+    option, '-0.00001' as a number): '0 -0.011 2.5'."""
+    return " ".join(np.format_float_positional(v, trim="-") for v in np.atleast_1d(values))
+
+
+def option_camera(args):
+    """The Camera of the camera options, None without --eye and --target.
+
+    Raises
+    ------
+    UsageError
+        One line naming the option: only one of --eye and --target, another camera
+        option without them, or a value a TOML camera could not have either.
+    """
+    from hradviz.cli import UsageError
+
+    given = [dest for dest in CAMERA_OPTIONS if getattr(args, dest) is not None]
+    if (args.eye is None) != (args.target is None):
+        raise UsageError(f"{_option('target' if args.target is None else 'eye')} is missing: "
+                         "--eye and --target go together")
+    if args.eye is None:
+        if given:
+            raise UsageError(f"{_option(given[0])} needs --eye and --target")
+        return None
+    values = {dest: getattr(args, dest) if dest in given else CAMERA_DEFAULTS[dest]
+              for dest in CAMERA_OPTIONS}
+    try:
+        return make_camera(values["camera_name"], values["eye"], values["target"], values["up"],
+                           values["fov"], values["resolution"], values["near"])
+    except SceneError as error:
+        dest = "camera_name" if error.field == "name" else error.field
+        value = repr(values[dest]) if dest == "camera_name" else _words(values[dest])
+        default = "" if dest in given else " (the default)"
+        raise UsageError(f"{_option(dest)} {value}{default}: {error.message}") from None
+
+
+def add_camera(scene, camera):
+    """``scene`` with ``camera`` (from ``option_camera``; None: none) as its last importance
+    source; UsageError if the scene already has a source of that name."""
+    from hradviz.cli import UsageError
+
+    if camera is None:
+        return scene
+    if camera.name in {source.name for source in scene.importance}:
+        raise UsageError(f"--camera-name {camera.name!r}: the scene already has an importance "
+                         "source of that name")
+    return replace(scene, importance=(*scene.importance, camera))
+
+
+def camera_arguments(args):
+    """The camera options given, as ``hradviz solve`` arguments (for solves in other
+    processes): a list of str, empty without them."""
+    words = []
+    for dest in CAMERA_OPTIONS:
+        value = getattr(args, dest)
+        if value is not None:
+            # --camera-name=NAME: a name may start with '-'
+            words += ([f"{_option(dest)}={value}"] if dest == "camera_name" else
+                      [_option(dest), *_words(value).split()])
+    return words
 
 
 def run(args):
     """Solve, save, print a summary; returns the exit status."""
-    scene = load_scene(args.scene)
+    camera = option_camera(args)
+    scene = add_camera(load_scene(args.scene), camera)
     solution = solve(scene, method=args.method, tol=args.tol, level=args.level,
                      max_links=args.max_links, min_area=args.min_area,
                      rays_per_link=args.rays_per_link, seed=args.seed,

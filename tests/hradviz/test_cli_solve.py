@@ -11,7 +11,8 @@ import pytest
 import pyvista as pv
 from numpy.testing import assert_allclose, assert_array_equal
 
-from hradviz.cli import main
+from hradviz.cli import build_parser, main
+from hradviz.cli.solve import camera_arguments, option_camera
 
 ROOT = Path(__file__).resolve().parents[2]
 TWO_SQUARES = str(ROOT / "data" / "two_squares.toml")
@@ -221,3 +222,140 @@ def test_out_pointing_at_a_file_is_a_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "a_file" in err
     assert target.read_text() == "keep me"
+
+
+# --- Camera importance from the command line, and TOML scenes including MGF ones ---------------
+
+#: Inside tests.scenes.BOX_MGF, looking at the far wall from near the near one.
+EYE, TARGET = ("0.5", "0.1", "0.5"), ("0.5", "1", "0.5")
+#: A small, quick solve: the box converges in a few passes at this tolerance.
+QUICK = ("--rays-per-link", "8", "--tol", "1e-2")
+#: A TOML beside box.mgf: its camera and an object naming one of the MGF's surfaces.
+BOX_VIEW = """include = "box.mgf"
+
+[scene]
+name = "box_view"
+
+[[importance]]
+type = "camera"
+name = "cam"
+eye = [0.5, 0.9, 0.5]
+target = [0.5, 0.0, 0.5]
+up = [0, 0, 1]
+fov = 50
+resolution = [8, 8]
+
+[[importance]]
+type = "object"
+name = "walls"
+surfaces = ["white"]
+"""
+
+
+def assert_direct_is_adjoint(sensor):
+    """<S, B> and <I, E> of one stats.json sensor agree, channel by channel."""
+    # both come from the same converged solve: they differ by the iteration's residual
+    # (stats.json 'residual' ~1e-6 here), not by the discretisation
+    assert_allclose(sensor["adjoint"], sensor["direct"], rtol=1e-5)
+    assert min(sensor["direct"]) > 0
+
+
+@pytest.mark.parametrize("options, name", [
+    ((), "cli_camera"),
+    (("--camera-name", "doorway", "--up", "0", "0", "2", "--fov", "60", "--resolution", "32",
+      "18", "--near", "0.05"), "doorway"),
+])
+def test_cli_camera_drives_the_importance_method_on_an_mgf(tmp_path, box_mgf, options, name):
+    out = tmp_path / "out"
+    assert solve(str(box_mgf), out, "--method", "importance", "--eye", *EYE, "--target", *TARGET,
+                 *options, *QUICK) == 0
+    _, stats = read(out)
+    assert list(stats["sensors"]) == [name]
+    assert_direct_is_adjoint(stats["sensors"][name])
+    (record,) = stats["importance_sources"]
+    width, height = (32, 18) if options else (160, 90)  # the 16:9 default
+    assert record == {"type": "camera", "name": name, "eye": [0.5, 0.1, 0.5],
+                      "target": [0.5, 1.0, 0.5], "up": [0.0, 0.0, 2.0 if options else 1.0],
+                      "fov": 60.0 if options else 45.0, "resolution": [width, height],
+                      "near": 0.05 if options else 0.0}
+    assert np.load(out / f"image_{name}.npy").shape == (height, width, 3)
+
+
+def test_importance_selects_the_cli_camera_beside_the_toml_sources(tmp_path, box_mgf):
+    scene = tmp_path / "view.toml"
+    scene.write_text(BOX_VIEW)
+    out = tmp_path / "out"
+    assert solve(str(scene), out, "--method", "importance", "--eye", *EYE, "--target", *TARGET,
+                 "--importance", "cli_camera", "walls", *QUICK) == 0
+    _, stats = read(out)
+    assert list(stats["sensors"]) == ["cli_camera", "walls"]  # not the TOML's "cam"
+    for sensor in stats["sensors"].values():
+        assert_direct_is_adjoint(sensor)
+    assert [r["name"] for r in stats["importance_sources"]] == ["cam", "walls", "cli_camera"]
+    assert list(stats["surfaces"]) == ["white", "lamp"]  # from box.mgf, with its materials
+
+
+BAD_CAMERA_OPTIONS = [  # id, options, expected in the message
+    ("eye alone", ("--eye", *EYE), ["--target is missing", "--eye and --target go together"]),
+    ("target alone", ("--target", *TARGET), ["--eye is missing"]),
+    ("fov without a camera", ("--fov", "30"), ["--fov needs --eye and --target"]),
+    ("eye at the target", ("--eye", *TARGET, "--target", *TARGET),
+     ["--target 0.5 1 0.5: must differ from 'eye'"]),
+    ("default up along the view", ("--eye", "0.5", "0.5", "0.9", "--target", "0.5", "0.5", "0.1"),
+     ["--up 0 0 1 (the default): must not be parallel to target - eye"]),
+    ("up along the view", ("--eye", *EYE, "--target", *TARGET, "--up", "0", "-1", "0"),
+     ["--up 0 -1 0: must not be parallel"]),
+    ("fov 180", ("--eye", *EYE, "--target", *TARGET, "--fov", "180"),
+     ["--fov 180: must be in (0, 180) degrees"]),
+    ("no pixels", ("--eye", *EYE, "--target", *TARGET, "--resolution", "0", "9"),
+     ["--resolution 0 9: width and height must be > 0"]),
+    ("NaN eye", ("--eye", "nan", "0", "0", "--target", *TARGET), ["--eye nan 0 0: ", "finite"]),
+    ("empty name", ("--eye", *EYE, "--target", *TARGET, "--camera-name="),
+     ["--camera-name '': must not be empty"]),
+]
+
+
+@pytest.mark.parametrize("options, expected", [case[1:] for case in BAD_CAMERA_OPTIONS],
+                         ids=[case[0] for case in BAD_CAMERA_OPTIONS])
+def test_bad_camera_options_are_one_line_and_status_2(tmp_path, box_mgf, capsys, options,
+                                                      expected):
+    out = tmp_path / "out"
+    assert solve(str(box_mgf), out, "--method", "importance", *options, *QUICK) == 2
+    stdout, err = capsys.readouterr()
+    assert stdout == ""
+    assert_one_line_error(err, *expected)
+    assert not out.exists()
+
+
+def test_a_cli_camera_named_like_a_scene_source_is_an_error(tmp_path, box_mgf, capsys):
+    scene = tmp_path / "view.toml"
+    scene.write_text(BOX_VIEW)
+    assert solve(str(scene), tmp_path / "out", "--eye", *EYE, "--target", *TARGET,
+                 "--camera-name", "cam") == 2
+    assert_one_line_error(capsys.readouterr().err, "--camera-name 'cam'", "already has")
+
+
+def test_the_importance_method_without_a_source_says_so(tmp_path, box_mgf, capsys):
+    assert solve(str(box_mgf), tmp_path / "out", "--method", "importance", *QUICK) == 2
+    assert_one_line_error(capsys.readouterr().err, str(box_mgf), "needs an [[importance]]")
+
+
+def test_a_missing_include_is_status_2_naming_the_toml_and_the_field(tmp_path, capsys):
+    scene = tmp_path / "view.toml"
+    scene.write_text(BOX_VIEW)  # no box.mgf beside it
+    assert solve(str(scene), tmp_path / "out") == 2
+    assert_one_line_error(capsys.readouterr().err, f"{scene}: field 'include': 'box.mgf' does "
+                                                   "not exist")
+
+
+def test_camera_arguments_give_the_same_camera_in_another_process():
+    # what chart hands its solves: a negative coordinate and a name starting with '-'
+    words = ["--eye", "3.7311", "-0.011", "2.3034", "--target", "1.0023", "8.9229", "-1.113",
+             "--fov", "1e-3", "--near", "0.05", "--camera-name=-graz"]
+    parser = build_parser()
+    args = parser.parse_args(["solve", "s.mgf", "--out", "o", *words])
+    again = parser.parse_args(["solve", "s.mgf", "--out", "o", *camera_arguments(args)])
+    first, second = option_camera(args), option_camera(again)
+    assert first.name == second.name == "-graz"
+    for field in ("eye", "target", "up", "fov", "resolution", "near"):
+        assert_array_equal(getattr(first, field), getattr(second, field), err_msg=field)

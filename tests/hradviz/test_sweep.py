@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import csv
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from hradviz.cli import main
-from hradviz.cli.chart import COLUMNS
+from hradviz.cli import build_parser, main
+from hradviz.cli.chart import COLUMNS, sweep_jobs
+from hradviz.cli.solve import camera_arguments
 from hradviz.sweep import Job, local_cluster, reused_row, run_job, run_jobs
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -143,6 +145,40 @@ def test_chart_writes_the_png_and_the_csv(tmp_path, camera_scene, scheduler, cap
     assert float(rows[-1]["sensor_error"]) == 0.0  # the reference against itself
     assert "reference: hr at tol 0.0001 (1/1 of its default" in stdout
     assert f"wrote {out}" in stdout and "importance  tol 0.001 *" in stdout
+
+
+#: A camera between the two squares looking down at the receiver, as command-line options.
+VIEW = ("--eye", "0.5", "0.5", "0.6", "--target", "0.5", "0.5", "0", "--up", "0", "1", "0",
+        "--fov", "60", "--resolution", "16", "16", "--camera-name", "view")
+
+
+def test_chart_measures_at_a_command_line_camera(tmp_path, scheduler, capsys):
+    out, work = tmp_path / "chart.png", tmp_path / "runs"
+    status = main(["chart", TWO_SQUARES, "--sensor", "view", "--methods", "importance",
+                   "--tols", "importance=1e-2", "--reference-factor", "1", "--out", str(out),
+                   "--work", str(work), "--scheduler", scheduler, "--quiet", *VIEW])
+    stdout, _ = capsys.readouterr()
+    assert status == 0, stdout
+    with open(out.with_suffix(".csv"), newline="") as file:
+        rows = list(csv.DictReader(file))
+    assert [(r["role"], r["method"]) for r in rows] == [("sweep", "importance"),
+                                                       ("reference", "hr")]
+    for r in rows:  # the camera's image is there to compare, in every solve
+        assert r["error"] == "" and float(r["sensor_value"]) > 0
+        assert float(r["image_rms_error"]) >= 0
+    for folder in ("importance_tol0.01", "reference"):
+        stats = json.loads((work / folder / "stats.json").read_text())
+        assert list(stats["sensors"]) == ["view"]
+        assert stats["importance_sources"][0]["eye"] == [0.5, 0.5, 0.6]
+
+    # --reuse takes a run again only if it was solved with the same camera
+    (job,) = sweep_jobs(TWO_SQUARES, "view", {"importance": [1e-2]}, work,
+                        options=camera_arguments(build_parser().parse_args(
+                            ["chart", TWO_SQUARES, "--sensor", "view", "--out", "c.png",
+                             *VIEW])))
+    assert reused_row(job.absolute())["reused"]
+    moved = replace(job, options=tuple(o.replace("0.6", "0.7") for o in job.options))
+    assert reused_row(moved.absolute()) is None
 
 
 def test_chart_rejects_an_unknown_sensor_and_a_missing_reference(tmp_path, camera_scene,

@@ -341,3 +341,19 @@ def test_image_mean_is_the_camera_response_for_leaves_in_any_order():
     mean = image_mean(cam, h, tris, occ, leaves[order], B[order])
     assert mean.shape == (2,)
     assert_allclose(mean, (h.area[leaves] * S) @ B, rtol=1e-12)
+
+
+@pytest.mark.parametrize("near", [0.0, 0.05])
+def test_near_plane_starts_the_pixel_rays_past_a_wall_just_in_front_of_the_eye(near):
+    # RenderPark's office view puts the eye 1.1 cm behind a wall: OpenGL's near
+    # plane clips that wall away, and so must ``near`` here
+    cam = Camera("c", np.array([0.0, 0.0, -0.01]), np.array([0.0, 0.0, 1.0]),
+                 np.array([0.0, 1.0, 0.0]), 40.0, (8, 6), near)
+    origins, directions = camera_rays(cam)
+    assert_allclose((origins - cam.eye) @ np.array([0.0, 0.0, 1.0]), near, atol=1e-12)
+    assert_allclose(np.cross(origins - cam.eye, directions), 0.0, atol=1e-12)  # on the rays
+    wall = make_surface("wall", [square(0.0, up=False)], 0.5)
+    far = make_surface("far", [square(1.0, x0=-5, x1=5, y0=-5, y1=5, up=False)], 0.5)
+    scene, h, tris, occ = build([wall, far], levels=0)
+    seen = h.surface[hit_leaves(h, tris, occ, origins, directions)]
+    assert_array_equal(seen, 1 if near else 0)

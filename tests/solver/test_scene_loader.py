@@ -2,20 +2,25 @@
 from __future__ import annotations
 
 import copy
+import errno
 import json
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 import pytest
 import pyvista as pv
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from hradviz.cli import main
 from solver.errors import SceneError
+from solver.mgf import RGB_LUMINANCE, load_mgf
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
-from solver.scene_loader import load_scene, make_surface
+from solver.scene_loader import load_scene, make_camera, make_surface
+from tests.scenes import BOX_MGF
 
 SQUARE = [[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]]
 
@@ -242,6 +247,99 @@ def test_degenerate_mesh_faces_are_kept_for_prepare(tmp_path):
     assert len(load_scene(write(tmp_path, document)).surfaces[0].faces) == 2
 
 
+# --- Including MGF scenes ------------------------------------------------------------------
+
+
+def assert_same_surfaces(got, expected):
+    """Surfaces equal field by field: the same reader on the same file, so to the bit."""
+    assert len(got) == len(expected)
+    for a, b in zip(got, expected):
+        assert (a.name, a.two_sided, a.remesh) == (b.name, b.two_sided, b.remesh)
+        for field in ("rho", "E", "vertices", "faces"):
+            assert_array_equal(getattr(a, field), getattr(b, field), err_msg=f"{a.name}.{field}")
+
+
+@pytest.mark.parametrize("include", ["box.mgf", ["box.mgf"]])
+def test_include_brings_the_mgf_surfaces_with_their_materials(tmp_path, box_mgf, include):
+    path = write(tmp_path, {"scene": {"name": "box"}, "include": include, "importance": [
+        {"type": "camera", "name": "cam", "eye": [0.5, 0.1, 0.5], "target": [0.5, 1, 0.5],
+         "up": [0, 0, 1], "fov": 60, "resolution": [16, 9]},
+        {"type": "object", "name": "walls", "surfaces": ["white"]}]})
+    scene = load_scene(path)
+    assert (scene.name, scene.path, scene.combine) == ("box", str(path), "max")
+    assert_same_surfaces(scene.surfaces, load_mgf(box_mgf).surfaces)
+    white, lamp = scene.surfaces
+    assert (white.name, lamp.name) == ("white", "lamp")
+    assert not white.two_sided and lamp.two_sided  # sides 1, sides 2
+    assert_allclose(white.rho, 0.5, atol=1e-3)  # cxy 0.3333 is not quite the white 1/3
+    assert_allclose(white.E, 0.0)
+    assert_allclose(RGB_LUMINANCE @ lamp.E, 1.0, rtol=1e-12)  # rounding only
+    assert lamp.E[0] > lamp.E[2] > 0  # 3000 K is warm
+    camera, walls = scene.importance
+    assert isinstance(camera, Camera) and camera.name == "cam"
+    assert_allclose(camera.target, [0.5, 1, 0.5]) and camera.resolution == (16, 9)
+    assert walls == ObjectImportance("walls", ("white",))
+
+
+def test_toml_surfaces_follow_the_included_ones_in_the_toml_unit(tmp_path, box_mgf):
+    (tmp_path / "parts").mkdir()
+    other = write(tmp_path, BOX_MGF.replace("white", "grey").replace("lamp", "bulb"),
+                  "parts/other.mgf")
+    path = write(tmp_path, {
+        "scene": {"name": "room", "unit": "cm"}, "include": ["box.mgf", "parts/other.mgf"],
+        "surface": [{"name": "shelf", "reflectance": 0.3,
+                     "polygons": [[[10, 10, 50], [90, 10, 50], [90, 90, 50], [10, 90, 50]]]}],
+        "importance": [
+            {"type": "object", "name": "things", "surfaces": ["shelf", "bulb", "white"]},
+            {"type": "volume", "name": "seats", "min": [10, 10, 10], "max": [90, 90, 90]}]})
+    scene = load_scene(path)
+    assert [s.name for s in scene.surfaces] == ["white", "lamp", "grey", "bulb", "shelf"]
+    assert_same_surfaces(scene.surfaces[:2], load_mgf(box_mgf).surfaces)
+    assert_same_surfaces(scene.surfaces[2:4], load_mgf(other).surfaces)
+    # MGF is in metres whatever the TOML's unit; the TOML's own geometry is in its unit
+    assert scene.surfaces[0].vertices.max() == 1.0
+    assert_allclose(scene.surfaces[-1].vertices[:, 2], 0.5, rtol=1e-15)  # 50 cm, rounding
+    things, seats = scene.importance
+    assert things.surfaces == ("shelf", "bulb", "white")
+    assert_allclose(seats.lo, 0.1, rtol=1e-15)
+
+
+def test_a_malformed_included_mgf_names_its_own_file_and_line(tmp_path, box_mgf):
+    box_mgf.write_text(BOX_MGF.replace("f e h g f", "f e h zz f"))
+    line = BOX_MGF.splitlines().index("f e h g f") + 1
+    path = write(tmp_path, {"scene": {"name": "box"}, "include": "box.mgf"})
+    with pytest.raises(SceneError) as caught:
+        load_scene(path)
+    assert str(caught.value).startswith(f"{box_mgf}: line {line}: field 'f': ")
+    assert "\n" not in str(caught.value)
+
+
+def test_an_unreadable_include_names_the_toml_and_the_field(tmp_path, box_mgf, monkeypatch):
+    # chmod cannot make a file unreadable to root: let opening it fail instead
+    def guarded_open(file, *args, **kwargs):
+        if Path(file).name == "box.mgf":
+            raise PermissionError(errno.EACCES, os.strerror(errno.EACCES), str(file))
+        return open(file, *args, **kwargs)
+
+    monkeypatch.setattr("solver.scene_loader.open", guarded_open, raising=False)
+    path = write(tmp_path, {"scene": {"name": "box"}, "include": "box.mgf"})
+    with pytest.raises(SceneError) as caught:
+        load_scene(path)
+    assert str(caught.value) == (f"{path}: field 'include': 'box.mgf' cannot be read: "
+                                 f"{os.strerror(errno.EACCES)}")
+
+
+def test_make_camera_validates_like_a_toml_camera():
+    camera = make_camera("c", (3.7311, -0.011, 2.3034), (1.0023, 8.9229, -1.113), (0, 0, 1),
+                         45, (160, 90))
+    assert isinstance(camera, Camera) and (camera.fov, camera.resolution) == (45.0, (160, 90))
+    with pytest.raises(SceneError) as caught:
+        make_camera("c", (0, 0, 1), (0, 0, 0), (0, 0, 2), 45, (160, 90))
+    assert (caught.value.field, caught.value.message) == ("up", "must not be parallel to "
+                                                                "target - eye")
+    assert str(caught.value).startswith("<code>: importance 'c': field 'up': ")
+
+
 # --- Bad input -----------------------------------------------------------------------------
 
 
@@ -281,6 +379,20 @@ def garbage_mesh(folder):
 def point_cloud(folder):
     pv.PolyData(np.eye(3)).save(folder / "points.ply")
     return mesh("points.ply")
+
+
+def including(document, *files):
+    """``document`` with ``include`` naming ``files`` (one: as a string), each BOX_MGF."""
+    def make(folder):
+        for name in files:
+            write(folder, BOX_MGF, name)
+        return dict(document, include=list(files) if len(files) > 1 else files[0])
+    return make
+
+
+def include_folder(folder):
+    (folder / "box.mgf").mkdir()
+    return dict(scene_document(), include="box.mgf")
 
 
 FLOOR = "surface 'floor'"
@@ -325,6 +437,19 @@ BAD_SCENES = [  # id, document (or function of the folder), where, field
     ("mesh without faces", point_cloud, FLOOR, "mesh"),
     ("unknown importance type", edit(("importance", 0, "type"), "lamp"), "importance #0", "type"),
     ("unknown surface of an object", edit(("importance", 3, "surfaces"), ["floor", "roof"]),
+     "importance 'statue'", "surfaces"),
+    ("missing include", edit(("include",), "nowhere.mgf"), None, "include"),
+    ("include a folder", include_folder, None, "include"),
+    ("include not a scene format", edit(("include",), "box.ply"), None, "include"),
+    ("include a number", edit(("include",), 3), None, "include"),
+    ("include an empty list", edit(("include",), []), None, "include"),
+    ("include an empty name", edit(("include",), ["box.mgf", ""]), None, "include"),
+    ("two includes of the same surfaces", including(scene_document(), "box.mgf", "copy.mgf"),
+     None, "include"),
+    ("surface named as an included one", including(edit(("surface", 1, "name"), "white"),
+                                                   "box.mgf"), "surface 'white'", "name"),
+    ("object of an included surface missing", including(
+        edit(("importance", 3, "surfaces"), ["lamp", "shade"]), "box.mgf"),
      "importance 'statue'", "surfaces"),
 ]
 
@@ -488,13 +613,14 @@ def test_duplicate_importance_names(tmp_path):
 # --- Fuzzing --------------------------------------------------------------------------------
 
 
-KEYS = ["scene", "surface", "importance", "name", "unit", "combine", "reflectance", "emission",
-        "two_sided", "polygons", "mesh", "transform", "scale", "rotate", "translate", "remesh",
-        "type", "eye", "target", "up", "fov", "resolution", "keyframes", "frames", "min", "max",
-        "direction", "half_angle", "samples", "surfaces"]
+KEYS = ["scene", "surface", "importance", "include", "name", "unit", "combine", "reflectance",
+        "emission", "two_sided", "polygons", "mesh", "transform", "scale", "rotate", "translate",
+        "remesh", "type", "eye", "target", "up", "fov", "resolution", "keyframes", "frames", "min",
+        "max", "direction", "half_angle", "samples", "surfaces"]
 scalars = st.one_of(st.booleans(), st.integers(-2 ** 63, 2 ** 63 - 1), st.floats(),
                     st.text(max_size=6), st.sampled_from(["m", "mm", "max", "camera", "volume",
-                                                          "object", "path", "floor", "x.ply"]))
+                                                          "object", "path", "floor", "x.ply",
+                                                          "x.mgf"]))
 vectors = st.lists(st.floats(-10, 10) | st.integers(-3, 3), min_size=3, max_size=3)
 values = st.recursive(
     scalars | vectors,
@@ -534,7 +660,7 @@ def test_fuzz_field_values(tmp_path_factory, data):
 
 
 @settings(max_examples=100, deadline=None)
-@given(document=st.dictionaries(st.sampled_from(KEYS[:3]) | st.text(max_size=4), values,
+@given(document=st.dictionaries(st.sampled_from(KEYS[:4]) | st.text(max_size=4), values,
                                 max_size=3))
 def test_fuzz_documents(tmp_path_factory, document):
     assert_scene_or_scene_error(write(tmp_path_factory.getbasetemp(), document, "random.toml"))
