@@ -148,7 +148,9 @@ def main(argv=None):
             if args.json:
                 args.json.write_text(json.dumps(data, indent=1))
 
-        _, data["ref"] = run(scene, "hr", args.ref_tol, SOURCES, rays_per_link=args.ref_rays)
+        # without clusters: the reference owes nothing to the cluster approximation
+        _, data["ref"] = run(scene, "hr", args.ref_tol, SOURCES, rays_per_link=args.ref_rays,
+                             clusters=False)
         print(f"reference done: {data['ref']['links']} links, {data['ref']['time_s']} s",
               file=sys.stderr)
         save()

@@ -25,6 +25,7 @@ import statistics
 import subprocess
 import sys
 import time
+import warnings
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from multiprocessing import get_context
 from pathlib import Path
@@ -80,11 +81,24 @@ def grid_scene(n):
 
 
 def build_scene(spec):
-    """A scene from a picklable spec: ("file", path) or ("grid", n)."""
+    """A scene from a picklable spec: ("file", path), ("grid", n) or
+    ("mgf", (path, sides, eye, target, near)): an MGF file read with ``sides``
+    as its default and a 45 degree 160 x 90 camera "view"."""
     kind, arg = spec
     if kind == "file":
         from solver.scene_loader import load_scene
         return load_scene(arg)
+    if kind == "mgf":
+        from dataclasses import replace
+
+        from solver.mgf import load_mgf
+        from solver.scene_loader import make_camera
+        path, sides, eye, target, near = arg
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the MGF entities it skips, reported once each
+            scene = load_mgf(path, default_sides=sides)
+        return replace(scene, importance=(make_camera("view", eye, target, (0, 0, 1), 45.0,
+                                                      (160, 90), near),))
     return grid_scene(arg)
 
 
@@ -134,8 +148,9 @@ def _solve_job(spec, method, tol, seed, settings):
             "peak_mb": peak, "ru_maxrss_mb": maxrss,
             "stats_peak_mb": st["peak_memory_mb"],
             "polygons": polygon_count(scene),
-            **{k: st[k] for k in ("links", "leaves", "elements", "rays", "passes",
-                                  "iterations", "budget_reached", "time_s", "surfaces")}}
+            **{k: st.get(k) for k in ("links", "leaves", "elements", "roots", "rays", "passes",
+                                      "iterations", "budget_reached", "time_s", "surfaces",
+                                      "sensors", "bytes_per_link")}}
 
 
 def solve_fresh(spec, method="hr", tol=None, seed=0, **settings):

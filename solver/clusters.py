@@ -127,44 +127,64 @@ def _append_clusters(h, lo, hi, parent, split):
                      grow("span", np.stack([lo, hi], axis=1)))
 
 
-def initial_pairs(h, separation):
+def initial_pairs(h, separation, small):
     """Receiver and source of the initial links, from the top cluster down.
 
     A cluster's interaction with itself becomes those of every pair of its
-    children (each child with itself too); a pair with a cluster at one end
-    is kept when it is well separated, else its larger cluster is split; two
-    faces are always kept (``links.evaluate`` integrates them exactly).
-    Well separated: for two clusters, centroids farther apart than
-    ``separation`` times the sum of their radii; for a face and a cluster,
-    the cluster's centroid farther than ``separation`` times its radius from
-    the face (a cluster resting on a floor is split down to faces).
+    children (each child with itself too), unless the cluster is small; a
+    pair with a cluster at one end is kept when it is well separated or both
+    its cluster ends are small, else its larger cluster is split; two faces are
+    always kept (``links.evaluate`` integrates them exactly). Well separated:
+    for two clusters, centroids farther apart than ``separation`` times the
+    sum of their radii; for a face and a cluster, the cluster's centroid
+    farther than ``separation`` times its radius from the face (a cluster
+    resting on a floor is split down to faces). Small: a radius of at most
+    ``small``; the keys of a keyboard exchange too little light to be linked
+    one by one before refinement asks for it.
 
     Parameters
     ----------
     h : Hierarchy
         With clusters (``cluster_roots``).
     separation : float
+    small : float, m
 
     Returns
     -------
     receiver, source : (L,) int64
-        Every kept pair in both directions.
+        Every kept pair in both directions, and each kept self-interaction once.
     """
     a = b = np.flatnonzero((h.parent < 0) & h.is_cluster)
-    keep = []
+    keep, own = [], []
     while len(a):
         same, ca, cb = a == b, h.is_cluster[a], h.is_cluster[b]
-        far = _separated(h, a, b, separation)
+        tiny = ((h.radius[a] <= small) | ~ca) & ((h.radius[b] <= small) | ~cb)
+        far = _separated(h, a, b, separation) | ((ca | cb) & tiny)
         keep.append(np.stack([a, b])[:, ~same & (far | ~(ca | cb))])
+        own.append(a[same & ca & tiny])
         inward = ~same & ~far & (ca | cb)
         split_a = np.where(ca & cb, h.radius[a] >= h.radius[b], ca)[inward]
         x, y = a[inward], b[inward]
-        big, small = np.where(split_a, x, y), np.where(split_a, y, x)
+        big, other = np.where(split_a, x, y), np.where(split_a, y, x)
         kids, owner = h.children(big)
-        a, b = np.concatenate([_child_pairs(h, a[same & ca]), np.stack([kids, small[owner]])],
-                              axis=1)
-    pairs = np.concatenate(keep, axis=1)
-    return np.concatenate([pairs[0], pairs[1]]), np.concatenate([pairs[1], pairs[0]])
+        a, b = np.concatenate([_child_pairs(h, a[same & ca & ~tiny]),
+                               np.stack([kids, other[owner]])], axis=1)
+    pairs, own = np.concatenate(keep, axis=1), np.concatenate(own)
+    return (np.concatenate([pairs[0], pairs[1], own]),
+            np.concatenate([pairs[1], pairs[0], own]))
+
+
+def split_self_links(h, clusters):
+    """The links that replace the self-interactions of ``clusters``: (2, p) int64.
+
+    Every ordered pair of distinct children, and each child cluster with
+    itself (a face does not light itself).
+    """
+    i, j = _child_pairs(h, clusters)
+    off = i != j
+    diagonal = (i == j) & h.is_cluster[i]
+    return np.stack([np.concatenate([i[off], j[off], i[diagonal]]),
+                     np.concatenate([j[off], i[off], i[diagonal]])])
 
 
 def _separated(h, a, b, separation):

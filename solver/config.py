@@ -25,6 +25,9 @@ class Tolerances:
         contact shadows survive.
     solve_rtol : float
         Relative residual to which the linear systems are solved by default.
+    pass_rtol : float
+        The same inside refinement passes, whose solutions only rank the
+        links' errors (the solve after the last pass uses ``solve_rtol``).
     shaft_test_size : int
         Largest roots x triangles for which ``links.unoccluded_roots`` looks
         for pairs of roots no occluder can come between (its memory is ~12
@@ -52,6 +55,7 @@ class Tolerances:
     merge_distance: float = 1e-7
     ray_offset: float = 1e-5
     solve_rtol: float = 1e-6
+    pass_rtol: float = 1e-4
     sample_shrink: float = 1e-4
     shaft_test_size: int = 20_000_000
     max_coordinate: float = 1e50
@@ -119,6 +123,11 @@ class SolverConfig:
         instead of linking every pair of roots; None clusters scenes of more
         than ``cluster_roots`` roots (hr and importance; uniform never).
     cluster_roots : int
+    cluster_small : float
+        Clusters whose radius is at most this fraction of the scene diagonal
+        are linked to each other (and to themselves) before refinement,
+        whether or not they are well separated: refinement splits them where
+        the error asks for it.
     cluster_points : int
         Point pairs that estimate the unoccluded form factor of a link with a
         cluster at one end (``rays_per_link`` of them also cast a ray).
@@ -152,6 +161,7 @@ class SolverConfig:
     grey_channels: bool = True
     clusters: bool | None = None
     cluster_roots: int = 256
+    cluster_small: float = 0.02
     cluster_points: int = 32
 
 

@@ -6,6 +6,7 @@ rays from its quadrature cell to the source (DESIGN.md section 3).
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -438,11 +439,24 @@ def evaluate_batches(h, receiver, source, occluders, rng, config, progress=None)
     Returns
     -------
     Links
+
+    Notes
+    -----
+    Several chunks go to ``config.threads`` threads at once: numpy's large
+    array operations and embree release the GIL. Each chunk draws from its
+    own generator spawned from ``rng``, so the result does not depend on
+    which thread finishes first.
     """
-    parts = [Links.empty()]
-    for lo in range(0, len(receiver), config.link_chunk):
-        hi = lo + config.link_chunk
-        parts.append(evaluate(h, receiver[lo:hi], source[lo:hi], occluders, rng, config))
+    chunks = [slice(lo, lo + config.link_chunk)
+              for lo in range(0, len(receiver), config.link_chunk)]
+
+    def run(chunk, generator):
+        links = evaluate(h, receiver[chunk], source[chunk], occluders, generator, config)
         if progress is not None:
-            progress.update(len(receiver[lo:hi]))
-    return Links.concat(parts)
+            progress.update(len(receiver[chunk]))
+        return links
+    if len(chunks) < 2 or config.threads < 2:
+        return Links.concat([Links.empty()] + [run(c, rng) for c in chunks])
+    occluders.commit()
+    with ThreadPoolExecutor(config.threads) as pool:
+        return Links.concat([Links.empty()] + list(pool.map(run, chunks, rng.spawn(len(chunks)))))

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .clusters import split_self_links
 from .links import Links, evaluate_batches
 
 
@@ -110,6 +111,10 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     point factor across the ancestor, an error a reflectance of 0.99
     amplifies a hundredfold (DESIGN.md section 6, the furnace).
 
+    A cluster's link with itself is replaced by the links between its
+    children (``clusters.split_self_links``); it does not move with the
+    cluster's other links.
+
     Parameters
     ----------
     h : Hierarchy
@@ -131,6 +136,7 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     report : RefinePass
     """
     split_receiver, possible = choose_split(h, links, min_area)
+    own = links.receiver == links.source
     over = error > threshold
     chosen = np.flatnonzero(over & possible)
     order = chosen[np.argsort(error[chosen])[::-1]]
@@ -142,14 +148,18 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     # a face splits into four; a cluster into the children it has
     extra = np.where(h.is_cluster, h.n_children, 4) - 1
     split_end = np.where(split_receiver[order], links.receiver[order], links.source[order])
-    cost = extra[split_end] * np.where(split_receiver[order],
-                                        moved[links.receiver[order]] * first, 1)
+    cost = np.where(own[order], (extra[split_end] + 1) ** 2 - 1,
+                    extra[split_end] * np.where(split_receiver[order],
+                                                moved[links.receiver[order]] * first, 1))
     room = max(0, max_links - len(links))
     budget_reached = cost.sum() > room
     if budget_reached:
         order = order[np.cumsum(cost) <= room]
+    by_self = np.zeros(len(links), bool)
+    by_self[order[own[order]]] = True
+    order = order[~own[order]]
     receivers = np.unique(links.receiver[order[split_receiver[order]]])
-    by_receiver = np.isin(links.receiver, receivers)
+    by_receiver = np.isin(links.receiver, receivers) & ~own
     by_source = np.zeros(len(links), bool)
     by_source[order[~split_receiver[order]]] = True
     by_source &= ~by_receiver
@@ -157,11 +167,13 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     h.split(np.concatenate([receivers, links.source[by_source]]))
     receiver, source = np.concatenate(
         [_to_children(h, links.receiver[by_receiver], links.source[by_receiver]),
-         _to_children(h, links.source[by_source], links.receiver[by_source])[::-1]], axis=1)
+         _to_children(h, links.source[by_source], links.receiver[by_source])[::-1],
+         split_self_links(h, links.receiver[by_self])], axis=1)
     new = evaluate_batches(h, receiver, source, occluders, rng, config)
-    report = RefinePass(int(by_receiver.sum() + by_source.sum()), (len(h) - n_before) // 4,
+    replaced = by_receiver | by_source | by_self
+    report = RefinePass(int(replaced.sum()), (len(h) - n_before) // 4,
                         int((over & ~possible).sum()), bool(budget_reached), len(receiver))
-    return Links.concat([links.take(~(by_receiver | by_source)), new]), report
+    return Links.concat([links.take(~replaced), new]), report
 
 
 def _to_children(h, split, other):

@@ -2,9 +2,10 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
+import scipy.sparse as sp
 from tqdm import tqdm
 
 from .config import BYTES_PER_LINK, DEFAULT_TOL, SolverConfig
@@ -19,7 +20,7 @@ from .prepare import prepare_scene
 from .refinement import form_factor_error, link_error, refine
 from .solution import Solution, rgb
 from .timing import PhaseTimer, peak_memory_mb
-from .transport import Transport, solve_fixed_point
+from .transport import ClusterTransfer, Transport, solve_fixed_point
 from .visibility import Occluders
 
 METHODS = ("uniform", "hr", "importance")
@@ -43,10 +44,13 @@ class SolverState:
     pass_importance: tuple | None = None
     links_evaluated: int = 0
     links: Links | None = None
+    clusters: ClusterTransfer | None = None
+    tau_elements: np.ndarray | None = None
     B_elements: np.ndarray | None = None
     I_elements: np.ndarray | None = None
     iterations: int = 0
     residual: float = 0.0
+    importance_residual: float = 0.0
     passes: int = 0
     budget_reached: bool = False
     at_min_area: int = 0
@@ -93,8 +97,16 @@ def _warm_start(h, previous, leaves):
     return np.concatenate([previous, previous[h.parent[len(previous):]]])[leaves]
 
 
-def solve_radiosity(state):
+def solve_radiosity(state, rtol=None, warm=True):
     """Solve B on the current links, warm-started from the previous pass.
+
+    Parameters
+    ----------
+    state : SolverState
+    rtol : float, optional
+        Residual to reach; None for ``config.solve_rtol``.
+    warm : bool
+        Start the operator's balancing from the last pass's (``Transport.balance``).
 
     Returns
     -------
@@ -102,12 +114,18 @@ def solve_radiosity(state):
     B : (n_l, c) float64, W/m^2
         Leaf radiosity; ``state.B_elements`` gets it pulled to every element.
     """
-    T = Transport.build(state.h, state.links, state.rho)
+    h = state.h
+    leaves = h.leaves
+    T = Transport.build(h, state.links, state.rho, previous=state.clusters,
+                        tau=_warm_start(h, state.tau_elements, leaves) if warm else None)
+    state.clusters = T.clusters
+    state.tau_elements = np.zeros(len(h))
+    state.tau_elements[T.leaves] = T.tau
     E_leaf = state.E[state.h.surface[T.leaves]]
     with state.timer("solve"):
         B, iterations, residual = solve_fixed_point(
             T.bounce, E_leaf, _warm_start(state.h, state.B_elements, T.leaves),
-            state.config.solve_rtol, state.config.max_iterations)
+            rtol or state.config.solve_rtol, state.config.max_iterations)
     state.iterations += iterations
     state.residual = residual
     state.B_elements = T.pull(B)
@@ -131,7 +149,7 @@ def direct_fields(state):
                 for src, hits in zip(state.sources, state.hits)]
 
 
-def solve_importance(state, T, S, warm=True):
+def solve_importance(state, T, S, warm=True, rtol=None):
     """Solve the adjoint I = S + bounce_adjoint(I) on the same links.
 
     Parameters
@@ -151,9 +169,10 @@ def solve_importance(state, T, S, warm=True):
     x0 = _warm_start(state.h, state.I_elements, T.leaves) if warm else None
     with state.timer("solve"):
         I, iterations, residual = solve_fixed_point(
-            T.bounce_adjoint, S3, x0, state.config.solve_rtol, state.config.max_iterations)
+            T.bounce_adjoint, S3, x0, rtol or state.config.solve_rtol,
+            state.config.max_iterations)
     state.iterations += iterations
-    state.residual = max(state.residual, residual)
+    state.importance_residual = residual
     return I
 
 
@@ -168,7 +187,8 @@ def initial_links(state):
         for _ in range(config.level):
             h.split(h.leaves)
     if h.is_cluster.any():
-        receiver, source = initial_pairs(h, TOLERANCES.cluster_separation)
+        receiver, source = initial_pairs(h, TOLERANCES.cluster_separation,
+                                         config.cluster_small * state.occluders.diagonal)
     else:
         receiver, source = all_pairs(h.leaves)
     if len(receiver) > link_budget(config):
@@ -195,7 +215,7 @@ def pass_error(state, T, B):
         emitted = float((h.area[roots, None] * state.E[h.surface[roots]]).mean(axis=1).sum())
         return link_error(h, state.links, state.B_elements, T.pull(T.rho)), tol * emitted
     S = combine_sources(direct_fields(state), state.scene.combine)
-    I = solve_importance(state, T, S)
+    I = solve_importance(state, T, S, rtol=_pass_rtol(config))
     state.I_elements = T.pull(I)
     state.pass_importance = S, I
     sensor = float((T.leaf_area * S) @ B.mean(axis=1))
@@ -213,7 +233,7 @@ def refine_loop(state, min_area, on_pass=None):
     config = state.config
     with _bar(config, config.max_passes, "refining") as bar:
         for _ in range(config.max_passes):
-            T, B = solve_radiosity(state)
+            T, B = solve_radiosity(state, _pass_rtol(config))
             error, threshold = pass_error(state, T, B)
             if on_pass is not None:
                 snapshot = Solution.from_state(state.scene, config, state, T, B, peak_memory_mb())
@@ -236,6 +256,12 @@ def refine_loop(state, min_area, on_pass=None):
                 break
             if report.refined == 0:
                 break
+
+
+def _pass_rtol(config):
+    """Residual of the solves inside refinement passes: the link errors they feed
+    need a few digits, the final solve all of ``solve_rtol``."""
+    return max(config.solve_rtol, TOLERANCES.pass_rtol)
 
 
 def _bar(config, total, what):
@@ -296,14 +322,38 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     initial_links(state)
     if method != "uniform":
         refine_loop(state, min_area, on_pass)
-    T, B = solve_radiosity(state)
+    # balanced from scratch: the operator is the one Transport.build gives these links
+    T, B = solve_radiosity(state, warm=False)
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
     if state.sources:
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
+    solution.stats.update(roots=int(len(state.h.roots)), **array_bytes(state, T))
     solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
                           rays=occluders.rays, sensor_rays=occluders.sensor_rays,
                           rays_per_link=round(occluders.rays / max(state.links_evaluated, 1), 2))
     return solution
+
+
+def array_bytes(state, T):
+    """What the element and link arrays and the transport operators hold, in bytes.
+
+    Returns
+    -------
+    dict
+        ``memory_bytes`` (``elements``, ``links``, ``transport``) and
+        ``bytes_per_link``: links and transport over the number of links, the
+        figure ``BYTES_PER_LINK`` budgets.
+    """
+    def nbytes(obj):
+        if sp.issparse(obj):
+            return sum(getattr(obj, a).nbytes for a in ("data", "indices", "indptr"))
+        if isinstance(obj, np.ndarray):
+            return obj.nbytes
+        return sum(nbytes(getattr(obj, f.name)) for f in fields(obj))
+    sizes = {"elements": nbytes(state.h), "links": nbytes(state.links),
+             "transport": nbytes(T.P) + nbytes(T.K) + nbytes(T.clusters)}
+    return {"memory_bytes": sizes, "bytes_per_link":
+            round((sizes["links"] + sizes["transport"]) / max(len(state.links), 1), 1)}
 
 
 def use_clusters(config, roots):

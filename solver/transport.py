@@ -34,6 +34,10 @@ _RESTART = 40
 # Sinkhorn sweeps balancing the operator; each is two sparse products, and
 # the row and column sums agree to ~1e-6 well before this on the test scenes.
 _BALANCE_ITERATIONS = 30
+# Largest gap between a leaf's column sum and its coverage at which the
+# sweeps stop: the row sums are then exact and the power sent is off by at
+# most this fraction of a leaf's hemisphere.
+_BALANCE_TOL = 1e-7
 
 
 @dataclass
@@ -47,8 +51,8 @@ class Transport:
         Push (ancestry of the leaves).
     K : (n, n) csr_matrix
         Form factors of the links between faces, ``K[receiver, source]``.
-    Wr, F_cluster, Ws : (n, Lc) csr_matrix, (Lc,) float64, (Lc, n) csr_matrix
-        The links with a cluster at one end (``cluster_transfer``).
+    clusters : ClusterTransfer
+        The links with a cluster at one end.
     area : (n,) float64, m^2
         Areas of all elements.
     rho : (n_l, c) float64
@@ -62,14 +66,13 @@ class Transport:
     K: sp.csr_matrix
     area: np.ndarray
     rho: np.ndarray
-    Wr: sp.csr_matrix
-    F_cluster: np.ndarray
-    Ws: sp.csr_matrix
+    clusters: "ClusterTransfer"
     tau: np.ndarray | None = None
     sigma: np.ndarray | None = None
 
     @classmethod
-    def build(cls, h, links, rho_surface, balance_iterations=_BALANCE_ITERATIONS):
+    def build(cls, h, links, rho_surface, balance_iterations=_BALANCE_ITERATIONS,
+              previous=None, tau=None):
         """Operators for hierarchy ``h`` and its links.
 
         Parameters
@@ -80,6 +83,10 @@ class Transport:
             Reflectance of each scene surface.
         balance_iterations : int
             Sinkhorn sweeps of ``balance``; 0 leaves the operator as the links give it.
+        previous : ClusterTransfer, optional
+            The last pass's ``clusters``, whose weights are reused.
+        tau : (n_l,) float64, optional
+            Start of the balancing (``balance``).
         """
         leaves, P = h.push_matrix()
         n = len(h)
@@ -87,8 +94,8 @@ class Transport:
         faces = links.take(~clustered)
         K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
-                *cluster_transfer(h, links.take(clustered)))
-        T.tau, T.sigma = T.balance(balance_iterations)
+                ClusterTransfer.build(h, links.take(clustered), previous))
+        T.tau, T.sigma = T.balance(balance_iterations, tau)
         return T
 
     def coverage(self):
@@ -108,17 +115,19 @@ class Transport:
         """Unbalanced ``P K R x`` for leaf values x, (n_l, ...) -> (n_l, ...)."""
         shape = (-1, *[1] * (x.ndim - 1))
         pulled = (self.P.T @ (self.leaf_area.reshape(shape) * x)) / self.area.reshape(shape)
-        clustered = self.Wr @ (self.F_cluster.reshape(shape) * (self.Ws @ pulled))
+        c = self.clusters
+        clustered = c.Wr @ (c.F.reshape(shape) * (c.Ws @ pulled))
         return self.P @ (self.K @ pulled + clustered)
 
     def _scatter(self, y):
         """Unbalanced ``A^-1 (P K R)^T A y``: where the power sent from each leaf lands."""
         shape = (-1, *[1] * (y.ndim - 1))
         W = self.P.T @ (self.leaf_area.reshape(shape) * y)
-        clustered = self.Ws.T @ (self.F_cluster.reshape(shape) * (self.Wr.T @ W))
+        c = self.clusters
+        clustered = c.Ws.T @ (c.F.reshape(shape) * (c.Wr.T @ W))
         return self.P @ ((self.K.T @ W + clustered) / self.area.reshape(shape))
 
-    def balance(self, iterations):
+    def balance(self, iterations, tau=None):
         """Scalings that make each leaf's form factors sum to its coverage both ways.
 
         With links at several levels of the hierarchy, a leaf's share of a link
@@ -131,6 +140,14 @@ class Transport:
         (at most 1); in a closed furnace r = 1 and the solution is E / (1 - rho)
         exactly.
 
+        Parameters
+        ----------
+        iterations : int
+            At most this many sweeps; they stop once every column sum is
+            within ``_BALANCE_TOL`` of its target.
+        tau : (n_l,) float64, optional
+            A start (the last refinement pass's scaling, which is close).
+
         Returns
         -------
         tau, sigma : (n_l,) float64
@@ -139,10 +156,13 @@ class Transport:
         # no leaf sees more than its hemisphere: where undersampled visibility
         # lets a leaf gather both an occluder and what it hides, the excess goes
         r = np.minimum(self.coverage(), 1.0)
-        tau, sigma = np.ones_like(r), np.ones_like(r)
+        tau = np.ones_like(r) if tau is None else tau
+        sigma = np.ones_like(r)
         covered = r > 0
-        for _ in range(iterations):
+        for sweep in range(iterations):
             sent = self._scatter(tau)
+            if sweep and np.abs(sigma * sent - r).max(initial=0.0) <= _BALANCE_TOL:
+                break
             sigma = np.where(covered & (sent > 0), r / np.where(sent > 0, sent, 1.0), 0.0)
             got = self._gather(sigma)
             tau = np.where(covered & (got > 0), r / np.where(got > 0, got, 1.0), 0.0)
@@ -169,42 +189,71 @@ class Transport:
         return self.sigma[:, None] * self._scatter(self.tau[:, None] * self.rho * I)
 
 
-def cluster_transfer(h, links):
-    """The oriented push and pull of links with a cluster at one end.
+@dataclass(frozen=True)
+class ClusterTransfer:
+    """The links with a cluster at one end, in the transport's own order.
 
-    For a cluster end, each root q in it gets the weight
-    w_q = c_q A / sum(A_q c_q), c_q = cos_q / r_q^2 with cos_q the cosine
-    between its normal and the direction from its centroid to the other
-    end's centroid (0 when it faces away), r_q that distance (at least the
-    other end's radius), A the cluster's area: the area-weighted mean of w over the cluster
-    is 1, so the link's F keeps its meaning (the mean over the cluster). A
-    face end has the single weight 1 on itself. Where no root faces the
-    other end, the weights are uniform.
-
-    Parameters
+    Attributes
     ----------
-    h : Hierarchy
-    links : Links
-        Only links with a cluster at one end.
-
-    Returns
-    -------
-    Wr : (n, Lc) csr_matrix
+    key : (Lc,) int64
+        ``receiver << 32 | source`` of each link, to find it again next pass.
+    Wr : (n, Lc) csc_matrix
         ``Wr[q, l] = w_q`` on the receiver of link l.
     F : (Lc,) float64
     Ws : (Lc, n) csr_matrix
         ``Ws[l, q] = A_q w_q / A`` on the source of link l (the weights of the
         projected-area mean of the source's radiosity).
     """
-    n, Lc = len(h), len(links)
-    q_r, l_r, w_r = orientation_weights(h, links.receiver, h.centroid[links.source],
-                                         h.radius[links.source])
-    q_s, l_s, w_s = orientation_weights(h, links.source, h.centroid[links.receiver],
-                                         h.radius[links.receiver])
-    Wr = sp.csr_matrix((w_r, (q_r, l_r)), shape=(n, Lc))
-    Ws = sp.csr_matrix((h.area[q_s] * w_s / h.area[links.source][l_s], (l_s, q_s)),
-                       shape=(Lc, n))
-    return Wr, links.F, Ws
+
+    key: np.ndarray
+    Wr: sp.csc_matrix
+    F: np.ndarray
+    Ws: sp.csr_matrix
+
+    @classmethod
+    def build(cls, h, links, previous=None):
+        """The oriented push and pull of links with a cluster at one end.
+
+        For a cluster end, each root q in it gets the weight
+        w_q = c_q A / sum(A_q c_q) of ``clusters.orientation_weights`` (c_q
+        the point factor of the root towards the other end, A the cluster's
+        area): the area-weighted mean of w over the cluster is 1, so the
+        link's F keeps its meaning (the mean over the cluster). A face end
+        has the single weight 1 on itself.
+
+        Parameters
+        ----------
+        h : Hierarchy
+        links : Links
+            Only links with a cluster at one end.
+        previous : ClusterTransfer, optional
+            Of the last pass: the weights of the links it shares are taken
+            from it rather than computed again (they depend on geometry alone).
+        """
+        n = len(h)
+        key = (links.receiver << 32) | links.source
+        known = np.zeros(len(links), bool)
+        if previous is not None and len(previous.key):
+            order = np.argsort(previous.key)
+            at = np.minimum(np.searchsorted(previous.key, key, sorter=order), len(order) - 1)
+            known = previous.key[order[at]] == key
+            old = order[at[known]]
+        fresh = links.take(~known)
+        q_r, l_r, w_r = orientation_weights(h, fresh.receiver, h.centroid[fresh.source],
+                                             h.radius[fresh.source])
+        q_s, l_s, w_s = orientation_weights(h, fresh.source, h.centroid[fresh.receiver],
+                                             h.radius[fresh.receiver])
+        Wr = sp.csc_matrix((w_r, (q_r, l_r)), shape=(n, len(fresh)))
+        Ws = sp.csr_matrix((h.area[q_s] * w_s / h.area[fresh.source][l_s], (l_s, q_s)),
+                           shape=(len(fresh), n))
+        if known.any():
+            kept_r, kept_s = previous.Wr[:, old], previous.Ws[old]
+            Wr = sp.hstack([sp.csc_matrix((kept_r.data, kept_r.indices, kept_r.indptr),
+                                          shape=(n, len(old))), Wr], format="csc")
+            Ws = sp.vstack([sp.csr_matrix((kept_s.data, kept_s.indices, kept_s.indptr),
+                                          shape=(len(old), n)), Ws], format="csr")
+        return cls(np.concatenate([key[known], key[~known]]), Wr,
+                   np.concatenate([links.F[known], links.F[~known]]), Ws)
 
 
 def solve_fixed_point(bounce, b, x0, rtol, max_iterations):

@@ -1,6 +1,7 @@
 """The one owner of the embree scene: float32 conversion, scale-aware offsets, batching."""
 from __future__ import annotations
 
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -61,6 +62,15 @@ class Occluders:
         self.rays = 0
         self.sensor_rays = 0
         self.clear_roots = None
+        self._lock = threading.Lock()
+
+    def commit(self):
+        """Build embree's acceleration structure now (its first query would), so that
+        queries from several threads do not race to commit it."""
+        with self._lock:
+            if not self.scene.is_committed:
+                self.scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32),
+                               dists=np.ones(1, np.float32), query="OCCLUDED")
 
     def segments_clear(self, start, end, start_normal=None, end_normal=None):
         """Whether the open segments between point pairs are unblocked.
@@ -114,7 +124,8 @@ class Occluders:
         d = np.ascontiguousarray(np.reshape(directions, (-1, 3)), dtype=np.float32)
         if len(o) == 0:
             return np.empty(0, np.int64), np.empty(0, np.float64)
-        self.sensor_rays += len(o)
+        with self._lock:
+            self.sensor_rays += len(o)
         parts = self._map(lambda i: self.scene.run(o[i], d[i], query="INTERSECT", output=1),
                           len(o))
         prim = np.concatenate([p["primID"] for p in parts]).astype(np.int64)
@@ -126,7 +137,8 @@ class Occluders:
         o = np.ascontiguousarray(origins, dtype=np.float32)
         d = np.ascontiguousarray(directions, dtype=np.float32)
         t = np.ascontiguousarray(far, dtype=np.float32)
-        self.rays += len(o)
+        with self._lock:
+            self.rays += len(o)
         hits = self._map(lambda i: self.scene.run(o[i], d[i], dists=t[i], query="OCCLUDED"),
                          len(o))
         return np.concatenate(hits) == -1
@@ -139,12 +151,9 @@ class Occluders:
         """
         if n < _THREAD_MIN_RAYS or self.threads < 2:
             return [query(slice(None))]
-        # the first call commits the scene; it must not race with the others.
         # Slices are views: each thread owns its part of the arrays, which are
         # this call's own float32 copies (embree overwrites the dists it is given).
-        if not self.scene.is_committed:
-            self.scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32),
-                           dists=np.ones(1, np.float32), query="OCCLUDED")
+        self.commit()
         bounds = np.linspace(0, n, self.threads + 1).astype(int)
         parts = [slice(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
         with ThreadPoolExecutor(self.threads) as pool:

@@ -1,0 +1,127 @@
+"""Real MGF scenes at scale: the importance method from RenderPark's example views.
+
+For each scene of ../shared/scenes/mgf (cube, office2, classroom, graz), from
+the view RenderPark's examples render (``VIEWS``: 45 degree vertical field,
+16:9), an importance solve at the default tolerance in a
+fresh process: wall time, peak memory (VmHWM), links, leaves, rays, and the
+bytes the element and link arrays hold per link. Then the log-log slope of
+time and links against the number of input faces, and for graz the sensor
+against a converged reference (``--reference DIR``, a solution saved by
+``--make-reference DIR``: the importance method at a tolerance 10x finer,
+64 rays per link, and small clusters linked individually).
+
+graz is read with two-sided surfaces: its faces face out of the room, and
+RenderPark rendered it two-sided. Every view's eye is outside the room, behind
+a wall RenderPark's OpenGL view does not show (culled, or in front of the near
+plane): the camera's ``near`` plane clips that wall here.
+
+Run from the repository root::
+
+    python benchmarks/bench_scenes.py [--scenes cube,office2] [--reference DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_solver import header, solve_fresh, table  # noqa: E402
+
+MGF = Path(__file__).resolve().parents[2] / "shared" / "scenes" / "mgf"
+# eye, look-at point (up +z, 45 degrees vertical, 16:9) from ../shared/scenes/mgf/README.md;
+# default sides; near plane (m): the eye is 10.7, 0.14, 1.25 and 0.011 m outside the room
+VIEWS = {
+    "cube": ((4.78, -10.7, 8.0), (4.8, -1.0, 5.62), 1, 11.2),
+    "office2": ((1.43, 5.89, 2.0), (4.11, -3.7, 0.7), 1, 0.35),
+    "classroom": ((3.2, 12.5, 2.3), (4.5, 2.9, 0.15), 1, 1.6),
+    "graz": ((3.7311, -0.011, 2.3034), (1.0023, 8.9229, -1.113), 2, 0.05),
+}
+
+
+def view_spec(name):
+    """The picklable spec of ``bench_solver.build_scene`` for a scene seen from its view."""
+    eye, target, sides, near = VIEWS[name]
+    return ("mgf", (str(MGF / f"{name}.mgf"), sides, eye, target, near))
+
+
+def sensor_error(direct, reference):
+    """Mean over RGB of |direct - reference| / reference."""
+    d, r = np.asarray(direct, float), np.asarray(reference, float)
+    return float(np.mean(np.abs(d - r) / r))
+
+
+def run_scene(name, **settings):
+    """One importance solve of a scene from its view, in a fresh process."""
+    return solve_fresh(view_spec(name), method="importance", **settings)
+
+
+def scaling(names):
+    """The table and the log-log fits of time and links against input faces."""
+    rows, runs = [], {}
+    for name in names:
+        r = runs[name] = run_scene(name)
+        sensor = r["sensors"]["view"]
+        rows.append([name, f"{r['polygons']:,}", f"{r['roots']:,}", f"{r['links']:,}",
+                     f"{r['leaves']:,}", f"{r['rays']:,}", r["passes"], f"{r['wall']:.1f}",
+                     f"{r['peak_mb']:.0f}", f"{r['bytes_per_link']:.0f}",
+                     f"{np.mean(sensor['direct']):.5g}",
+                     f"{abs(np.mean(sensor['direct']) / np.mean(sensor['adjoint']) - 1):.1e}"])
+        print(f"{name}: {rows[-1]}", file=sys.stderr, flush=True)
+    lines = ["## MGF scenes from RenderPark's views", "",
+             "importance at the default tolerance, seed 0, each solve in a fresh process "
+             "(wall includes loading and preparing the scene's faces).", "",
+             table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
+                    "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
+                    "|<S,B>/<I,E> - 1|"], rows), ""]
+    if len(runs) >= 2:
+        faces = np.log([r["polygons"] for r in runs.values()])
+        for key, label in (("wall", "time"), ("links", "links")):
+            slope = np.polyfit(faces, np.log([r[key] for r in runs.values()]), 1)[0]
+            lines.append(f"- {label} ~ faces^{slope:.2f} (log-log least squares)")
+        lines.append("")
+    return lines, runs
+
+
+def make_reference(out):
+    """Solve graz's converged reference into ``out`` (importance, tol 1e-4, 64 rays)."""
+    from bench_solver import build_scene
+    from solver.solve import solve
+
+    t0 = time.perf_counter()
+    solution = solve(build_scene(view_spec("graz")), method="importance", tol=1e-4,
+                     rays_per_link=64, cluster_small=0.005)
+    solution.save(out)
+    print(f"reference: {solution.stats['links']:,} links, {time.perf_counter() - t0:.0f} s",
+          file=sys.stderr)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenes", default=",".join(VIEWS),
+                        help="comma-separated scene names (default: all four)")
+    parser.add_argument("--reference", help="graz reference solution folder (stats.json)")
+    parser.add_argument("--make-reference", metavar="DIR", help="solve the reference into DIR")
+    args = parser.parse_args(argv)
+    if args.make_reference:
+        make_reference(args.make_reference)
+        return
+    out = header(sys.argv if argv is None else ["benchmarks/bench_scenes.py", *argv])
+    lines, runs = scaling(args.scenes.split(","))
+    out += lines
+    if args.reference and "graz" in runs:
+        stats = json.loads((Path(args.reference) / "stats.json").read_text())
+        reference = stats["sensors"]["view"]["direct"]
+        error = sensor_error(runs["graz"]["sensors"]["view"]["direct"], reference)
+        out += [f"graz: sensor error {100 * error:.2f}% against the reference "
+                f"({stats['links']:,} links, {stats['method']} at tol {stats['tol']:g}, "
+                f"{stats['rays_per_link']:.0f} rays per link evaluated).", ""]
+    print("\n".join(out))
+
+
+if __name__ == "__main__":
+    main()
