@@ -3,9 +3,12 @@
 For the museum's two importance sources, the object "sculpture" and the camera
 "visitor":
 
-1. a converged reference: ``hr`` at a small tolerance (``--ref-tol``), whose
-   sensor values ``stats["sensors"][name]["direct"]`` (RGB mean radiance) are
-   the reference for both sources;
+1. a converged reference per source: ``importance`` at a small tolerance
+   (``--ref-tol``) with 64 rays per link and no clusters, whose sensor value
+   ``stats["sensors"][name]["direct"]`` (RGB mean radiance) is the reference;
+   ``hr`` at the same tolerance is solved beside it as a check (BF refinement
+   refines by power, so it leaves a small object such as the sculpture coarse
+   even there);
 2. tolerance sweeps of ``hr`` and of ``importance`` (``importance=(name,)``),
    recording links, wall time (``stats["time_s"]["total"]``), rays and the sensor
    error ``mean_RGB |direct - reference| / reference``;
@@ -49,8 +52,8 @@ SOURCES = ("sculpture", "visitor")
 TARGET = 0.02
 ALSO = 0.01   # a second, tighter target printed beside the requested one
 
-HR_TOLS = (2e-2, 1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4)
-IMP_TOLS = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4)
+HR_TOLS = (2e-2, 1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6)
+IMP_TOLS = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5)
 REF_TOL = 1e-5
 REF_RAYS = 64   # rays per link of the reference and the check (the sweeps use the default)
 CHECK_TOL = 1e-5
@@ -128,8 +131,8 @@ def main(argv=None):
     parser.add_argument("--hr-tols", type=float, nargs="+", default=HR_TOLS)
     parser.add_argument("--imp-tols", type=float, nargs="+", default=IMP_TOLS)
     parser.add_argument("--check-tol", type=float, default=CHECK_TOL,
-                        help="importance at this tolerance per source, to compare with the "
-                             "reference (0 to skip)")
+                        help="hr without clusters at this tolerance, to compare with the "
+                             "references (0 to skip)")
     parser.add_argument("--json", type=Path, help="write every run here as it finishes")
     parser.add_argument("--append", type=Path, help="append the markdown report to this file")
     parser.add_argument("--from-json", type=Path, help="only print the report of saved runs")
@@ -149,10 +152,9 @@ def main(argv=None):
                 args.json.write_text(json.dumps(data, indent=1))
 
         # without clusters: the reference owes nothing to the cluster approximation
-        _, data["ref"] = run(scene, "hr", args.ref_tol, SOURCES, rays_per_link=args.ref_rays,
-                             clusters=False)
-        print(f"reference done: {data['ref']['links']} links, {data['ref']['time_s']} s",
-              file=sys.stderr)
+        data["ref"] = {name: run(scene, "importance", args.ref_tol, (name,), clusters=False,
+                                 rays_per_link=args.ref_rays)[1] for name in SOURCES}
+        print("references done", file=sys.stderr)
         save()
         for tol in sorted(args.hr_tols, reverse=True):
             _, row = run(scene, "hr", tol, SOURCES)
@@ -171,11 +173,10 @@ def main(argv=None):
             data["fraction"][name] = important_fraction(finest)
             save()
         if args.check_tol > 0:
-            for name in SOURCES:
-                _, data["check"][name] = run(scene, "importance", args.check_tol, (name,),
-                                             rays_per_link=args.ref_rays)
-                print(f"check importance[{name}] {args.check_tol:g} done", file=sys.stderr)
-                save()
+            _, data["check"]["hr"] = run(scene, "hr", args.check_tol, SOURCES, clusters=False,
+                                         rays_per_link=args.ref_rays)
+            print(f"check hr {args.check_tol:g} done", file=sys.stderr)
+            save()
         data["machine_end"] = machine()
         data["command"] = " ".join([Path(sys.executable).name, *sys.argv])
         save()
@@ -228,13 +229,15 @@ def render(data, kinds=None):
                f"{m.get('git', '?')}. "
                f"Command: `{data.get('command', '?')}`.")
     out.append("")
-    out.append(f"Reference: `hr` at tol {ref['tol']:g} with {ref.get('rays_per_link', 16)} rays "
-               f"per link (the sweeps use the default 16): {ref['links']} links, "
-               f"{ref['leaves']} leaves, {ref['time_s']:.1f} s, {ref['rays']} rays"
-               + (" (link budget reached)" if ref["budget_reached"] else "") + ". Reference "
-               "sensor values (RGB mean radiance, W/(sr m^2)): "
-               + "; ".join(f"{n} = [{', '.join(f'{v:.5g}' for v in ref['direct'][n])}]"
-                           for n in SOURCES) + ".")
+    out.append("References: `importance` for each source alone, without clusters, at "
+               + "; ".join(f"{n}: tol {r['tol']:g}, {r['rays_per_link']} rays per link, "
+                           f"{r['links']} links, {r['time_s']:.1f} s, sensor (RGB mean "
+                           f"radiance, W/(sr m^2)) [{', '.join(f'{v:.5g}' for v in r['direct'][n])}]"
+                           + (" (link budget reached)" if r["budget_reached"] else "")
+                           for n, r in ref.items())
+               + f". The sweeps use {data['hr'][0]['rays_per_link'] if data['hr'] else '?'} "
+               "rays per link and clusters (the museum's 496 roots are more than "
+               "`cluster_roots`).")
     out.append("")
     out.append("Sweeps (error = mean over RGB of |direct - reference| / reference):")
     out.append("")
@@ -242,9 +245,9 @@ def render(data, kinds=None):
     out.append("|---|---|---|---|---|---|---|---|")
     sweeps = {}
     for name in SOURCES:
-        hr_rows = [dict(r, error=sensor_error(r["direct"][name], ref["direct"][name]))
-                   for r in data["hr"]]
-        imp_rows = [dict(r, error=sensor_error(r["direct"][name], ref["direct"][name]))
+        truth = ref[name]["direct"][name]
+        hr_rows = [dict(r, error=sensor_error(r["direct"][name], truth)) for r in data["hr"]]
+        imp_rows = [dict(r, error=sensor_error(r["direct"][name], truth))
                     for r in data["importance"][name]]
         sweeps[name] = (hr_rows, imp_rows)
         for method, rows in (("hr", hr_rows), ("importance", imp_rows)):
@@ -281,16 +284,15 @@ def render(data, kinds=None):
                        f"| {fmt_value(ht, htn)} | {fmt_value(it, itn)} | {ht / it:.2f} |")
     if data.get("check"):
         out.append("")
-        out.append("Reference check: `importance` at a small tolerance against the `hr` reference:")
+        r = data["check"]["hr"]
+        out.append(f"Check: `hr` without clusters at tol {r['tol']:g}, {r['rays_per_link']} rays "
+                   f"per link ({r['links']} links, {r['time_s']:.1f} s), against the references:")
         out.append("")
-        out.append("| source | tol | rays per link | links | time (s) | direct "
-                   "| difference from reference |")
-        out.append("|---|---|---|---|---|---|---|")
-        for name, r in data["check"].items():
-            out.append(f"| {name} | {r['tol']:g} | {r.get('rays_per_link', 16)} | {r['links']} "
-                       f"| {r['time_s']:.1f} "
-                       f"| [{', '.join(f'{v:.5g}' for v in r['direct'][name])}] "
-                       f"| {sensor_error(r['direct'][name], ref['direct'][name]):.4f} |")
+        out.append("| source | hr direct | difference from reference |")
+        out.append("|---|---|---|")
+        for name in SOURCES:
+            out.append(f"| {name} | [{', '.join(f'{v:.5g}' for v in r['direct'][name])}] "
+                       f"| {sensor_error(r['direct'][name], ref[name]['direct'][name]):.4f} |")
     end = data.get("machine_end", {}).get("git")
     if end and end != m.get("git"):
         out.append("")

@@ -5,10 +5,11 @@ the view RenderPark's examples render (``VIEWS``: 45 degree vertical field,
 16:9), an importance solve at the default tolerance in a
 fresh process: wall time, peak memory (VmHWM), links, leaves, rays, and the
 bytes the element and link arrays hold per link. Then the log-log slope of
-time and links against the number of input faces, and for graz the sensor
-against a converged reference (``--reference DIR``, a solution saved by
-``--make-reference DIR``: the importance method at a tolerance 10x finer,
-64 rays per link, and small clusters linked individually).
+time and links against the number of input faces, and each scene's sensor
+against a converged reference (``--references DIR``: DIR/<scene>/stats.json,
+solutions saved by ``--make-references DIR``: the importance method at a
+tolerance 10x finer than the default, 64 rays per link, and clusters linked
+before refinement only below a quarter of the default size).
 
 graz is read with two-sided surfaces: its faces face out of the room, and
 RenderPark rendered it two-sided. Every view's eye is outside the room, behind
@@ -17,7 +18,8 @@ plane): the camera's ``near`` plane clips that wall here.
 
 Run from the repository root::
 
-    python benchmarks/bench_scenes.py [--scenes cube,office2] [--reference DIR]
+    python benchmarks/bench_scenes.py --make-references out/mgf_references
+    python benchmarks/bench_scenes.py [--scenes cube,office2] --references out/mgf_references
 """
 from __future__ import annotations
 
@@ -31,6 +33,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_solver import header, solve_fresh, table  # noqa: E402
+
+from solver.config import DEFAULT_TOL  # noqa: E402
 
 MGF = Path(__file__).resolve().parents[2] / "shared" / "scenes" / "mgf"
 # eye, look-at point (up +z, 45 degrees vertical, 16:9) from ../shared/scenes/mgf/README.md;
@@ -60,24 +64,29 @@ def run_scene(name, **settings):
     return solve_fresh(view_spec(name), method="importance", **settings)
 
 
-def scaling(names):
+def scaling(names, references=None):
     """The table and the log-log fits of time and links against input faces."""
     rows, runs = [], {}
     for name in names:
         r = runs[name] = run_scene(name)
         sensor = r["sensors"]["view"]
+        error = "-"
+        if references is not None:
+            stats = json.loads((Path(references) / name / "stats.json").read_text())
+            error = f"{100 * sensor_error(sensor['direct'], stats['sensors']['view']['direct']):.2f}"
         rows.append([name, f"{r['polygons']:,}", f"{r['roots']:,}", f"{r['links']:,}",
                      f"{r['leaves']:,}", f"{r['rays']:,}", r["passes"], f"{r['wall']:.1f}",
                      f"{r['peak_mb']:.0f}", f"{r['bytes_per_link']:.0f}",
                      f"{np.mean(sensor['direct']):.5g}",
-                     f"{abs(np.mean(sensor['direct']) / np.mean(sensor['adjoint']) - 1):.1e}"])
+                     f"{abs(np.mean(sensor['direct']) / np.mean(sensor['adjoint']) - 1):.1e}",
+                     error])
         print(f"{name}: {rows[-1]}", file=sys.stderr, flush=True)
     lines = ["## MGF scenes from RenderPark's views", "",
              "importance at the default tolerance, seed 0, each solve in a fresh process "
              "(wall includes loading and preparing the scene's faces).", "",
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
-                    "|<S,B>/<I,E> - 1|"], rows), ""]
+                    "|<S,B>/<I,E> - 1|", "sensor error %"], rows), ""]
     if len(runs) >= 2:
         faces = np.log([r["polygons"] for r in runs.values()])
         for key, label in (("wall", "time"), ("links", "links")):
@@ -87,40 +96,38 @@ def scaling(names):
     return lines, runs
 
 
-def make_reference(out):
-    """Solve graz's converged reference into ``out`` (importance, tol 1e-4, 64 rays)."""
+def make_references(names, out):
+    """Solve each scene's converged reference into ``out/<name>``."""
     from bench_solver import build_scene
+    from solver.config import SolverConfig
     from solver.solve import solve
 
-    t0 = time.perf_counter()
-    solution = solve(build_scene(view_spec("graz")), method="importance", tol=1e-4,
-                     rays_per_link=64, cluster_small=0.005)
-    solution.save(out)
-    print(f"reference: {solution.stats['links']:,} links, {time.perf_counter() - t0:.0f} s",
-          file=sys.stderr)
+    for name in names:
+        t0 = time.perf_counter()
+        solution = solve(build_scene(view_spec(name)), method="importance",
+                         tol=DEFAULT_TOL["importance"] / 10, rays_per_link=64,
+                         cluster_small=SolverConfig.cluster_small / 4)
+        solution.save(Path(out) / name)
+        print(f"{name} reference: {solution.stats['links']:,} links, "
+              f"{time.perf_counter() - t0:.0f} s", file=sys.stderr)
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", default=",".join(VIEWS),
                         help="comma-separated scene names (default: all four)")
-    parser.add_argument("--reference", help="graz reference solution folder (stats.json)")
-    parser.add_argument("--make-reference", metavar="DIR", help="solve the reference into DIR")
+    parser.add_argument("--references", metavar="DIR",
+                        help="folder of reference solutions, DIR/<scene>/stats.json")
+    parser.add_argument("--make-references", metavar="DIR",
+                        help="solve the references into DIR and stop")
     args = parser.parse_args(argv)
-    if args.make_reference:
-        make_reference(args.make_reference)
+    names = args.scenes.split(",")
+    if args.make_references:
+        make_references(names, args.make_references)
         return
     out = header(sys.argv if argv is None else ["benchmarks/bench_scenes.py", *argv])
-    lines, runs = scaling(args.scenes.split(","))
-    out += lines
-    if args.reference and "graz" in runs:
-        stats = json.loads((Path(args.reference) / "stats.json").read_text())
-        reference = stats["sensors"]["view"]["direct"]
-        error = sensor_error(runs["graz"]["sensors"]["view"]["direct"], reference)
-        out += [f"graz: sensor error {100 * error:.2f}% against the reference "
-                f"({stats['links']:,} links, {stats['method']} at tol {stats['tol']:g}, "
-                f"{stats['rays_per_link']:.0f} rays per link evaluated).", ""]
-    print("\n".join(out))
+    lines, _ = scaling(names, args.references)
+    print("\n".join(out + lines))
 
 
 if __name__ == "__main__":

@@ -38,17 +38,22 @@ def form_factor_error(links, oracle):
     return links.spread + np.where(partial, hidden, 0.0)
 
 
-def link_error(h, links, B, rho, importance=None, oracle="bound"):
-    """e_ij = A_i I_i rho_i dF_ij B_j per link, averaged over the colour channels.
+def link_error(h, links, T, B, importance=None, oracle="bound"):
+    """e_ij = A_i I_i rho_i dF_ij B_j per link and colour channel.
+
+    For a link with a cluster at an end, A_i I_i rho_i is summed over the
+    receiver's faces with the weights the transport hands them its irradiance
+    by, and B_j is the source's projected-area mean (``transport.ClusterTransfer``):
+    the cluster's mean importance would hide a visible face among unseen ones.
 
     Parameters
     ----------
     h : Hierarchy
     links : Links
+        The links ``T`` was built from.
+    T : Transport
     B : (n, c) float64, W/m^2
         Radiosity of every element (pulled from the leaves).
-    rho : (n, c) float64
-        Reflectance of every element (a cluster's is its area-weighted mean).
     importance : (n, c) float64 or None
         Importance of every element; None is importance 1 everywhere
         (plain hierarchical radiosity, then e is a power in W).
@@ -57,13 +62,16 @@ def link_error(h, links, B, rho, importance=None, oracle="bound"):
 
     Returns
     -------
-    (L,) float64
+    (L, c) float64
     """
-    r, s = links.receiver, links.source
-    weight = rho[r] * B[s]
-    if importance is not None:
-        weight = weight * importance[r]
-    return h.area[r] * form_factor_error(links, oracle) * weight.mean(axis=1)
+    density = T.pull(T.rho) if importance is None else T.pull(T.rho) * importance
+    gathered = h.area[:, None] * density
+    received, sent = gathered[links.receiver], B[links.source]
+    at = T.clusters.index(links)
+    clustered = at >= 0
+    received[clustered] = (T.clusters.Wr.T @ gathered)[at[clustered]]
+    sent[clustered] = (T.clusters.Ws @ B)[at[clustered]]
+    return form_factor_error(links, oracle)[:, None] * received * sent
 
 
 @dataclass

@@ -14,6 +14,9 @@ Three formats, chosen by the file's extension:
     :func:`load_scene` reads them (so in their own units, metres): their surfaces come
     first, in order, then the ``[[surface]]`` tables (optional with an ``include``), and
     ``[[importance]]`` objects may name them. Surface names must be unique across all.
+    ``[scene] mgf_sides`` (1 or 2, default 1) is the ``sides`` of included MGF
+    materials that do not say. A camera may give ``near`` (m, default 0): its near
+    clipping plane.
 ``.obj``
     An OBJ with its MTL: one surface per material, named after it, ``Kd`` its
     reflectance and ``Ke`` its emission (W/m^2); coordinates are in metres.
@@ -451,6 +454,7 @@ _half_angle = _checked(_real, lambda x: 0 < x <= 180, "must be in (0, 180] degre
 _resolution = _checked(_items(_integer, "item", length=2), lambda r: min(r) > 0,
                        "width and height must be > 0")
 _frames = _checked(_integer, lambda n: n >= 2, "must be >= 2")
+_sides = _checked(_integer, lambda n: n in (1, 2), "must be 1 or 2")
 _samples = _checked(_integer, lambda n: n > 0, "must be > 0")
 _polygon_list = _items(_items(_vector, "vertex", least=3), "polygon", least=1)
 
@@ -887,10 +891,10 @@ def _toml_scene(path):
     top = _toml_document(path)
     top.only("scene", "include", "surface", "importance")
     header = top.table("scene", where="[scene]")
-    header.only("name", "unit", "combine")
+    header.only("name", "unit", "combine", "mgf_sides")
     name = header.get("name", _text)
     unit = UNITS[header.get("unit", _choice(*UNITS), "m")]
-    included, origin = _included(top)
+    included, origin = _included(top, header.get("mgf_sides", _sides, 1))
     surfaces = top.get("surface", _items(_table, "surface", least=1),
                        [] if included else _REQUIRED)
     drafts = [_surface_draft(_Table(path, f"surface #{i}", data), unit)
@@ -915,12 +919,18 @@ def _toml_document(path):
         raise SceneError(path, f"not UTF-8 text: {error}") from None
 
 
-def _included(top):
+def _included(top, mgf_sides):
     """The surfaces of the scene files ``include`` names, in order, and the name -> file
-    (as ``include`` gives it) of each of them."""
+    (as ``include`` gives it) of each of them; MGF files take ``mgf_sides`` where a
+    material says nothing (RenderPark drew the Graz office two-sided)."""
+    from .mgf import load_mgf  # solver.mgf imports this module
+
     surfaces, origin = [], {}
     for name in top.get("include", _file_names, []):
-        for surface in load_scene(_beside(top, "include", name, INCLUDE_FORMATS)).surfaces:
+        file = _beside(top, "include", name, INCLUDE_FORMATS)
+        scene = (load_mgf(file, default_sides=mgf_sides) if file.suffix.lower() == ".mgf"
+                 else load_scene(file))
+        for surface in scene.surfaces:
             if surface.name in origin:
                 raise top.error("include", f"{name!r} and {origin[surface.name]!r} both have a "
                                            f"surface {surface.name!r}; names must be unique")

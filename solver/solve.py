@@ -17,7 +17,7 @@ from .importance_sources import combine_sources, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
-from .refinement import form_factor_error, link_error, refine
+from .refinement import link_error, refine
 from .solution import Solution, rgb
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
@@ -213,14 +213,14 @@ def pass_error(state, T, B):
     if config.method == "hr":
         roots = h.roots
         emitted = float((h.area[roots, None] * state.E[h.surface[roots]]).mean(axis=1).sum())
-        return link_error(h, state.links, state.B_elements, T.pull(T.rho)), tol * emitted
+        return link_error(h, state.links, T, state.B_elements).mean(axis=1), tol * emitted
     S = combine_sources(direct_fields(state), state.scene.combine)
     I = solve_importance(state, T, S, rtol=_pass_rtol(config))
     state.I_elements = T.pull(I)
     state.pass_importance = S, I
     sensor = float((T.leaf_area * S) @ B.mean(axis=1))
-    error = link_error(h, state.links, state.B_elements, T.pull(T.rho), state.I_elements,
-                       oracle=config.oracle)
+    error = link_error(h, state.links, T, state.B_elements, state.I_elements,
+                       oracle=config.oracle).mean(axis=1)
     return error, tol * sensor
 
 
@@ -431,8 +431,5 @@ def attach_importance(solution, state, T, S, I):
 
 def link_error_channels(state, T, I):
     """(L, c) float64: e_ij = A_i I_i rho_i dF_ij B_j per channel, with the config's oracle."""
-    h, links = state.h, state.links
-    I_el = T.pull(I)
-    dF = form_factor_error(links, state.config.oracle)
-    weight = T.pull(T.rho)[links.receiver] * state.B_elements[links.source]
-    return (h.area[links.receiver] * dF)[:, None] * I_el[links.receiver] * weight
+    return link_error(state.h, state.links, T, state.B_elements, T.pull(I),
+                      oracle=state.config.oracle)

@@ -255,6 +255,15 @@ class ClusterTransfer:
         return cls(np.concatenate([key[known], key[~known]]), Wr,
                    np.concatenate([links.F[known], links.F[~known]]), Ws)
 
+    def index(self, links):
+        """(L,) int64: each link's column here, -1 for the links between faces."""
+        key = (links.receiver << 32) | links.source
+        if not len(self.key):
+            return np.full(len(key), -1)
+        order = np.argsort(self.key)
+        at = order[np.minimum(np.searchsorted(self.key, key, sorter=order), len(order) - 1)]
+        return np.where(self.key[at] == key, at, -1)
+
 
 def solve_fixed_point(bounce, b, x0, rtol, max_iterations):
     """Solve ``x = b + bounce(x)`` by GMRES, one gather and push-pull per iteration.

@@ -403,6 +403,7 @@ BAD_SCENES = [  # id, document (or function of the folder), where, field
     ("scene name a number", edit(("scene", "name"), 3), "[scene]", "name"),
     ("unknown unit", edit(("scene", "unit"), "km"), "[scene]", "unit"),
     ("unknown combine", edit(("scene", "combine"), "mean"), "[scene]", "combine"),
+    ("mgf_sides 3", edit(("scene", "mgf_sides"), 3), "[scene]", "mgf_sides"),
     ("unknown [scene] key", edit(("scene", "colour"), 1), "[scene]", "colour"),
     ("unknown top-level table", edit(("lights",), {"a": 1}), None, "lights"),
     ("no surfaces", edit(("surface",), None), None, "surface"),
@@ -570,6 +571,7 @@ BAD_IMPORTANCE = [  # id, table, name, field
     ("up parallel to view", source(0, up=[0, 0, -3]), "cam", "up"),
     ("up zero", source(0, up=[0, 0, 0]), "cam", "up"),
     ("eye at target", source(0, eye=[0.5, 0.5, 0]), "cam", "target"),
+    ("near negative", source(0, near=-0.1), "cam", "near"),
     ("eye missing", source(0, eye=None), "cam", "eye"),
     ("eye a string", source(0, eye="origin"), "cam", "eye"),
     ("unknown camera key", source(0, aperture=2), "cam", "aperture"),
@@ -671,3 +673,24 @@ def test_fuzz_documents(tmp_path_factory, document):
 def test_fuzz_text(tmp_path_factory, text):
     path = write(tmp_path_factory.getbasetemp(), "[scene]\n" + text, "text.toml")
     assert_scene_or_scene_error(path)
+
+
+@pytest.mark.parametrize("mgf_sides", [None, 1, 2])
+def test_mgf_sides_is_the_default_of_included_materials_that_do_not_say(tmp_path, mgf_sides):
+    # white loses its 'sides 1' line; lamp keeps 'sides 2' whatever the default
+    write(tmp_path, BOX_MGF.replace("\tsides 1\n", ""), "box.mgf")
+    header = {"name": "box"} if mgf_sides is None else {"name": "box", "mgf_sides": mgf_sides}
+    scene = load_scene(write(tmp_path, {"scene": header, "include": "box.mgf"}))
+    white, lamp = scene.surfaces
+    assert white.two_sided == (mgf_sides == 2) and lamp.two_sided
+
+
+def test_a_camera_near_plane_is_read_in_the_scene_unit(tmp_path):
+    document = scene_document()
+    document["scene"]["unit"] = "cm"
+    document["importance"] = [
+        {"type": "camera", "name": "cam", "eye": [50, 10, 50], "target": [50, 100, 50],
+         "up": [0, 0, 1], "fov": 60, "resolution": [16, 9], "near": 5}]
+    path = write(tmp_path, document)
+    (camera,) = load_scene(path).importance
+    assert camera.near == pytest.approx(0.05)  # 5 cm
