@@ -64,11 +64,11 @@ def run_scene(name, **settings):
     return solve_fresh(view_spec(name), method="importance", **settings)
 
 
-def scaling(names, references=None):
+def scaling(names, references=None, tol=None):
     """The table and the log-log fits of time and links against input faces."""
     rows, runs = [], {}
     for name in names:
-        r = runs[name] = run_scene(name)
+        r = runs[name] = run_scene(name, tol=tol)
         sensor = r["sensors"]["view"]
         error = "-"
         if references is not None:
@@ -82,7 +82,8 @@ def scaling(names, references=None):
                      error])
         print(f"{name}: {rows[-1]}", file=sys.stderr, flush=True)
     lines = ["## MGF scenes from RenderPark's views", "",
-             "importance at the default tolerance, seed 0, each solve in a fresh process "
+             f"importance at tol {tol or DEFAULT_TOL['importance']:g}"
+             f"{'' if tol else ' (the default)'}, seed 0, each solve in a fresh process "
              "(wall includes loading and preparing the scene's faces).", "",
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
@@ -116,6 +117,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenes", default=",".join(VIEWS),
                         help="comma-separated scene names (default: all four)")
+    parser.add_argument("--tol", type=float, default=None,
+                        help="importance tolerance (default: the method's default)")
     parser.add_argument("--references", metavar="DIR",
                         help="folder of reference solutions, DIR/<scene>/stats.json")
     parser.add_argument("--make-references", metavar="DIR",
@@ -126,7 +129,7 @@ def main(argv=None):
         make_references(names, args.make_references)
         return
     out = header(sys.argv if argv is None else ["benchmarks/bench_scenes.py", *argv])
-    lines, _ = scaling(names, args.references)
+    lines, _ = scaling(names, args.references, args.tol)
     print("\n".join(out + lines))
 
 

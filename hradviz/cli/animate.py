@@ -17,6 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hradviz.cli.render import add_view_options
+
 #: Movie formats ``--out`` may name.
 FORMATS = (".gif", ".mp4")
 #: Fields only the importance method computes, pass by pass.
@@ -45,12 +47,7 @@ def add_parser(subparsers):
     parser.add_argument("--field", default="radiosity", metavar="FIELD",
                         help=f"one of {', '.join(fields)} (default radiosity); "
                              f"{', '.join(IMPORTANCE_FIELDS)} with --method importance")
-    parser.add_argument("--camera", default=None,
-                        help="camera importance source the passes are seen from (PATH[i]: "
-                             "frame i of a camera path; 'isometric': an outside view); "
-                             "default the first camera, else isometric")
-    parser.add_argument("--size", default="512x512", metavar="WxH",
-                        help="frame width x height in pixels (default 512x512)")
+    add_view_options(parser, "the passes are seen from", "frame", "512x512")
     parser.add_argument("--fps", type=float, default=2.0, metavar="N",
                         help="frames per second, 0.1 to 50 (default 2)")
     parser.add_argument("--path", default=None, metavar="NAME",

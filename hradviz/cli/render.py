@@ -10,6 +10,16 @@ RASTER = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 VECTOR = (".svg", ".pdf", ".eps", ".ps", ".tex")
 
 
+def add_view_options(parser, what, picture, size):
+    """--camera and --size, shared by ``render`` and ``animate``."""
+    parser.add_argument("--camera", default=None,
+                        help=f"camera importance source {what} (PATH[i]: frame i of a camera "
+                             "path; 'isometric': an outside view); default the first camera, "
+                             "else isometric")
+    parser.add_argument("--size", default=size, metavar="WxH",
+                        help=f"{picture} width x height in pixels (default {size})")
+
+
 def add_parser(subparsers):
     """Register the ``render`` subcommand on ``subparsers`` (from add_subparsers)."""
     from hradviz.plotting import FIELDS
@@ -25,12 +35,7 @@ def add_parser(subparsers):
                         help=f"one of {', '.join(FIELDS)} (default radiosity: tone-mapped "
                              "radiance)")
     parser.add_argument("--out", required=True, help="output image file")
-    parser.add_argument("--camera", default=None,
-                        help="camera importance source to view from (PATH[i]: frame i of a "
-                             "camera path; 'isometric': an outside view); default the first "
-                             "camera, else isometric")
-    parser.add_argument("--size", default="800x800", metavar="WxH",
-                        help="image width x height in pixels (default 800x800)")
+    add_view_options(parser, "to view from", "image", "800x800")
     parser.add_argument("--edges", action="store_true", help="draw the element mesh")
     parser.add_argument("--smooth", action="store_true",
                         help="interpolate to vertices (crack-free) instead of flat elements")
