@@ -19,7 +19,8 @@ plane): the camera's ``near`` plane clips that wall here.
 Run from the repository root::
 
     python benchmarks/bench_scenes.py --make-references out/mgf_references
-    python benchmarks/bench_scenes.py [--scenes cube,office2] --references out/mgf_references
+    python benchmarks/bench_scenes.py [--scenes cube,office2] --references out/mgf_references \
+        [--plot docs/img/mgf_scaling.png]
 """
 from __future__ import annotations
 
@@ -97,6 +98,29 @@ def scaling(names, references=None, tol=None):
     return lines, runs
 
 
+def plot(runs, path, tol=None):
+    """Time and links against input faces, log-log, one point per scene: a PNG at ``path``."""
+    from matplotlib.figure import Figure
+
+    faces = np.array([r["polygons"] for r in runs.values()], float)
+    figure = Figure(figsize=(8, 3.6), layout="constrained")
+    for axes, key, label in zip(figure.subplots(1, 2), ("wall", "links"),
+                                ("wall time, s", "links")):
+        values = np.array([r[key] for r in runs.values()], float)
+        slope, intercept = np.polyfit(np.log(faces), np.log(values), 1)
+        axes.loglog(faces, values, "o")
+        axes.loglog(faces, np.exp(intercept) * faces ** slope, "--",
+                    label=f"faces^{slope:.2f} (least squares)")
+        axes.loglog(faces, values[0] * faces / faces[0], ":", label="linear")
+        for name, x, y in zip(runs, faces, values):
+            axes.annotate(name, (x, y), textcoords="offset points", xytext=(4, -10))
+        axes.set(xlabel="input faces", ylabel=label)
+        axes.legend(loc="upper left")
+    figure.suptitle(f"importance from RenderPark's views, tol "
+                    f"{tol or DEFAULT_TOL['importance']:g}, 2 cores")
+    figure.savefig(path, dpi=100)
+
+
 def make_references(names, out):
     """Solve each scene's converged reference into ``out/<name>``."""
     from bench_solver import build_scene
@@ -121,6 +145,7 @@ def main(argv=None):
                         help="importance tolerance (default: the method's default)")
     parser.add_argument("--references", metavar="DIR",
                         help="folder of reference solutions, DIR/<scene>/stats.json")
+    parser.add_argument("--plot", metavar="PNG", help="draw time and links against faces")
     parser.add_argument("--make-references", metavar="DIR",
                         help="solve the references into DIR and stop")
     args = parser.parse_args(argv)
@@ -129,7 +154,9 @@ def main(argv=None):
         make_references(names, args.make_references)
         return
     out = header(sys.argv if argv is None else ["benchmarks/bench_scenes.py", *argv])
-    lines, _ = scaling(names, args.references, args.tol)
+    lines, runs = scaling(names, args.references, args.tol)
+    if args.plot:
+        plot(runs, args.plot, args.tol)
     print("\n".join(out + lines))
 
 

@@ -42,6 +42,8 @@ class Solution:
         What stats.json holds.
     fields : dict of str to (n_l, ...) ndarray
         Further cell arrays (importance, error, ...) written to solution.vtp.
+    transport : Transport or None
+        The operators the radiosity was solved with (balancing included).
     link_error : (L,) float64 or None
         The error each link contributes at the sensors (importance sources only).
     images : dict of str to (h, w, 3) float64, W/(m^2 sr)
@@ -61,6 +63,7 @@ class Solution:
     stats: dict = field(default_factory=dict)
     fields: dict = field(default_factory=dict)
     link_error: np.ndarray | None = None
+    transport: object = None
     images: dict = field(default_factory=dict)
 
     @classmethod
@@ -72,6 +75,7 @@ class Solution:
         sol = cls(scene, config, h, state.links, T.leaves, rgb(B),
                   rgb(state.E[h.surface[T.leaves]]), rgb(T.rho), rgb(T.irradiance(B)),
                   T.row_sums())
+        sol.transport = T
         sol.stats = {
             "scene": scene.name, "method": config.method, "tol": tol,
             "seed": config.seed, "channels": B.shape[1], "elements": len(h),

@@ -116,8 +116,10 @@ def solve_radiosity(state, rtol=None, warm=True):
     """
     h = state.h
     leaves = h.leaves
+    # inside a pass (rtol given) the solution only ranks link errors: a looser balance
     T = Transport.build(h, state.links, state.rho, previous=state.clusters,
-                        tau=_warm_start(h, state.tau_elements, leaves) if warm else None)
+                        tau=_warm_start(h, state.tau_elements, leaves) if warm else None,
+                        balance_tol=None if rtol is None else TOLERANCES.pass_balance)
     state.clusters = T.clusters
     state.tau_elements = np.zeros(len(h))
     state.tau_elements[T.leaves] = T.tau
@@ -322,8 +324,9 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     initial_links(state)
     if method != "uniform":
         refine_loop(state, min_area, on_pass)
-    # balanced from scratch: the operator is the one Transport.build gives these links
-    T, B = solve_radiosity(state, warm=False)
+    # balanced on from the last pass: on large scenes the balancing converges over the
+    # sweeps of all passes (Solution.transport keeps the operator solved with)
+    T, B = solve_radiosity(state)
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
     if state.sources:
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps

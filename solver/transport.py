@@ -34,9 +34,9 @@ _RESTART = 40
 # Sinkhorn sweeps balancing the operator; each is two sparse products, and
 # the row and column sums agree to ~1e-6 well before this on the test scenes.
 _BALANCE_ITERATIONS = 30
-# Largest gap between a leaf's column sum and its coverage at which the
-# sweeps stop: the row sums are then exact and the power sent is off by at
-# most this fraction of a leaf's hemisphere.
+# Gap at which the sweeps stop: the row sums are then exact, and the power the
+# leaves send is off by this share of the total (area-weighted L1 of column sum
+# minus coverage, over the area-weighted coverage).
 _BALANCE_TOL = 1e-7
 
 
@@ -72,7 +72,7 @@ class Transport:
 
     @classmethod
     def build(cls, h, links, rho_surface, balance_iterations=_BALANCE_ITERATIONS,
-              previous=None, tau=None):
+              previous=None, tau=None, balance_tol=None):
         """Operators for hierarchy ``h`` and its links.
 
         Parameters
@@ -87,6 +87,8 @@ class Transport:
             The last pass's ``clusters``, whose weights are reused.
         tau : (n_l,) float64, optional
             Start of the balancing (``balance``).
+        balance_tol : float, optional
+            Its stopping gap (``balance``).
         """
         leaves, P = h.push_matrix()
         n = len(h)
@@ -95,7 +97,7 @@ class Transport:
         K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
                 ClusterTransfer.build(h, links.take(clustered), previous))
-        T.tau, T.sigma = T.balance(balance_iterations, tau)
+        T.tau, T.sigma = T.balance(balance_iterations, tau, balance_tol)
         return T
 
     def coverage(self):
@@ -127,7 +129,7 @@ class Transport:
         clustered = c.Ws.T @ (c.F.reshape(shape) * (c.Wr.T @ W))
         return self.P @ ((self.K.T @ W + clustered) / self.area.reshape(shape))
 
-    def balance(self, iterations, tau=None):
+    def balance(self, iterations, tau=None, tol=None):
         """Scalings that make each leaf's form factors sum to its coverage both ways.
 
         With links at several levels of the hierarchy, a leaf's share of a link
@@ -143,10 +145,13 @@ class Transport:
         Parameters
         ----------
         iterations : int
-            At most this many sweeps; they stop once every column sum is
-            within ``_BALANCE_TOL`` of its target.
+            At most this many sweeps; they stop once the column sums are
+            within ``tol`` of their targets, as the area-weighted share of the
+            power they would send amiss.
         tau : (n_l,) float64, optional
             A start (the last refinement pass's scaling, which is close).
+        tol : float, optional
+            Default ``_BALANCE_TOL``.
 
         Returns
         -------
@@ -161,7 +166,8 @@ class Transport:
         covered = r > 0
         for sweep in range(iterations):
             sent = self._scatter(tau)
-            if sweep and np.abs(sigma * sent - r).max(initial=0.0) <= _BALANCE_TOL:
+            gap = self.leaf_area @ np.abs(sigma * sent - r) / max(self.leaf_area @ r, 1e-300)
+            if sweep and gap <= (tol or _BALANCE_TOL):
                 break
             sigma = np.where(covered & (sent > 0), r / np.where(sent > 0, sent, 1.0), 0.0)
             got = self._gather(sigma)

@@ -117,8 +117,8 @@ def form_factor_sums(sol, source_surface=None):
 
 
 def recomputed_residual(sol):
-    """|B - E - bounce(B)| / |E| on the solution's own links."""
-    T = Transport.build(sol.hierarchy, sol.links, rho_surface(sol))
+    """|B - E - bounce(B)| / |E| with the solution's own operator (its links, balanced)."""
+    T = sol.transport
     return np.linalg.norm(sol.B - sol.E - T.bounce(sol.B)) / np.linalg.norm(sol.E)
 
 
@@ -625,8 +625,7 @@ def test_light_touching_the_ceiling_balanced_operator_sums_to_at_most_one(varian
     # the raw link sums above can double count the light and what it hides; the
     # operator the solve uses is balanced to at most each leaf's hemisphere
     sol = near_light(variant, method)
-    T = Transport.build(sol.hierarchy, sol.links, rho_surface(sol))
-    assert T.row_sums().max() <= 1 + SUM_SLACK
+    assert sol.transport.row_sums().max() <= 1 + SUM_SLACK
 
 
 def test_floor_to_light_links_10_km_out_are_unshadowed():
