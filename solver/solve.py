@@ -116,10 +116,11 @@ def solve_radiosity(state, rtol=None, warm=True):
     """
     h = state.h
     leaves = h.leaves
-    # inside a pass (rtol given) the solution only ranks link errors: a looser balance
+    # inside a pass (rtol given) the solution only ranks link errors: fewer sweeps
+    sweeps = {} if rtol is None else {"balance_iterations": TOLERANCES.pass_balance_sweeps}
     T = Transport.build(h, state.links, state.rho, previous=state.clusters,
                         tau=_warm_start(h, state.tau_elements, leaves) if warm else None,
-                        balance_tol=None if rtol is None else TOLERANCES.pass_balance)
+                        **sweeps)
     state.clusters = T.clusters
     state.tau_elements = np.zeros(len(h))
     state.tau_elements[T.leaves] = T.tau

@@ -72,7 +72,7 @@ class Transport:
 
     @classmethod
     def build(cls, h, links, rho_surface, balance_iterations=_BALANCE_ITERATIONS,
-              previous=None, tau=None, balance_tol=None):
+              previous=None, tau=None):
         """Operators for hierarchy ``h`` and its links.
 
         Parameters
@@ -87,8 +87,6 @@ class Transport:
             The last pass's ``clusters``, whose weights are reused.
         tau : (n_l,) float64, optional
             Start of the balancing (``balance``).
-        balance_tol : float, optional
-            Its stopping gap (``balance``).
         """
         leaves, P = h.push_matrix()
         n = len(h)
@@ -97,7 +95,7 @@ class Transport:
         K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
                 ClusterTransfer.build(h, links.take(clustered), previous))
-        T.tau, T.sigma = T.balance(balance_iterations, tau, balance_tol)
+        T.tau, T.sigma = T.balance(balance_iterations, tau)
         return T
 
     def coverage(self):
@@ -129,7 +127,7 @@ class Transport:
         clustered = c.Ws.T @ (c.F.reshape(shape) * (c.Wr.T @ W))
         return self.P @ ((self.K.T @ W + clustered) / self.area.reshape(shape))
 
-    def balance(self, iterations, tau=None, tol=None):
+    def balance(self, iterations, tau=None):
         """Scalings that make each leaf's form factors sum to its coverage both ways.
 
         With links at several levels of the hierarchy, a leaf's share of a link
@@ -146,12 +144,10 @@ class Transport:
         ----------
         iterations : int
             At most this many sweeps; they stop once the column sums are
-            within ``tol`` of their targets, as the area-weighted share of the
-            power they would send amiss.
+            within ``_BALANCE_TOL`` of their targets, as the area-weighted share
+            of the power they would send amiss.
         tau : (n_l,) float64, optional
             A start (the last refinement pass's scaling, which is close).
-        tol : float, optional
-            Default ``_BALANCE_TOL``.
 
         Returns
         -------
@@ -167,7 +163,7 @@ class Transport:
         for sweep in range(iterations):
             sent = self._scatter(tau)
             gap = self.leaf_area @ np.abs(sigma * sent - r) / max(self.leaf_area @ r, 1e-300)
-            if sweep and gap <= (tol or _BALANCE_TOL):
+            if sweep and gap <= _BALANCE_TOL:
                 break
             sigma = np.where(covered & (sent > 0), r / np.where(sent > 0, sent, 1.0), 0.0)
             got = self._gather(sigma)
