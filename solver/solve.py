@@ -331,7 +331,8 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
     if state.sources:
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
-    solution.stats.update(roots=int(len(state.h.roots)), **array_bytes(state, T))
+    solution.stats.update(roots=int(len(state.h.roots)), clusters=int(state.h.is_cluster.sum()),
+                          **array_bytes(state, T))
     solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
                           rays=occluders.rays, sensor_rays=occluders.sensor_rays,
                           rays_per_link=round(occluders.rays / max(state.links_evaluated, 1), 2))

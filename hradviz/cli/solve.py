@@ -12,6 +12,8 @@ from solver.scene_loader import load_scene, make_camera
 from solver.solve import METHODS, solve
 
 #: The camera options' destinations, in the order ``camera_arguments`` writes them.
+#: --clusters: SolverConfig.clusters for each choice
+CLUSTERS = {"auto": None, "on": True, "off": False}
 CAMERA_OPTIONS = ("eye", "target", "up", "fov", "resolution", "near", "camera_name")
 #: Defaults of the camera options, the same for every scene: z up (as in the MGF
 #: scenes), 45 degrees of vertical field of view, 16:9 pixels.
@@ -53,6 +55,10 @@ def add_parser(subparsers):
     parser.add_argument("--importance", nargs="+", metavar="NAME", default=None,
                         help="importance sources to use (default: all in the scene, and the "
                              "camera of --eye and --target)")
+    parser.add_argument("--clusters", choices=tuple(CLUSTERS), default="auto",
+                        help="start hr and importance from a cluster tree above the faces "
+                             "(auto: when the scene has more than "
+                             f"{SolverConfig.cluster_roots} roots)")
     parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -160,7 +166,7 @@ def run(args):
     solution = solve(scene, method=args.method, tol=args.tol, level=args.level,
                      max_links=args.max_links, min_area=args.min_area,
                      rays_per_link=args.rays_per_link, seed=args.seed,
-                     progress=not args.quiet,
+                     progress=not args.quiet, clusters=CLUSTERS[args.clusters],
                      importance=None if args.importance is None else tuple(args.importance))
     files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))

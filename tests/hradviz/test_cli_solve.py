@@ -359,3 +359,18 @@ def test_camera_arguments_give_the_same_camera_in_another_process():
     assert first.name == second.name == "-graz"
     for field in ("eye", "target", "up", "fov", "resolution", "near"):
         assert_array_equal(getattr(first, field), getattr(second, field), err_msg=field)
+
+
+@pytest.mark.parametrize("choice, clustered", [("auto", False), ("on", True), ("off", False)])
+def test_clusters_option_chooses_the_cluster_tree(tmp_path, choice, clustered):
+    # two squares are 2 roots, below cluster_roots: auto starts from root pairs
+    out = tmp_path / choice
+    assert solve(str(ROOT / "data" / "two_squares.toml"), out, "--clusters", choice,
+                 "--tol", "1e-2") == 0
+    _, stats = read(out)
+    assert stats["roots"] == 2
+    assert (stats["clusters"] > 0) == clustered  # the top cluster holds both squares
+    assert stats["memory_bytes"]["links"] > 0 and stats["bytes_per_link"] > 0
+    # clusters or not, the receiver sees the emitter: 0.5 * F(C-11) * E
+    mean = stats["surfaces"]["receiver"]["radiosity"]
+    assert_allclose(mean, 0.5 * F_C11 * 1.0, rtol=0.02)
