@@ -8,17 +8,18 @@ a cluster at one end is well separated. Refinement then goes on down through
 clusters to faces and sub-faces with the same error machinery.
 
 A cluster has no normal: its links are Monte Carlo estimates over points
-drawn on the surfaces inside it (``links.evaluate``), so a cluster gathers
-and shoots as the faces in it would, averaged over the cluster (the
-isotropic, constant-radiosity cluster of Sillion 1995, whose error the link
-error bounds).
+drawn on the surfaces inside it (``links.evaluate``), and it hands out what
+it receives, and sends what its faces emit, in proportion to how much each
+face faces the other end (``orientation_weights``; Smits, Arvo and Greenberg
+1994), rather than as Sillion's isotropic cluster. The link error bounds
+what remains of the approximation.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from . import geometry
-from .hierarchy import Hierarchy, SceneTriangles
+from .hierarchy import Hierarchy, SceneTriangles, ranks
 
 
 def cluster_roots(h, triangles, leaf_size):
@@ -85,7 +86,7 @@ def _sort_ranges(order, centroid, lo, hi):
     """``order`` with each range [lo, hi) sorted along its longest axis of centroids."""
     size = hi - lo
     seg = np.repeat(np.arange(len(lo)), size)
-    pos = np.repeat(lo, size) + np.arange(size.sum()) - np.repeat(np.cumsum(size) - size, size)
+    pos = np.repeat(lo, size) + ranks(size)
     pts = centroid[order[pos]]
     starts = np.cumsum(size) - size
     extent = np.maximum.reduceat(pts, starts) - np.minimum.reduceat(pts, starts)
@@ -105,7 +106,6 @@ def _append_clusters(h, lo, hi, parent, split):
     n_children = np.where(split, 2, hi - lo)
     root_parent = np.repeat(ids[~split], (hi - lo)[~split])[np.argsort(
         np.repeat(lo[~split], (hi - lo)[~split]), kind="stable")]
-    h.parent = root_parent
     vmin = np.minimum.reduceat(np.vstack([h.vertices.min(axis=1), [[0.0] * 3]]),
                                np.stack([lo, hi], 1).ravel())[::2]
     vmax = np.maximum.reduceat(np.vstack([h.vertices.max(axis=1), [[0.0] * 3]]),
@@ -118,7 +118,7 @@ def _append_clusters(h, lo, hi, parent, split):
         return np.concatenate([getattr(h, name), extra])
     return Hierarchy(grow("vertices", np.repeat(centre[:, None], 4, axis=1)),
                      grow("is_tri", np.zeros(c, bool)),
-                     grow("parent", np.where(parent >= 0, r + parent, -1)),
+                     np.concatenate([root_parent, np.where(parent >= 0, r + parent, -1)]),
                      grow("first_child", first_child), grow("n_children", n_children),
                      grow("level", minus), grow("surface", minus), grow("root", minus),
                      grow("area", cumulative[hi] - cumulative[lo]),
@@ -206,7 +206,7 @@ def _child_pairs(h, clusters):
     position = np.arange(len(kids)) - np.searchsorted(owner, owner)
     count = n - position
     i = np.repeat(np.arange(len(kids)), count)
-    j = i + np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    j = i + ranks(count)
     return np.stack([kids[i], kids[j]])
 
 
@@ -232,7 +232,7 @@ def orientation_weights(h, ends, toward, reach):
         The link of each entry.
     w : (k,) float64
         w_q = c_q A / sum(A_q c_q) over the end, c_q = cos_q / r_q^2 (see
-        ``transport.cluster_transfer``; the other end is a sphere of radius
+        ``transport.ClusterTransfer``; the other end is a sphere of radius
         ``reach``: cos_q = (height + reach) / (r_q + reach) clipped to [0, 1],
         r_q at least ``reach``); 1 for a face end; uniform where no
         root faces the other end. Its area-weighted mean over an end is 1.
@@ -240,7 +240,7 @@ def orientation_weights(h, ends, toward, reach):
     lo, hi = np.where(h.is_cluster[ends][:, None], h.span[ends], np.stack([ends, ends + 1], 1)).T
     count = hi - lo
     l = np.repeat(np.arange(len(ends)), count)
-    q = np.repeat(lo, count) + np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
+    q = np.repeat(lo, count) + ranks(count)
     d = toward[l] - h.centroid[q]
     # cos / r^2 from each root's centroid: the point factor, with the other end a
     # sphere rather than a point (r at least its radius; a root whose plane cuts

@@ -129,6 +129,7 @@ class SolverConfig:
         instead of linking every pair of roots; None clusters scenes of more
         than ``cluster_roots`` roots (hr and importance; uniform never).
     cluster_roots : int
+        Root count above which ``clusters`` None means clusters.
     cluster_small : float
         Clusters whose radius is at most this fraction of the scene diagonal
         are linked to each other (and to themselves) before refinement,

@@ -149,8 +149,7 @@ class Hierarchy:
         """
         n = self.n_children[ids]
         owner = np.repeat(np.arange(len(ids)), n)
-        offset = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n)
-        return self.first_child[ids][owner] + offset, owner
+        return self.first_child[ids][owner] + ranks(n), owner
 
     def push_matrix(self):
         """Sparse ancestry of the leaves.
@@ -174,6 +173,16 @@ class Hierarchy:
         rows, cols = np.concatenate(rows), np.concatenate(cols)
         P = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(leaves), len(self)))
         return leaves, P
+
+
+def ranks(counts):
+    """(counts.sum(),) int64: 0, 1, ..., c - 1 for each group of ``counts`` in turn.
+
+    The position of each item within its group, for expanding ranges
+    ``start + ranks(count)`` without a Python loop.
+    """
+    counts = np.asarray(counts, np.int64)
+    return np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
 
 
 def _radius(vertices, centroid):

@@ -8,10 +8,9 @@ import numpy as np
 import scipy.sparse as sp
 from tqdm import tqdm
 
-from .config import BYTES_PER_LINK, DEFAULT_TOL, SolverConfig
-from .errors import BudgetError, NonFiniteError, SceneError
 from .clusters import cluster_roots, initial_pairs
-from .config import TOLERANCES
+from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
+from .errors import BudgetError, NonFiniteError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
@@ -97,16 +96,15 @@ def _warm_start(h, previous, leaves):
     return np.concatenate([previous, previous[h.parent[len(previous):]]])[leaves]
 
 
-def solve_radiosity(state, rtol=None, warm=True):
+def solve_radiosity(state, rtol=None):
     """Solve B on the current links, warm-started from the previous pass.
 
     Parameters
     ----------
     state : SolverState
     rtol : float, optional
-        Residual to reach; None for ``config.solve_rtol``.
-    warm : bool
-        Start the operator's balancing from the last pass's (``Transport.balance``).
+        Residual to reach; None for ``config.solve_rtol``. The operator's
+        balancing starts from the last pass's (``Transport.balance``).
 
     Returns
     -------
@@ -119,7 +117,7 @@ def solve_radiosity(state, rtol=None, warm=True):
     # inside a pass (rtol given) the solution only ranks link errors: fewer sweeps
     sweeps = {} if rtol is None else {"balance_iterations": TOLERANCES.pass_balance_sweeps}
     T = Transport.build(h, state.links, state.rho, previous=state.clusters,
-                        tau=_warm_start(h, state.tau_elements, leaves) if warm else None,
+                        tau=_warm_start(h, state.tau_elements, leaves),
                         **sweeps)
     state.clusters = T.clusters
     state.tau_elements = np.zeros(len(h))
