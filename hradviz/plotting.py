@@ -582,7 +582,25 @@ def set_view(plotter, camera, result=None):
                                    tuple(map(float, camera.up))]
         plotter.camera.view_angle = float(camera.fov)
         plotter.camera.OrthogonalizeViewUp()
-    plotter.renderer.reset_camera_clipping_range()
+    fit_clipping(plotter.renderer, camera)
+
+
+def fit_clipping(renderer, camera=None):
+    """Fit the renderer's clipping range to what is drawn, and keep a Camera's near plane.
+
+    Parameters
+    ----------
+    renderer : pyvista.Renderer
+    camera : Camera or None
+        Its ``near`` (m), when above what VTK would choose, clips away what
+        lies closer to the eye, as the solver's pixel rays do (an eye set
+        just behind a wall still sees the room).
+    """
+    renderer.reset_camera_clipping_range()
+    near = 0.0 if camera is None else float(camera.near)
+    lo, hi = renderer.camera.clipping_range
+    if near > lo:
+        renderer.camera.clipping_range = (near, max(hi, 2.0 * near))
 
 
 # --------------------------------------------------------------------------- plot
@@ -868,5 +886,5 @@ def figure(result, size_per_panel=(600, 600), camera=None, exposure=None):
     plotter.subplot(0, 0)
     set_view(plotter, view, result)
     for renderer in plotter.renderers:
-        renderer.reset_camera_clipping_range()
+        fit_clipping(renderer, view)
     return plotter

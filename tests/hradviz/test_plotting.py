@@ -364,3 +364,20 @@ def test_cli_render_svg_via_save_graphic(cornell, tmp_path):
     text = out.read_text()
     assert text.startswith("<?xml") and "<svg" in text
     assert [p.name for p in tmp_path.iterdir()] == ["radiance.svg"]
+
+
+@pytest.mark.parametrize("near", [0.0, 0.3])
+def test_a_camera_near_plane_clips_the_view_as_the_pixel_rays_do(near):
+    # an eye 0.1 m behind a wall: only a near plane past the wall shows what is beyond
+    from hradviz.plotting import set_view
+
+    plotter = new_plotter((64, 64))
+    plotter.add_mesh(pv.Plane(center=(0, 0, 0.1), direction=(0, 0, -1), i_size=4, j_size=4),
+                     color="red")
+    plotter.add_mesh(pv.Plane(center=(0, 0, 2.0), direction=(0, 0, -1), i_size=8, j_size=8),
+                     color="blue")
+    set_view(plotter, Camera("c", np.zeros(3), np.array([0, 0, 1.0]), np.array([0, 1.0, 0]),
+                             40.0, (64, 64), near))
+    centre = plotter.screenshot(return_img=True)[32, 32]
+    plotter.close()
+    assert np.argmax(centre) == (2 if near else 0)  # blue beyond the wall, else the red wall
