@@ -81,8 +81,8 @@ class Occluders:
             Segment ends, on surfaces.
         start_normal, end_normal : (..., 3) float, optional
             Unit normals of the surfaces the ends lie on (broadcast against the
-            ends); each end is moved off its surface by ``offset`` along them
-            (else along the segment).
+            ends); each end is moved off its surface by ``offset`` along them,
+            and by ``offset`` (at most a quarter of the segment) along the segment.
 
         Returns
         -------
@@ -90,12 +90,17 @@ class Occluders:
             True where nothing lies between the two ends, N the number of
             segments, flattened in C order.
         """
-        if start_normal is None or end_normal is None:
-            d = end - start
-            length = np.sqrt(np.einsum("...j,...j->...", d, d))[..., None]
-            u = d / np.where(length > 0, length, 1)
-        a = start + self.offset * (u if start_normal is None else start_normal)
-        b = end - self.offset * (u if end_normal is None else -end_normal)
+        d = end - start
+        length = np.sqrt(np.einsum("...j,...j->...", d, d))[..., None]
+        u = d / np.where(length > 0, length, 1)
+        # Along the segment as well as off the surface: far from the origin an
+        # end a fraction of a float32 ulp from a neighbouring wall rounds onto
+        # it, and a move along the normal alone (parallel to that wall) would
+        # leave the ray starting on the wall, blocked at t = 0. At most a
+        # quarter of the segment, so that the ends of a short one cannot cross.
+        along = np.minimum(self.offset, 0.25 * length) * u
+        a = start + along + (0.0 if start_normal is None else self.offset * start_normal)
+        b = end - along + (0.0 if end_normal is None else self.offset * end_normal)
         direction = (b - a).reshape(-1, 3)
         far = np.sqrt(np.einsum("ij,ij->i", direction, direction))
         direction /= np.where(far > 0, far, 1)[:, None]

@@ -490,15 +490,7 @@ def test_tiny_box_in_a_huge_hall_has_no_self_shadowing(where, method):
     assert links.V[floor_links][far].min() == 1.0
 
 
-@pytest.mark.parametrize("offset", [
-    0.0, 1e3,
-    pytest.param(1e4, marks=pytest.mark.xfail(strict=True, reason=(
-        "at 10 km from the origin a ray start 0.2 mm from a wall rounds onto the wall in "
-        "float32 (spacing 0.98 mm) and is blocked at t = 0: the offset (7.7 cm, 64 ulp) is "
-        "applied along the floor normal only, and the 1e-4 sample shrink is not scaled to "
-        "float32 either; in a solve (uniform level 3, seeds 0-2) 1-5 floor-to-light links "
-        "of leaves touching a wall get V = 0.965-0.975"))),
-])
+@pytest.mark.parametrize("offset", [0.0, 1e3, 1e4])
 def test_ray_start_next_to_a_wall_is_not_shadowed_by_the_wall(offset):
     scene, _ = hall_scene(offset)
     prepared, _ = prepare_scene(scene)
@@ -509,6 +501,18 @@ def test_ray_start_next_to_a_wall_is_not_shadowed_by_the_wall(offset):
     clear = occluders.segments_clear(start, end, np.array([0.0, 0.0, 1.0]),
                                      np.array([0.0, 0.0, -1.0]))
     assert clear.all(), f"blocked (offset {occluders.offset:.3g} m)"
+
+
+@pytest.mark.parametrize("length", [0.5, 1.0, 3.0])
+def test_short_segment_through_a_wall_stays_blocked(length):
+    # a segment of a few ray offsets through a wall: the moves along it must
+    # not carry its ends past each other (or past the wall)
+    wall = np.array([[[0.0, -1, -1], [0.0, 1, -1], [0.0, 0, 1]]])
+    occluders = Occluders(np.concatenate([wall, wall + [10.0, 0, 0]]))
+    half = 0.5 * length * occluders.offset
+    start, end = np.array([[-half, 0.0, 0.0]]), np.array([[half, 0.0, 0.0]])
+    assert not occluders.segments_clear(start, end).any()
+    assert occluders.segments_clear(start - [1.0, 0, 0], start - [1.0 - 2 * half, 0, 0]).all()
 
 
 # --- 7. Cameras that see nothing, or only backs --------------------------------------------
@@ -628,12 +632,14 @@ def test_light_touching_the_ceiling_balanced_operator_sums_to_at_most_one(varian
     assert sol.transport.row_sums().max() <= 1 + SUM_SLACK
 
 
-def test_floor_to_light_links_10_km_out_are_unshadowed():
+@pytest.mark.parametrize("method, settings", [("uniform", {"level": 3}), ("hr", {"tol": 1e-3})])
+def test_floor_to_light_links_10_km_out_are_unshadowed(method, settings):
     # in a solve, ray starts keep a few float32 ulps off the walls at any offset
     scene, _ = hall_scene(1e4)
-    sol = solve(replace(scene, importance=()), method="uniform", level=3)
+    sol = solve(replace(scene, importance=()), method=method, **settings)
     h, links = sol.hierarchy, sol.links
     floor_to_light = ((h.surface[links.receiver] == surface_index(sol, "floor"))
                       & (h.surface[links.source] == surface_index(sol, "light")))
     assert floor_to_light.sum() > 50
     assert links.V[floor_to_light].min() == 1.0
+
