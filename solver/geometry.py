@@ -182,3 +182,26 @@ def distance_to_polygon(points, poly):
     t = np.clip(t / np.maximum(np.einsum("nkj,nkj->nk", edge, edge), 1e-300), 0.0, 1.0)
     to_edge = np.linalg.norm(points[:, None] - (start + t[..., None] * edge), axis=2).min(axis=1)
     return np.where(inside, np.abs(height), to_edge)
+
+
+def cosine_directions(rng, normal):
+    """Unit directions about normals with density cos / pi (Malley's method).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    normal : (k, 3) float64
+        Unit normals.
+
+    Returns
+    -------
+    (k, 3) float64
+    """
+    u1, u2 = rng.random((2, len(normal)))
+    r, phi = np.sqrt(u1), 2 * np.pi * u2
+    a = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    s = np.cross(normal, a)
+    s /= np.linalg.norm(s, axis=1, keepdims=True)
+    b = np.cross(normal, s)
+    z = np.sqrt(np.maximum(1 - u1, 0.0))
+    return (r * np.cos(phi))[:, None] * s + (r * np.sin(phi))[:, None] * b + z[:, None] * normal
