@@ -22,12 +22,20 @@ from . import geometry
 from .hierarchy import Hierarchy, SceneTriangles, ranks
 
 
-def cluster_roots(h, triangles, leaf_size):
+def cluster_roots(h, triangles, leaf_size, group=None):
     """Put the roots in tree order and append the clusters above them.
 
     Roots are split at the median of their centroids along the longest axis
     of their box, level by level, until at most ``leaf_size`` are left in a
     cluster; every cluster's roots are then consecutive rows.
+
+    Each ``group`` of roots gets a tree of its own. The solver puts the
+    emitters in one: a cluster link has one visibility for all its point
+    pairs, so in a cluster that mixed a lamp with the fixture and ceiling
+    around it, the rays blocked on their way to the dark faces would dim the
+    lamp's light too (graz: direct light 32% low against a path-traced
+    reference). Among emitters of one emission the visibility is the
+    emission-weighted one.
 
     Parameters
     ----------
@@ -35,15 +43,19 @@ def cluster_roots(h, triangles, leaf_size):
         Roots only.
     triangles : SceneTriangles
     leaf_size : int
+    group : (r,) int64, optional
+        Group of each root; one tree when None.
 
     Returns
     -------
     h : Hierarchy
-        The roots (reordered) followed by the clusters, top cluster first.
+        The roots (reordered, group by group) followed by the clusters, the
+        top cluster of each group first.
     triangles : SceneTriangles
         With ``front`` and ``back`` renumbered to the reordered roots.
     """
-    order, nodes = _tree(h.centroid, leaf_size)
+    group = np.zeros(len(h), np.int64) if group is None else np.asarray(group)
+    order, nodes = _tree(h.centroid, leaf_size, group)
     roots = Hierarchy.from_roots(h.vertices[order], h.is_tri[order], h.surface[order])
     new = np.empty(len(order), np.int64)
     new[order] = np.arange(len(order))
@@ -53,21 +65,23 @@ def cluster_roots(h, triangles, leaf_size):
     return _append_clusters(roots, *nodes), triangles
 
 
-def _tree(centroid, leaf_size):
-    """Median splits of the roots, one level per step.
+def _tree(centroid, leaf_size, group):
+    """Median splits of the roots, one level per step, a tree per group.
 
     Returns
     -------
     order : (r,) int64
-        Roots in tree order.
+        Roots in tree order, group by group.
     nodes : tuple of (c,) int64 arrays
         ``lo``, ``hi`` (range of ``order`` each cluster holds), ``parent``
-        (cluster index, -1 for the top) and ``split`` (bool: has two
+        (cluster index, -1 for a top) and ``split`` (bool: has two
         cluster children, else its roots are its children), in breadth-first
-        order with the two children of a cluster consecutive.
+        order (the tops first) with the two children of a cluster consecutive.
     """
-    order = np.arange(len(centroid))
-    lo, hi, parent = np.array([0]), np.array([len(order)]), np.array([-1])
+    order = np.argsort(group, kind="stable")
+    _, counts = np.unique(group, return_counts=True)
+    hi = np.cumsum(counts)
+    lo, parent = hi - counts, np.full(len(counts), -1)
     levels, first = [], 0
     while len(lo):
         split = hi - lo > leaf_size
@@ -102,7 +116,7 @@ def _append_clusters(h, lo, hi, parent, split):
     ids = r + np.arange(c)
     # the two children of a split cluster are consecutive rows of the next level
     child_rank = np.cumsum(split) - 1
-    first_child = np.where(split, r + 1 + 2 * child_rank, lo)
+    first_child = np.where(split, r + (parent < 0).sum() + 2 * child_rank, lo)
     n_children = np.where(split, 2, hi - lo)
     root_parent = np.repeat(ids[~split], (hi - lo)[~split])[np.argsort(
         np.repeat(lo[~split], (hi - lo)[~split]), kind="stable")]
@@ -128,9 +142,10 @@ def _append_clusters(h, lo, hi, parent, split):
 
 
 def initial_pairs(h, separation, small):
-    """Receiver and source of the initial links, from the top cluster down.
+    """Receiver and source of the initial links, from the top clusters down.
 
-    A cluster's interaction with itself becomes those of every pair of its
+    The top clusters' interactions with themselves and with each other come
+    first. A cluster's interaction with itself becomes those of every pair of its
     children (each child with itself too), unless the cluster is small; a
     pair with a cluster at one end is kept when it is well separated or both
     its cluster ends are small, else its larger cluster is split; two faces are
@@ -154,7 +169,9 @@ def initial_pairs(h, separation, small):
     receiver, source : (L,) int64
         Every kept pair in both directions, and each kept self-interaction once.
     """
-    a = b = np.flatnonzero((h.parent < 0) & h.is_cluster)
+    tops = np.flatnonzero((h.parent < 0) & h.is_cluster)
+    a, b = np.triu_indices(len(tops))
+    a, b = tops[a], tops[b]
     keep, own = [], []
     while len(a):
         same, ca, cb = a == b, h.is_cluster[a], h.is_cluster[b]

@@ -28,11 +28,9 @@ class Tolerances:
     pass_rtol : float
         The same inside refinement passes, whose solutions only rank the
         links' errors (the solve after the last pass uses ``solve_rtol``).
-    pass_balance_sweeps : int
-        Most Sinkhorn sweeps balancing the operator inside a refinement pass;
-        each pass starts from the last one's balance, so on a large scene the
-        balance converges over the passes (the final operator gets the full
-        ``transport._BALANCE_ITERATIONS``).
+    enclosure_rays : int
+        Cosine rays per leaf that decide whether its hemisphere is closed
+        (``visibility.enclosed``, ``Transport.normalise``).
     shaft_test_size : int
         Largest roots x triangles for which ``links.unoccluded_roots`` looks
         for pairs of roots no occluder can come between (its memory is ~12
@@ -61,7 +59,7 @@ class Tolerances:
     ray_offset: float = 1e-5
     solve_rtol: float = 1e-6
     pass_rtol: float = 1e-4
-    pass_balance_sweeps: int = 10
+    enclosure_rays: int = 64
     sample_shrink: float = 1e-4
     shaft_test_size: int = 20_000_000
     max_coordinate: float = 1e50

@@ -36,14 +36,14 @@ class Solution:
     H : (n_l, 3) float64, W/m^2
         Irradiance gathered over the links.
     coverage : (n_l,) float64
-        Fraction of each leaf's hemisphere its links cover, as balanced
-        (``Transport.row_sums``).
+        Share of the power leaving each leaf that the links land on a leaf
+        (``Transport.sent``); the rest escapes.
     stats : dict
         What stats.json holds.
     fields : dict of str to (n_l, ...) ndarray
         Further cell arrays (importance, error, ...) written to solution.vtp.
     transport : Transport or None
-        The operators the radiosity was solved with (balancing included).
+        The operators the radiosity was solved with (row and column scalings included).
     link_error : (L,) float64 or None
         The error each link contributes at the sensors (importance sources only).
     images : dict of str to (h, w, 3) float64, W/(m^2 sr)
@@ -74,7 +74,7 @@ class Solution:
         tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
         sol = cls(scene, config, h, state.links, T.leaves, rgb(B),
                   rgb(state.E[h.surface[T.leaves]]), rgb(T.rho), rgb(T.irradiance(B)),
-                  T.row_sums())
+                  T.sent())
         sol.transport = T
         sol.stats = {
             "scene": scene.name, "method": config.method, "tol": tol,
@@ -117,7 +117,7 @@ class Solution:
 
         It leaves through openings, or from the buried parts of leaves under
         objects resting on them; emitted = absorbed + escaped is the discrete
-        energy balance the balanced operator keeps exactly.
+        energy balance of the operator solved with, exact for any operator.
         """
         return (self.area[:, None] * self.B * (1.0 - self.coverage[:, None])).sum(axis=0)
 

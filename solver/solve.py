@@ -20,7 +20,7 @@ from .refinement import link_error, refine
 from .solution import Solution, rgb
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
-from .visibility import Occluders
+from .visibility import Occluders, enclosed
 
 METHODS = ("uniform", "hr", "importance")
 
@@ -44,7 +44,7 @@ class SolverState:
     links_evaluated: int = 0
     links: Links | None = None
     clusters: ClusterTransfer | None = None
-    tau_elements: np.ndarray | None = None
+    enclosed_elements: np.ndarray | None = None
     B_elements: np.ndarray | None = None
     I_elements: np.ndarray | None = None
     iterations: int = 0
@@ -96,6 +96,19 @@ def _warm_start(h, previous, leaves):
     return np.concatenate([previous, previous[h.parent[len(previous):]]])[leaves]
 
 
+def leaf_enclosure(state):
+    """(n_l,) bool: ``visibility.enclosed`` of every leaf, cast once per element."""
+    h, known = state.h, state.enclosed_elements
+    known = np.full(len(h), -1, np.int8) if known is None else np.concatenate(
+        [known, np.full(len(h) - len(known), -1, np.int8)])
+    leaves = h.leaves
+    new = leaves[known[leaves] < 0]
+    known[new] = enclosed(h, state.tris, state.occluders, new, TOLERANCES.enclosure_rays,
+                          state.rng)
+    state.enclosed_elements = known
+    return known[leaves] == 1
+
+
 def solve_radiosity(state, rtol=None):
     """Solve B on the current links, warm-started from the previous pass.
 
@@ -103,8 +116,7 @@ def solve_radiosity(state, rtol=None):
     ----------
     state : SolverState
     rtol : float, optional
-        Residual to reach; None for ``config.solve_rtol``. The operator's
-        balancing starts from the last pass's (``Transport.balance``).
+        Residual to reach; None for ``config.solve_rtol``.
 
     Returns
     -------
@@ -113,15 +125,9 @@ def solve_radiosity(state, rtol=None):
         Leaf radiosity; ``state.B_elements`` gets it pulled to every element.
     """
     h = state.h
-    leaves = h.leaves
-    # inside a pass (rtol given) the solution only ranks link errors: fewer sweeps
-    sweeps = {} if rtol is None else {"balance_iterations": TOLERANCES.pass_balance_sweeps}
-    T = Transport.build(h, state.links, state.rho, previous=state.clusters,
-                        tau=_warm_start(h, state.tau_elements, leaves),
-                        **sweeps)
+    T = Transport.build(h, state.links, state.rho, enclosed=leaf_enclosure(state),
+                        previous=state.clusters, occluders=state.occluders, rng=state.rng)
     state.clusters = T.clusters
-    state.tau_elements = np.zeros(len(h))
-    state.tau_elements[T.leaves] = T.tau
     E_leaf = state.E[state.h.surface[T.leaves]]
     with state.timer("solve"):
         B, iterations, residual = solve_fixed_point(
@@ -305,13 +311,15 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     timer = PhaseTimer()
     with timer("prepare"):
         prepared, _ = prepare_scene(scene)
+        rho, E = materials(prepared, config.grey_channels)
         h, triangles = roots_from_scene(prepared)
         if use_clusters(config, len(h)):
-            h, triangles = cluster_roots(h, triangles, TOLERANCES.cluster_size)
+            # emitters in a tree of their own (clusters.cluster_roots says why)
+            h, triangles = cluster_roots(h, triangles, TOLERANCES.cluster_size,
+                                         group=(E[h.surface] > 0).any(axis=1))
         occluders = Occluders(triangles.triangles, threads=config.threads)
         if config.shaft_test:
             occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
-    rho, E = materials(prepared, config.grey_channels)
     state = SolverState(config, prepared, h, triangles, occluders,
                         np.random.default_rng(config.seed), rho, E, timer,
                         sources=select_sources(prepared, config))
@@ -323,8 +331,7 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     initial_links(state)
     if method != "uniform":
         refine_loop(state, min_area, on_pass)
-    # balanced on from the last pass: on large scenes the balancing converges over the
-    # sweeps of all passes (Solution.transport keeps the operator solved with)
+    # Solution.transport keeps the operator solved with
     T, B = solve_radiosity(state)
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
     if state.sources:

@@ -27,17 +27,20 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from .clusters import orientation_weights
+from .hierarchy import ranks
 
 # Krylov subspace kept between GMRES restarts: enough for reflectance 0.99
 # furnaces to converge without restarting stalls, small enough to be cheap.
 _RESTART = 40
-# Sinkhorn sweeps balancing the operator; each is two sparse products, and
-# the row and column sums agree to ~1e-6 well before this on the test scenes.
-_BALANCE_ITERATIONS = 30
-# Gap at which the sweeps stop: the row sums are then exact, and the power the
-# leaves send is off by this share of the total (area-weighted L1 of column sum
-# minus coverage, over the area-weighted coverage).
-_BALANCE_TOL = 1e-7
+# Most a leaf's row or column may be scaled up by ``normalise``: a leaf whose
+# links cover less than a quarter of a hemisphere known to be closed is
+# missing links, not sampling them badly, and is left that dark.
+_MAX_SCALE = 4.0
+# Alternating row and column sweeps after the first row scaling: enough to
+# bring the power the leaves send within 1% of what they cover on the closed
+# Cornell box; the bound above keeps them from running away where a column
+# is nearly empty (graz: 30 free Sinkhorn sweeps took some scalings past 1e13).
+_SWEEPS = 3
 
 
 @dataclass
@@ -58,7 +61,7 @@ class Transport:
     rho : (n_l, c) float64
         Leaf reflectance per channel.
     tau, sigma : (n_l,) float64
-        Receiver and source balancing of the hierarchical operator (``balance``).
+        Scaling of each leaf's row and column (``normalise``).
     """
 
     leaves: np.ndarray
@@ -71,8 +74,8 @@ class Transport:
     sigma: np.ndarray | None = None
 
     @classmethod
-    def build(cls, h, links, rho_surface, balance_iterations=_BALANCE_ITERATIONS,
-              previous=None, tau=None):
+    def build(cls, h, links, rho_surface, enclosed=None, normalise=True, previous=None,
+              occluders=None, rng=None):
         """Operators for hierarchy ``h`` and its links.
 
         Parameters
@@ -81,12 +84,18 @@ class Transport:
         links : Links
         rho_surface : (s, c) float64
             Reflectance of each scene surface.
-        balance_iterations : int
-            Sinkhorn sweeps of ``balance``; 0 leaves the operator as the links give it.
+        enclosed : (n_l,) bool, optional
+            Leaves whose whole hemisphere sees reflecting surfaces
+            (``visibility.enclosed``); see ``normalise``.
+        normalise : bool
+            Scale rows and columns (``normalise``); False leaves the operator
+            as the links give it.
         previous : ClusterTransfer, optional
             The last pass's ``clusters``, whose weights are reused.
-        tau : (n_l,) float64, optional
-            Start of the balancing (``balance``).
+        occluders : Occluders, optional
+            With ``rng``: cluster weights see which faces the other end
+            can reach (``ClusterTransfer.build``); else by orientation alone.
+        rng : numpy.random.Generator, optional
         """
         leaves, P = h.push_matrix()
         n = len(h)
@@ -94,8 +103,8 @@ class Transport:
         faces = links.take(~clustered)
         K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
-                ClusterTransfer.build(h, links.take(clustered), previous))
-        T.tau, T.sigma = T.balance(balance_iterations, tau)
+                ClusterTransfer.build(h, links.take(clustered), previous, occluders, rng))
+        T.tau, T.sigma = T.normalise(enclosed) if normalise else (np.ones(len(leaves)),) * 2
         return T
 
     def coverage(self):
@@ -112,7 +121,7 @@ class Transport:
         return self.area[self.leaves]
 
     def _gather(self, x):
-        """Unbalanced ``P K R x`` for leaf values x, (n_l, ...) -> (n_l, ...)."""
+        """Unscaled ``P K R x`` for leaf values x, (n_l, ...) -> (n_l, ...)."""
         shape = (-1, *[1] * (x.ndim - 1))
         pulled = (self.P.T @ (self.leaf_area.reshape(shape) * x)) / self.area.reshape(shape)
         c = self.clusters
@@ -120,59 +129,57 @@ class Transport:
         return self.P @ (self.K @ pulled + clustered)
 
     def _scatter(self, y):
-        """Unbalanced ``A^-1 (P K R)^T A y``: where the power sent from each leaf lands."""
+        """Unscaled ``A^-1 (P K R)^T A y``: where the power sent from each leaf lands."""
         shape = (-1, *[1] * (y.ndim - 1))
         W = self.P.T @ (self.leaf_area.reshape(shape) * y)
         c = self.clusters
         clustered = c.Ws.T @ (c.F.reshape(shape) * (c.Wr.T @ W))
         return self.P @ ((self.K.T @ W + clustered) / self.area.reshape(shape))
 
-    def balance(self, iterations, tau=None):
-        """Scalings that make each leaf's form factors sum to its coverage both ways.
+    def normalise(self, enclosed=None):
+        """Row and column scalings that make each leaf's form factors sum to its hemisphere.
 
-        With links at several levels of the hierarchy, a leaf's share of a link
-        held by an ancestor is a uniform split, so the power a leaf sends out
-        (the column sum, by reciprocity) misses the fraction of its own
-        hemisphere that its links cover (the row sum): a bright leaf under
-        the light sends too little, a corner leaf too much, and energy is not
-        conserved. Alternating row and column scalings (Sinkhorn) of the
-        operator make both sums equal the row coverage r of the links as built
-        (at most 1); in a closed furnace r = 1 and the solution is E / (1 - rho)
-        exactly.
+        A leaf whose hemisphere is closed (``enclosed``) sees a surface in
+        every direction: its form factors sum to 1 (the row sum property,
+        Cohen and Wallace 1993), and by reciprocity all the power it sends
+        lands somewhere (its column). Its links miss that by their errors:
+        the quadrature near a close source, Monte Carlo cluster factors, the
+        share of a cluster link a face is handed, a link held at an ancestor
+        split evenly over the leaves. Scaling rows keeps the relative weights
+        of a leaf's links and corrects their total, which a reflectance near
+        1 amplifies; a few alternating column sweeps then restore the power
+        balance. Any other leaf is only capped at 1: no leaf sees more than
+        its hemisphere (where undersampled visibility lets a leaf gather both
+        an occluder and what it hides, the excess goes). Every scaling is
+        bounded by ``_MAX_SCALE``.
 
         Parameters
         ----------
-        iterations : int
-            At most this many sweeps; they stop once the column sums are
-            within ``_BALANCE_TOL`` of their targets, as the area-weighted share
-            of the power they would send amiss.
-        tau : (n_l,) float64, optional
-            A start (the last refinement pass's scaling, which is close).
+        enclosed : (n_l,) bool, optional
+            None: cap every row at 1.
 
         Returns
         -------
         tau, sigma : (n_l,) float64
             ``H = tau * P K R (sigma * B)``.
         """
-        # no leaf sees more than its hemisphere: where undersampled visibility
-        # lets a leaf gather both an occluder and what it hides, the excess goes
-        r = np.minimum(self.coverage(), 1.0)
-        tau = np.ones_like(r) if tau is None else tau
-        sigma = np.ones_like(r)
-        covered = r > 0
-        for sweep in range(iterations):
-            sent = self._scatter(tau)
-            gap = self.leaf_area @ np.abs(sigma * sent - r) / max(self.leaf_area @ r, 1e-300)
-            if sweep and gap <= _BALANCE_TOL:
-                break
-            sigma = np.where(covered & (sent > 0), r / np.where(sent > 0, sent, 1.0), 0.0)
-            got = self._gather(sigma)
-            tau = np.where(covered & (got > 0), r / np.where(got > 0, got, 1.0), 0.0)
+        r = self.coverage()
+        target = np.minimum(r, 1.0) if enclosed is None else np.where(enclosed, 1.0,
+                                                                      np.minimum(r, 1.0))
+        tau, sigma = _ratio(target, r, 0.0), np.ones_like(r)
+        for _ in range(_SWEEPS):
+            sigma = _ratio(target, self._scatter(tau), 1.0 / _MAX_SCALE, 1.0)
+            tau = _ratio(target, self._gather(sigma), 0.0)
         return tau, sigma
 
     def row_sums(self):
-        """(n_l,) float64: each leaf's form factors summed in the balanced operator."""
+        """(n_l,) float64: each leaf's form factors summed in the normalised operator."""
         return self.tau * self._gather(self.sigma)
+
+    def sent(self):
+        """(n_l,) float64: the share of the power leaving each leaf that the operator
+        lands on a leaf (column sums, by reciprocity; the rest escapes)."""
+        return self.sigma * self._scatter(self.tau)
 
     def pull(self, x):
         """Area-weighted mean over each element of leaf values: (n_l, c) -> (n, c)."""
@@ -213,7 +220,7 @@ class ClusterTransfer:
     Ws: sp.csr_matrix
 
     @classmethod
-    def build(cls, h, links, previous=None):
+    def build(cls, h, links, previous=None, occluders=None, rng=None):
         """The oriented push and pull of links with a cluster at one end.
 
         For a cluster end, each root q in it gets the weight
@@ -231,6 +238,10 @@ class ClusterTransfer:
         previous : ClusterTransfer, optional
             Of the last pass: the weights of the links it shares are taken
             from it rather than computed again (they depend on geometry alone).
+        occluders : Occluders, optional
+            With ``rng``, each weight is also multiplied by whether the root's
+            centroid sees a point drawn on the other end (``visible_weights``).
+        rng : numpy.random.Generator, optional
         """
         n = len(h)
         key = (links.receiver << 32) | links.source
@@ -245,6 +256,9 @@ class ClusterTransfer:
                                              h.radius[fresh.source])
         q_s, l_s, w_s = orientation_weights(h, fresh.source, h.centroid[fresh.receiver],
                                              h.radius[fresh.receiver])
+        if occluders is not None and rng is not None:
+            w_r = visible_weights(h, q_r, l_r, w_r, fresh.receiver, fresh.source, occluders, rng)
+            w_s = visible_weights(h, q_s, l_s, w_s, fresh.source, fresh.receiver, occluders, rng)
         Wr = sp.csc_matrix((w_r, (q_r, l_r)), shape=(n, len(fresh)))
         Ws = sp.csr_matrix((h.area[q_s] * w_s / h.area[fresh.source][l_s], (l_s, q_s)),
                            shape=(len(fresh), n))
@@ -265,6 +279,61 @@ class ClusterTransfer:
         order = np.argsort(self.key)
         at = order[np.minimum(np.searchsorted(self.key, key, sorter=order), len(order) - 1)]
         return np.where(self.key[at] == key, at, -1)
+
+
+def _ratio(target, value, low, empty=0.0):
+    """target / value clipped to [low, _MAX_SCALE]; ``empty`` where value is 0."""
+    ok = value > 0
+    return np.where(ok, np.clip(target / np.where(ok, value, 1.0), low, _MAX_SCALE), empty)
+
+
+def visible_weights(h, q, l, w, ends, others, occluders, rng):
+    """Orientation weights times whether each root reaches the other end.
+
+    A cluster link carries one visibility, the share of its point pairs
+    that are clear. Handing its transfer out by orientation alone gives the
+    faces the other end cannot see (the inside of a drawer, the underside of
+    a desk) a share of the light and takes it from the faces it does see
+    (graz: visible faces of receiver clusters gathered half their light).
+    One ray per root, from its centroid to a point drawn on the other end's
+    surfaces (``links._sample_surfaces``), makes the shares follow the
+    shadows; renormalised, each link's weights keep their area-weighted mean
+    of 1, so that F keeps its meaning. A link none of whose rays is clear
+    keeps its orientation weights.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    q, l, w : (k,) int64, int64, float64
+        ``orientation_weights`` of the ends.
+    ends, others : (L,) int64
+        The weighted end of each link and the other end.
+    occluders : Occluders
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (k,) float64
+    """
+    from .links import _sample_surfaces
+
+    tested = np.flatnonzero(h.is_cluster[ends][l] & (w > 0))
+    if not len(tested):
+        return w
+    links_tested, at = np.unique(l[tested], return_inverse=True)
+    count = min(8, int(np.bincount(at).max()))
+    y, n_y, _ = _sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
+                                 occluders.offset)
+    pick = ranks(np.bincount(at)) % count  # entries come link by link
+    x = h.centroid[q[tested]]
+    clear = occluders.segments_clear(x, y[at, pick].astype(np.float64), h.normal[q[tested]],
+                                     n_y[at, pick])
+    seen = w.copy()
+    seen[tested] *= clear
+    area = h.area[q] * seen
+    total = np.bincount(l, area, minlength=len(ends))
+    ok = (total > 0)[l]
+    return np.where(ok, seen * h.area[ends][l] / np.where(ok, total[l], 1.0), w)
 
 
 def solve_fixed_point(bounce, b, x0, rtol, max_iterations):

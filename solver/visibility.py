@@ -8,6 +8,7 @@ import numpy as np
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
+from . import geometry
 from .config import TOLERANCES
 
 # embree releases the GIL: two threads over one batch gave 7.0 M rays/s against
@@ -163,3 +164,39 @@ class Occluders:
         parts = [slice(lo, hi) for lo, hi in zip(bounds[:-1], bounds[1:])]
         with ThreadPoolExecutor(self.threads) as pool:
             return list(pool.map(query, parts))
+
+
+def enclosed(h, tris, occluders, elements, rays, rng):
+    """Whether surfaces a front of which reflects fill each element's whole hemisphere.
+
+    Rays from random points of each element, cosine-distributed, must all
+    hit a front, or a side of a two-sided surface: not the sky, nor the
+    black back of a one-sided surface.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+        Built from ``tris.triangles``.
+    elements : (n,) int64
+        Face elements.
+    rays : int
+        Per element.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (n,) bool
+    """
+    start = geometry.random_points(h.vertices[elements], rays, rng,
+                                   TOLERANCES.sample_shrink).reshape(-1, 3)
+    normal = np.repeat(h.normal[elements], rays, axis=0)
+    direction = geometry.cosine_directions(rng, normal)
+    prim, _ = occluders.first_hits(start + occluders.offset * normal, direction)
+    tri = np.maximum(prim, 0)
+    front_normal = np.cross(tris.triangles[tri, 1] - tris.triangles[tri, 0],
+                            tris.triangles[tri, 2] - tris.triangles[tri, 0])
+    front = np.einsum("ij,ij->i", direction, front_normal) < 0
+    reflects = (prim >= 0) & (front | (tris.back[tri] >= 0))
+    return reflects.reshape(len(elements), rays).all(axis=1)

@@ -42,9 +42,15 @@ def scattered_squares(rng, count=60):
     return Scene("cloud", (make_surface("squares", quads, 0.5, 0.0, two_sided=True),))
 
 
-def clustered(scene, leaf_size):
+def clustered(scene, leaf_size, group=None):
     h, triangles = roots_from_scene(scene)
-    return cluster_roots(h, triangles, leaf_size)
+    return cluster_roots(h, triangles, leaf_size, group)
+
+
+def halves(scene, seed=7):
+    """A random split of the roots into two groups (an emitter tree and the rest)."""
+    h, _ = roots_from_scene(scene)
+    return np.random.default_rng(seed).random(len(h)) < 0.3
 
 
 @pytest.mark.parametrize("leaf_size", [1, 3, 8])
@@ -80,9 +86,33 @@ def test_every_cluster_covers_consecutive_roots_that_its_children_partition(leaf
     assert_allclose(normal, h.normal[triangles.front], atol=1e-12)
 
 
+def test_each_group_gets_a_tree_of_its_own():
+    scene = scattered_squares(np.random.default_rng(4))
+    group = halves(scene)
+    h, triangles = clustered(scene, 3, group)
+    tops = np.flatnonzero((h.parent < 0) & h.is_cluster)
+    assert len(tops) == 2
+    # the reordered roots of each top are those of one group (the triangles name them)
+    _, normal = geometry.area_normal(triangles.triangles)
+    assert_allclose(normal, h.normal[triangles.front], atol=1e-12)
+    member = np.zeros(len(h.roots), int)
+    for k, top in enumerate(tops):
+        member[h.span[top, 0]:h.span[top, 1]] = k
+    original = roots_from_scene(scene)[0]
+    def keys(g, ids):  # a two-sided square's roots share a centroid, not a normal
+        return [tuple(np.round(np.concatenate([g.centroid[i], g.normal[i]]), 9)) for i in ids]
+    key = set(keys(original, np.flatnonzero(group)))
+    in_group = np.array([k in key for k in keys(h, h.roots)])
+    assert len(set(member[in_group])) == 1 and len(set(member[~in_group])) == 1
+    assert set(member[in_group]) != set(member[~in_group])
+
+
+@pytest.mark.parametrize("grouped", [False, True])
 @pytest.mark.parametrize("separation, small", [(1.0, 0.0), (1.5, 0.0), (1.5, 0.5), (3.0, 10.0)])
-def test_initial_links_cover_every_ordered_pair_of_distinct_roots_exactly_once(separation, small):
-    h, _ = clustered(scattered_squares(np.random.default_rng(5)), 4)
+def test_initial_links_cover_every_ordered_pair_of_distinct_roots_exactly_once(separation, small,
+                                                                               grouped):
+    scene = scattered_squares(np.random.default_rng(5))
+    h, _ = clustered(scene, 4, halves(scene) if grouped else None)
     receiver, source = initial_pairs(h, separation, small)
     r = len(h.roots)
     count = np.zeros((r, r), int)
@@ -146,12 +176,11 @@ def test_clustered_furnace_keeps_energy_and_stays_near_E_over_one_minus_rho():
     # but what its links miss, and that is accounted for
     assert_allclose(np.add(stats["absorbed_power_w"], stats["escaped_power_w"]),
                     stats["emitted_power_w"], rtol=1e-5)
-    # a cluster hands a link's irradiance to its faces by their point factors
-    # towards the other end (clusters.orientation_weights), which at separation
-    # 1.5 misses a face's own factor by up to ~5%, and rows over 1 are cut: the
-    # leaves come out within 6% of E / (1 - rho) (without clusters, 0.5%)
-    assert_allclose(solution.B, 1.0 / (1.0 - rho), rtol=0.06)
-    assert np.mean(solution.B) * (1 - rho) > 0.97
+    # every leaf of a closed box is enclosed, so its row is scaled to 1
+    # (Transport.normalise) whatever its cluster links hand it: the uniform E
+    # is then an eigenvector and B = E / (1 - rho) to rounding (without the
+    # scaling a face misses its own factor by up to ~5% at separation 1.5)
+    assert_allclose(solution.B, 1.0 / (1.0 - rho), rtol=1e-9)
 
 
 def test_duality_holds_through_cluster_links():
@@ -189,9 +218,39 @@ def test_orientation_weights_send_a_clusters_light_only_to_faces_turned_towards_
     assert set(h.surface[h.children(np.array([plates]))[0]]) == {0, 1}
     links = evaluate(h, np.array([plates]), np.array([light]), Occluders(triangles.triangles),
                      np.random.default_rng(1), SolverConfig(cluster_points=4000))
-    T = Transport.build(h, links, np.array([[0.5], [0.5], [0.0]]), balance_iterations=0)
+    T = Transport.build(h, links, np.array([[0.5], [0.5], [0.0]]), normalise=False)
     H = T.coverage()
     on = h.surface[T.leaves]
     assert (H[on == 1] == 0).all() and (H[on == 0] > 0).all() and (H[on == 2] == 0).all()
     # and all the link carries: area times mean irradiance is the link's power
     assert_allclose((T.leaf_area * H).sum(), h.area[plates] * links.F[0], rtol=1e-12)
+
+
+def test_visible_weights_give_a_shadowed_face_nothing():
+    # two plates side by side under a lamp, a board between the lamp and the
+    # second: orientation alone shares the lamp's light, visibility does not
+    up = tiled(analytic.square(0.0)[None], 1)
+    lamp = analytic.square(0.0, facing=-1.0)[None] * np.array([0.2, 0.2, 1.0]) + [1.0, 0.4, 5.0]
+    board = analytic.square(0.0)[None] * np.array([1.2, 1.2, 1.0]) + [1.4, -0.1, 1.0]
+    scene = Scene("shadow", (make_surface("lit", up, 0.5), make_surface("dark", up + [1.5, 0, 0], 0.5),
+                             make_surface("board", board, 0.5, two_sided=True),
+                             make_surface("lamp", lamp, 0.0, 1.0)))
+    # the plates in a tree (one cluster) of their own
+    h, triangles = clustered(scene, 8, roots_from_scene(scene)[0].surface >= 2)
+    occluders = Occluders(triangles.triangles)
+    plates = h.parent[np.flatnonzero(h.surface == 0)[0]]
+    assert_array_equal(np.sort(h.surface[h.children(np.array([plates]))[0]]), [0] * 4 + [1] * 4)
+    light = np.flatnonzero(h.surface == 3)[0]
+    links = evaluate(h, np.array([plates]), np.array([light]), occluders,
+                     np.random.default_rng(1), SolverConfig(cluster_points=4000))
+    assert 0.2 < links.V[0] < 0.8, "the board hides part of the cluster"
+    rho = np.array([[0.5], [0.5], [0.5], [0.0]])
+    for seen, blind in ((True, False), (False, True)):
+        T = Transport.build(h, links, rho, normalise=False,
+                            **({"occluders": occluders, "rng": np.random.default_rng(2)}
+                               if seen else {}))
+        H, on = T.coverage(), h.surface[T.leaves]
+        assert (H[on == 0] > 0).all()
+        assert (H[on == 1] == 0).all() == seen, "visibility decides the dark plate's share"
+        # either way the link's power is all handed out
+        assert_allclose((T.leaf_area * H).sum(), h.area[plates] * links.F[0], rtol=1e-12)

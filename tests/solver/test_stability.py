@@ -111,7 +111,7 @@ def form_factor_sums(sol, source_surface=None):
     links = sol.links
     if source_surface is not None:
         links = links.take(sol.hierarchy.surface[links.source] == source_surface)
-    T = Transport.build(sol.hierarchy, links, rho_surface(sol), balance_iterations=0)
+    T = Transport.build(sol.hierarchy, links, rho_surface(sol), normalise=False)
     assert np.array_equal(T.leaves, sol.leaves)
     return T.coverage()
 
