@@ -48,6 +48,10 @@ class Tolerances:
         direction.
     cluster_size : int
         Most roots in a cluster at the bottom of the cluster tree.
+    contact : float
+        A vertex closer to a face's plane than this fraction of the scene
+        diagonal lies on it: an object resting on a floor touches it along
+        a contact line (``solver.contacts``).
     cluster_separation : float
         A link with a cluster at one end is made when the ends are farther
         apart than this many times the clusters' radii (``clusters.initial_pairs``):
@@ -68,6 +72,7 @@ class Tolerances:
     parallel: float = 1e-9
     cluster_size: int = 8
     cluster_separation: float = 1.5
+    contact: float = 1e-6
 
 
 TOLERANCES = Tolerances()

@@ -64,6 +64,65 @@ def link_error(h, links, T, B, importance=None, oracle="bound"):
     -------
     (L, c) float64
     """
+    received, sent = _link_ends(h, links, T, B, importance)
+    return form_factor_error(links, oracle)[:, None] * received * sent
+
+
+def contact_error(h, links, T, B, contact, importance=None):
+    """e_i = A_i I_i rho_i sum_j F0_ij B_j for the elements a contact line crosses.
+
+    Why: where an object rests on a floor or cuts through it, the floor's
+    radiosity jumps along the contact line (lit on one side, inside the
+    object on the other), a discontinuity of B itself (D0, Heckbert 1992)
+    that ``contacts`` finds from the geometry. No link sees it: a link's
+    error falls by four whichever end is split, and BF refinement splits the
+    larger end (Hanrahan et al. 1991), the source, until each link is small,
+    while the floor element still averages its lit and its dark part (the
+    4 x 4 m room of DESIGN.md section 6 ended with its contact-line leaves no
+    smaller than the rest of the floor). Nor do the rays single it out: with
+    4 receiver cells, a boundary through a corner of an element shows as a
+    few blocked rays in one cell, the same as a penumbra. The element's
+    error is therefore bounded at the receiver, as Hanrahan's bound does for
+    one partly visible link: all it would gather unoccluded, sum_j F0_ij B_j,
+    is in doubt, on either side of the line. It falls by four per split of
+    the receiver (the children the line crosses keep the bound, the others
+    lose it), so refinement follows the line down to the element size at
+    which it meets the threshold, and only there.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+        The links ``T`` was built from.
+    T : Transport
+    B : (n, c) float64, W/m^2
+        Radiosity of every element (pulled from the leaves).
+    contact : (n,) bool
+        Elements a contact line crosses (``contacts.crossed``).
+    importance : (n, c) float64 or None
+        As in ``link_error``.
+
+    Returns
+    -------
+    (n, c) float64
+        Zero off the contact lines (and for clusters, which none crosses).
+    """
+    _, sent = _link_ends(h, links, T, B, importance)
+    on = contact[links.receiver]
+    unoccluded = links.F0[on, None] * sent[on]
+    gathered = np.stack([np.bincount(links.receiver[on], unoccluded[:, k], minlength=len(h))
+                         for k in range(unoccluded.shape[1])], axis=1)
+    density = T.pull(T.rho) if importance is None else T.pull(T.rho) * importance
+    return np.where(contact[:, None], h.area[:, None] * density * gathered, 0.0)
+
+
+def _link_ends(h, links, T, B, importance):
+    """A_i I_i rho_i at the receiving end and B_j at the sending end of each link.
+
+    Returns
+    -------
+    received, sent : (L, c) float64
+    """
     density = T.pull(T.rho) if importance is None else T.pull(T.rho) * importance
     gathered = h.area[:, None] * density
     received, sent = gathered[links.receiver], B[links.source]
@@ -71,7 +130,7 @@ def link_error(h, links, T, B, importance=None, oracle="bound"):
     clustered = at >= 0
     received[clustered] = (T.clusters.Wr.T @ gathered)[at[clustered]]
     sent[clustered] = (T.clusters.Ws @ B)[at[clustered]]
-    return form_factor_error(links, oracle)[:, None] * received * sent
+    return received, sent
 
 
 @dataclass
@@ -98,7 +157,7 @@ def choose_split(h, links, min_area):
     possible : (L,) bool
         False where neither end may be split.
     """
-    can = h.is_cluster | (h.area / 4.0 >= min_area)
+    can = _splittable(h, min_area)
     r, s = links.receiver, links.source
     r_ok, s_ok = can[r], can[s]
     larger_r = np.where(h.is_cluster[r] | h.is_cluster[s], h.radius[r] >= h.radius[s],
@@ -107,8 +166,18 @@ def choose_split(h, links, min_area):
     return split_receiver, r_ok | s_ok
 
 
-def refine(h, links, error, threshold, occluders, rng, config, min_area, max_links):
+def _splittable(h, min_area):
+    """(n,) bool: elements that may be split (clusters always; faces down to ``min_area``)."""
+    return h.is_cluster | (h.area / 4.0 >= min_area)
+
+
+def refine(h, links, error, threshold, occluders, rng, config, min_area, max_links,
+           element_error=None):
     """Replace every link whose error exceeds ``threshold`` by links to the children.
+
+    An element whose own error (``contact_error``) exceeds the threshold is
+    split as a receiver, taking all its links to its children, once none of
+    its links asks for a split of its own.
 
     Receivers are kept at the leaves: when a receiver is split, every link it
     holds moves to its four children, not only the one that asked. Each leaf
@@ -137,6 +206,8 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     max_links : int
         When refining every candidate would exceed it, the largest errors
         are refined first and the pass reports ``budget_reached``.
+    element_error : (n,) float64 or None
+        Each element's ``contact_error``; None for none.
 
     Returns
     -------
@@ -144,6 +215,21 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     report : RefinePass
     """
     split_receiver, possible = choose_split(h, links, min_area)
+    if element_error is not None:
+        # An element over the threshold is split through its links (all move with
+        # it), ranked by the larger of the two errors. It waits while a link of its
+        # own asks for a split: splitting the receiver first would divide that
+        # link's error by four and leave its source coarser than BF refinement
+        # alone leaves it, so that the element error would coarsen the solution
+        # elsewhere instead of only adding leaves along the line (a receiver-wide
+        # error that preempted them, tried with a ray-based shadow bound, left the
+        # Cornell box's floor and ceiling means 2.5% and 2.7% off the reference).
+        busy = np.zeros(len(h), bool)
+        busy[links.receiver[(error > threshold) & possible]] = True
+        receiver_over = ((element_error[links.receiver] > threshold) & ~busy[links.receiver]
+                         & _splittable(h, min_area)[links.receiver])
+        error = np.where(receiver_over, np.maximum(error, element_error[links.receiver]), error)
+        split_receiver = split_receiver | receiver_over
     own = links.receiver == links.source
     over = error > threshold
     chosen = np.flatnonzero(over & possible)

@@ -9,6 +9,7 @@ import scipy.sparse as sp
 from tqdm import tqdm
 
 from .clusters import cluster_roots, initial_pairs
+from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
 from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
@@ -16,7 +17,7 @@ from .importance_sources import combine_sources, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
-from .refinement import link_error, refine
+from .refinement import contact_error, link_error, refine
 from .solution import Solution, rgb
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
@@ -53,6 +54,8 @@ class SolverState:
     passes: int = 0
     budget_reached: bool = False
     at_min_area: int = 0
+    contacts: ContactSegments | None = None
+    contact: np.ndarray | None = None
 
 
 def materials(scene, grey_channels=True):
@@ -208,13 +211,16 @@ def pass_error(state, T, B):
     -------
     error : (L,) float64
     threshold : float
+    element_error : (n,) float64
+        Each element's ``refinement.contact_error``, held to the same threshold.
     """
     config, h = state.config, state.h
     tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
     if config.method == "hr":
         roots = h.roots
         emitted = float((h.area[roots, None] * state.E[h.surface[roots]]).mean(axis=1).sum())
-        return link_error(h, state.links, T, state.B_elements).mean(axis=1), tol * emitted
+        return (link_error(h, state.links, T, state.B_elements).mean(axis=1), tol * emitted,
+                contact_error(h, state.links, T, state.B_elements, state.contact).mean(axis=1))
     S = combine_sources(direct_fields(state), state.scene.combine)
     I = solve_importance(state, T, S, rtol=_pass_rtol(config))
     state.I_elements = T.pull(I)
@@ -222,7 +228,9 @@ def pass_error(state, T, B):
     sensor = float((T.leaf_area * S) @ B.mean(axis=1))
     error = link_error(h, state.links, T, state.B_elements, state.I_elements,
                        oracle=config.oracle).mean(axis=1)
-    return error, tol * sensor
+    return (error, tol * sensor,
+            contact_error(h, state.links, T, state.B_elements, state.contact,
+                          state.I_elements).mean(axis=1))
 
 
 def refine_loop(state, min_area, on_pass=None):
@@ -235,7 +243,7 @@ def refine_loop(state, min_area, on_pass=None):
     with _bar(config, config.max_passes, "refining") as bar:
         for _ in range(config.max_passes):
             T, B = solve_radiosity(state, _pass_rtol(config))
-            error, threshold = pass_error(state, T, B)
+            error, threshold, element_error = pass_error(state, T, B)
             if on_pass is not None:
                 snapshot = Solution.from_state(state.scene, config, state, T, B, peak_memory_mb())
                 if state.pass_importance is not None:
@@ -244,7 +252,8 @@ def refine_loop(state, min_area, on_pass=None):
             with state.timer("links"):
                 state.links, report = refine(state.h, state.links, error, threshold,
                                              state.occluders, state.rng, config, min_area,
-                                             link_budget(config))
+                                             link_budget(config), element_error)
+                state.contact = extend_crossed(state.h, state.contact, state.contacts)
             state.passes += 1
             state.links_evaluated += report.evaluated
             state.at_min_area = report.at_min_area
@@ -322,6 +331,10 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
                 else config.min_area_fraction * float(h.area.sum()))
     initial_links(state)
     if method != "uniform":
+        with state.timer("prepare"):
+            state.contacts = contact_segments(h, triangles.triangles,
+                                              TOLERANCES.contact * occluders.diagonal)
+            state.contact = crossed(h, np.arange(len(h)), state.contacts)
         refine_loop(state, min_area, on_pass)
     # balanced on from the last pass: on large scenes the balancing converges over the
     # sweeps of all passes (Solution.transport keeps the operator solved with)
