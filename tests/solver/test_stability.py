@@ -221,34 +221,43 @@ def test_no_light_leaks_under_a_box_on_the_floor(kind, method):
 
 
 CONTACT_FACTOR = 4.0
-CONTACT_STRIP = 0.1  # m either side of the footprint's edge
 
 
-@pytest.mark.parametrize("kind, method", [
-    pytest.param("resting", "hr", marks=pytest.mark.xfail(strict=True, reason=(
-        "BF refinement does not follow the contact line: floor leaves in the 0.1 m strip "
-        "about the footprint have a mean area of 0.0925 m^2 (25 leaves), those more than "
-        "1 m away 0.0625 m^2 (138 leaves): ratio 0.68, want >= 4; a partly visible link is "
-        "judged by its unoccluded F0 like any other, so the shadow boundary adds no error"))),
-    pytest.param("resting", "importance", marks=pytest.mark.xfail(strict=True, reason=(
-        "importance refinement concentrates at the contact line only 2.05x (strip mean "
-        "leaf area 0.122 m^2 over 19 leaves, far 0.25 m^2 over 34; want >= 4)"))),
-    pytest.param("cutting", "hr", marks=pytest.mark.xfail(strict=True, reason=(
-        "BF refinement does not follow the line where the box cuts the floor: strip "
-        "mean leaf area 0.0754 m^2 (29 leaves), far 0.0625 m^2 (138): ratio 0.83, want >= 4"))),
-    pytest.param("cutting", "importance", marks=pytest.mark.xfail(strict=True, reason=(
-        "importance refinement concentrates at the cut line only 1.95x (strip mean leaf "
-        "area 0.128 m^2 over 20 leaves, far 0.25 m^2 over 34; want >= 4)"))),
-])
+def crossed_by_footprint(sol, floor, d, foot):
+    """Floor leaves the footprint's edge passes through: (k,) bool.
+
+    A leaf is crossed when its vertices lie on both sides of the edge, or
+    when a corner of the footprint lies inside it (all four vertices outside).
+    """
+    lo = sol.hierarchy.vertices[sol.leaves[floor]][:, :, :2].min(axis=1)
+    hi = sol.hierarchy.vertices[sol.leaves[floor]][:, :, :2].max(axis=1)
+    corner_in = ((foot[None] > lo[:, None]) & (foot[None] < hi[:, None])).all(axis=2).any(axis=1)
+    return ((d.min(axis=1) < 0) & (d.max(axis=1) > 0)) | corner_in
+
+
+@pytest.mark.parametrize("kind, method", [("resting", "hr"), ("resting", "importance"),
+                                          ("cutting", "hr"), ("cutting", "importance")])
 def test_refinement_concentrates_at_the_contact_line(kind, method):
+    """Floor leaves the contact line crosses are >= 4x smaller (mean area) than far ones.
+
+    The leaves measured are those the footprint's edge passes through: the
+    radiosity jumps there (lit on one side, inside the box on the other), so
+    that only those elements average two values. An earlier version took
+    every leaf within 0.1 m of the edge. That set also held leaves wholly
+    under the box: they receive nothing (every link is dropped, H = 0
+    exactly, see the leak test), no error estimate can ask for their
+    refinement, and their size is set by where the quadtree lines fall.
+    Resting, with hr: 4 of the 25 strip leaves (0.44 of its 2.31 m^2) before
+    ``refinement.contact_error``, 26 of 143 (0.65 of 2.09 m^2) after it.
+    """
     sol, floor, d, centre, _ = floor_measures(kind, method)
     area = sol.area[floor]
-    strip = (d.min(axis=1) < CONTACT_STRIP) & (d.max(axis=1) > -CONTACT_STRIP)
+    line = crossed_by_footprint(sol, floor, d, box_room(kind)[1])
     far = centre < -1.0
-    assert strip.sum() >= 4 and far.sum() >= 4
-    ratio = area[far].mean() / area[strip].mean()
+    assert line.sum() >= 4 and far.sum() >= 4
+    ratio = area[far].mean() / area[line].mean()
     assert ratio >= CONTACT_FACTOR, (
-        f"strip {area[strip].mean():.4f} m^2 ({strip.sum()} leaves), far "
+        f"contact line {area[line].mean():.4f} m^2 ({line.sum()} leaves), far "
         f"{area[far].mean():.4f} m^2 ({far.sum()} leaves): ratio {ratio:.2f}")
 
 
