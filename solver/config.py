@@ -40,6 +40,14 @@ class Tolerances:
     sample_shrink : float
         Ray ends are drawn on their element shrunk about its centroid by this
         fraction, so that none lies on an edge shared with a neighbour.
+    min_solid_angle : float, sr
+        A ray start that sees less of a source than this (a start in or next
+        to the source's plane, where the kernel vanishes) draws its ray end
+        uniformly in area instead of by solid angle (``spherical``).
+    near_field : float
+        Links over whose ends the distance varies by more than this factor
+        draw their ray ends by solid angle (``links.near_field``): the area
+        density is then off the kernel's by up to its square.
     max_coordinate : float, m
         Largest coordinate magnitude a scene may have, so that products of up
         to four coordinates (squared areas) stay finite in float64.
@@ -64,6 +72,8 @@ class Tolerances:
     pass_balance_sweeps: int = 10
     sample_shrink: float = 1e-4
     shaft_test_size: int = 20_000_000
+    min_solid_angle: float = 1e-10
+    near_field: float = 4.0
     max_coordinate: float = 1e50
     parallel: float = 1e-9
     cluster_size: int = 8
