@@ -73,7 +73,7 @@ def triangle_solid_angle(a, b, c):
 
 
 def _arvo(A, B, C, area, u1, u2):
-    """Directions uniform in solid angle over spherical triangles (Arvo 1995, fig. 2).
+    """Directions uniform in solid angle over spherical triangles (Arvo 1995).
 
     A, B, C are the unit vertices (3, ...); ``area`` their solid angle from
     Van Oosterom-Strackee (Arvo's alpha + beta + gamma - pi loses its digits
@@ -95,28 +95,6 @@ def _arvo(A, B, C, area, u1, u2):
     C2 = q * A + np.sqrt(1.0 - q * q) * _unit(C - cos_b * A)
     z = 1.0 - u2 * (1.0 - _dot(C2, B))
     return z * B + np.sqrt(np.maximum(1.0 - z * z, 0.0)) * _unit(C2 - _dot(C2, B) * B)
-
-
-def sample_triangle(a, b, c, u1, u2):
-    """Directions uniform in solid angle over the spherical triangles (a, b, c).
-
-    Parameters
-    ----------
-    a, b, c : (..., 3) float64, m
-        Vertices relative to the viewpoint.
-    u1, u2 : (...,) float64
-        Uniform in [0, 1).
-
-    Returns
-    -------
-    (..., 3) float64
-        Unit directions.
-    """
-    a, b, c = (np.moveaxis(np.asarray(v, np.float64), -1, 0) for v in (a, b, c))
-    lengths = [_norm(v) for v in (a, b, c)]
-    area = _solid_angle(a, b, c, *lengths)
-    A, B, C = (v / n for v, n in zip((a, b, c), lengths))
-    return np.moveaxis(_arvo(A, B, C, area, u1, u2), 0, -1)
 
 
 def points_by_solid_angle(start, poly, shrink, u_pick, u2):

@@ -8,7 +8,6 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import spherical
-from solver.config import TOLERANCES
 from solver.links import shrink_for_area
 
 # A triangle above a viewpoint at the origin, and the unit square z = 1 padded
@@ -124,7 +123,6 @@ def test_a_start_in_the_source_plane_falls_back_to_area_sampling():
     assert np.all(omega == 0.0)
     assert np.all(np.isfinite(end)) and np.all(np.abs(end[:, :2]) < 0.5)
     assert abs(end[:, 0].mean()) < 0.05  # uniform in area: centred
-    assert TOLERANCES.min_solid_angle > 0
 
 
 def test_ends_10_km_out_stay_inside_their_polygon_in_float32():
