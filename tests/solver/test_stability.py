@@ -269,11 +269,12 @@ NEAR_LIGHTS = {"ceiling": (2.0, 3.0, 2.0, 3.0),     # centred, 1 mm below the ce
 
 
 @functools.cache
-def near_light(variant, method):
+def near_light(variant, method, seed=0):
     surfaces = room((5.0, 5.0, 5.0), NEAR_RHO, NEAR_E, NEAR_LIGHTS[variant], 0.001)
     scene = Scene(variant, tuple(surfaces),
                   importance=(ObjectImportance("near", ("ceiling", "wall_x0")),))
-    return solve(scene, method=method, **({"level": 2} if method == "uniform" else {}))
+    return solve(scene, method=method, seed=seed,
+                 **({"level": 2} if method == "uniform" else {}))
 
 
 def next_to_light(sol, variant, name, margin=0.5):
@@ -324,8 +325,10 @@ _DOUBLE_COUNT = ("the light 1 mm below the ceiling hides part of the ceiling ele
     pytest.param("ceiling", "importance", marks=pytest.mark.xfail(strict=True, reason=(
         _DOUBLE_COUNT + ": max sum 1.0160 = 1 + the light's factor at every seed 0-4, 107 of "
                         "454 leaves above 1.005"))),
-    # passes at seed 0 (1.0046) and 4 (1.0027) but not at every seed: 1.0119 at 2, 1.0180 at 3
-    ("corner", "uniform"),
+    # uniform is cheap: its worst over seeds 0-4, not the luck of one seed
+    pytest.param("corner", "uniform", marks=pytest.mark.xfail(strict=True, reason=(
+        _DOUBLE_COUNT + ": max sum over seeds 0-4 1.0180 (seed 3; 1.0046, 1.0043, 1.0119, "
+                        "1.0180, 1.0027 at seeds 0-4; area sampling 1.0369 at seed 0)"))),
     pytest.param("corner", "hr", marks=pytest.mark.xfail(strict=True, reason=(
         _DOUBLE_COUNT + ": max sum 1.0470, 190 of 1918 leaves above 1.005 (1.042-1.060 over "
                         "seeds 0-4; area sampling 1.41-1.46)"))),
@@ -335,7 +338,8 @@ _DOUBLE_COUNT = ("the light 1 mm below the ceiling hides part of the ceiling ele
 ])
 def test_light_touching_the_ceiling_form_factors_sum_to_at_most_one(variant, method):
     # a closed room: every leaf's hemisphere is covered exactly once
-    F = form_factor_sums(near_light(variant, method))
+    seeds = range(5) if method == "uniform" else [0]
+    F = np.concatenate([form_factor_sums(near_light(variant, method, seed)) for seed in seeds])
     assert F.max() <= 1 + SUM_SLACK, (
         f"max {F.max():.4f}; {(F > 1 + SUM_SLACK).sum()} of {len(F)} leaves above")
 
