@@ -6,10 +6,12 @@ the view RenderPark's examples render (``VIEWS``: 45 degree vertical field,
 fresh process: wall time, peak memory (VmHWM), links, leaves, rays, and the
 bytes the element and link arrays hold per link. Then the log-log slope of
 time and links against the number of input faces, and each scene's sensor
-against a converged reference (``--references DIR``: DIR/<scene>/stats.json,
-solutions saved by ``--make-references DIR``: the importance method at a
-tolerance 10x finer than the default, 64 rays per link, and clusters linked
-before refinement only below a quarter of the default size).
+against a path-traced reference (``--references DIR``: DIR/<scene>/reference.json,
+written by ``--make-references DIR``: ``solver.path_tracing`` at 256 paths per
+pixel, the exact sensor of the same diffuse scene with no elements, links or
+clusters in it, and its standard error). Radiosity references solved at a
+finer tolerance share the solver's biases: on graz one was 32% below the
+path-traced value.
 
 graz is read with two-sided surfaces: its faces face out of the room, and
 RenderPark rendered it two-sided. Every view's eye is outside the room, behind
@@ -18,8 +20,8 @@ plane): the camera's ``near`` plane clips that wall here.
 
 Run from the repository root::
 
-    python benchmarks/bench_scenes.py --make-references out/mgf_references
-    python benchmarks/bench_scenes.py [--scenes cube,office2] --references out/mgf_references \
+    python benchmarks/bench_scenes.py --make-references out/mgf_traced
+    python benchmarks/bench_scenes.py [--scenes cube,office2] --references out/mgf_traced \
         [--plot docs/img/mgf_scaling.png]
 """
 from __future__ import annotations
@@ -73,8 +75,9 @@ def scaling(names, references=None, tol=None):
         sensor = r["sensors"]["view"]
         error = "-"
         if references is not None:
-            stats = json.loads((Path(references) / name / "stats.json").read_text())
-            error = f"{100 * sensor_error(sensor['direct'], stats['sensors']['view']['direct']):.2f}"
+            ref = json.loads((Path(references) / name / "reference.json").read_text())
+            error = (f"{100 * sensor_error(sensor['direct'], ref['mean']):.2f} "
+                     f"(± {100 * np.mean(np.divide(ref['stderr'], ref['mean'])):.2f})")
         rows.append([name, f"{r['polygons']:,}", f"{r['roots']:,}", f"{r['links']:,}",
                      f"{r['leaves']:,}", f"{r['rays']:,}", r["passes"], f"{r['wall']:.1f}",
                      f"{r['peak_mb']:.0f}", f"{r['bytes_per_link']:.0f}",
@@ -88,7 +91,7 @@ def scaling(names, references=None, tol=None):
              "(wall includes loading and preparing the scene's faces).", "",
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
-                    "|<S,B>/<I,E> - 1|", "sensor error %"], rows), ""]
+                    "|<S,B>/<I,E> - 1|", "sensor error % (± reference)"], rows), ""]
     if len(runs) >= 2:
         faces = np.log([r["polygons"] for r in runs.values()])
         for key, label in (("wall", "time"), ("links", "links")):
@@ -121,20 +124,32 @@ def plot(runs, path, tol=None):
     figure.savefig(path, dpi=100)
 
 
-def make_references(names, out):
-    """Solve each scene's converged reference into ``out/<name>``."""
+def make_references(names, out, samples=256, batch=64):
+    """Path-trace each scene's sensor into ``out/<name>/reference.json``.
+
+    ``solver.path_tracing``: the exact sensor of the scene's diffuse model
+    with no elements, links or clusters in it, in batches of ``batch`` paths
+    per pixel (seeds 1, 2, ...) to bound memory; mean and standard error.
+    """
     from bench_solver import build_scene
-    from solver.config import SolverConfig
-    from solver.solve import solve
+    from solver.path_tracing import trace_sensor
 
     for name in names:
         t0 = time.perf_counter()
-        solution = solve(build_scene(view_spec(name)), method="importance",
-                         tol=DEFAULT_TOL["importance"] / 10, rays_per_link=64,
-                         cluster_small=SolverConfig.cluster_small / 4)
-        solution.save(Path(out) / name)
-        print(f"{name} reference: {solution.stats['links']:,} links, "
-              f"{time.perf_counter() - t0:.0f} s", file=sys.stderr)
+        scene = build_scene(view_spec(name))
+        runs = [trace_sensor(scene, scene.importance[0], samples=batch, seed=seed)
+                for seed in range(1, samples // batch + 1)]
+        mean = np.mean([r.mean for r in runs], axis=0)
+        stderr = np.sqrt(np.sum([r.stderr ** 2 for r in runs], axis=0)) / len(runs)
+        folder = Path(out) / name
+        folder.mkdir(parents=True, exist_ok=True)
+        record = {"mean": mean.tolist(), "stderr": stderr.tolist(), "samples": samples,
+                  "paths": int(sum(r.paths for r in runs)),
+                  "rays": int(sum(r.rays for r in runs)),
+                  "seconds": time.perf_counter() - t0}
+        (folder / "reference.json").write_text(json.dumps(record, indent=1))
+        print(f"{name} reference: {mean.round(6).tolist()} +- "
+              f"{100 * np.mean(stderr / mean):.2f}%, {record['seconds']:.0f} s", file=sys.stderr)
 
 
 def main(argv=None):
@@ -144,10 +159,10 @@ def main(argv=None):
     parser.add_argument("--tol", type=float, default=None,
                         help="importance tolerance (default: the method's default)")
     parser.add_argument("--references", metavar="DIR",
-                        help="folder of reference solutions, DIR/<scene>/stats.json")
+                        help="folder of path-traced references, DIR/<scene>/reference.json")
     parser.add_argument("--plot", metavar="PNG", help="draw time and links against faces")
     parser.add_argument("--make-references", metavar="DIR",
-                        help="solve the references into DIR and stop")
+                        help="path-trace the references into DIR and stop")
     args = parser.parse_args(argv)
     names = args.scenes.split(",")
     if args.make_references:

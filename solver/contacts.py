@@ -62,8 +62,8 @@ def contact_segments(h, triangles, tol, max_pairs=1 << 18):
         A vertex this close to a plane lies on it (an object resting on a
         floor touches it within rounding).
     max_pairs : int
-        Roots x triangles tested per chunk (bounds the temporaries, about
-        100 bytes per pair).
+        (root, triangle) pairs tested per chunk (bounds the temporaries,
+        about 100 bytes per pair); only pairs whose bounding spheres meet.
 
     Returns
     -------
@@ -72,26 +72,57 @@ def contact_segments(h, triangles, tol, max_pairs=1 << 18):
     roots = h.roots
     roots = roots[~h.is_cluster[roots]]
     parts = [ContactSegments.empty(tol)]
-    step = max(1, max_pairs // max(1, len(triangles)))
-    for lo in range(0, len(roots), step):
-        r = roots[lo:lo + step]
-        # every (root, triangle) pair of the chunk whose triangle reaches both
-        # sides of the root's plane, or touches it with an edge
-        s = np.einsum("tkj,rj->rtk", triangles, h.normal[r]) - np.einsum(
-            "rj,rj->r", h.normal[r], h.vertices[r, 0])[:, None, None]
+    ri_all, ti_all = _near_pairs(h, roots, triangles, tol)
+    for lo in range(0, len(ri_all), max_pairs):
+        r, ti = ri_all[lo:lo + max_pairs], ti_all[lo:lo + max_pairs]
+        # the pairs whose triangle reaches both sides of the root's plane, or
+        # touches it with an edge
+        s = np.einsum("pkj,pj->pk", triangles[ti], h.normal[r]) - np.einsum(
+            "pj,pj->p", h.normal[r], h.vertices[r, 0])[:, None]
         on = np.abs(s) <= tol
-        above, below = (s > tol).any(axis=2), (s < -tol).any(axis=2)
-        meets = (above & below) | ((above | below) & (on.sum(axis=2) == 2))
-        ri, ti = np.nonzero(meets)
-        if not len(ri):
+        above, below = (s > tol).any(axis=1), (s < -tol).any(axis=1)
+        meets = (above & below) | ((above | below) & (on.sum(axis=1) == 2))
+        r, ti, s, on = r[meets], ti[meets], s[meets], on[meets]
+        if not len(r):
             continue
-        a, b = _plane_cut(triangles[ti], s[ri, ti], on[ri, ti])
-        keep = crosses_interior(h.vertices[r[ri]], h.normal[r[ri]], a, b, tol)
-        parts.append(ContactSegments(r[ri][keep], a[keep], b[keep], tol))
+        a, b = _plane_cut(triangles[ti], s, on)
+        keep = crosses_interior(h.vertices[r], h.normal[r], a, b, tol)
+        parts.append(ContactSegments(r[keep], a[keep], b[keep], tol))
     segments = ContactSegments(*(np.concatenate([getattr(p, f) for p in parts])
                                  for f in ("root", "a", "b")), tol)
     order = np.argsort(segments.root, kind="stable")
     return ContactSegments(segments.root[order], segments.a[order], segments.b[order], tol)
+
+
+def _near_pairs(h, roots, triangles, tol):
+    """(root, triangle) pairs whose bounding spheres meet: (p,) int64 twice.
+
+    k-d trees of root and triangle centres per octave of radius, paired by
+    ``sparse_distance_matrix`` within the two octaves' largest radii, keep
+    the test near-linear in the faces (graz: 28k roots x 27k triangles
+    tested pairwise took 80 s), while a few walls do not widen every query.
+    """
+    from scipy.spatial import cKDTree
+
+    centre = triangles.mean(axis=1)
+    t_radius = np.linalg.norm(triangles - centre[:, None], axis=2).max(axis=1)
+    r_centre = h.centroid[roots]
+    r_radius = np.linalg.norm(h.vertices[roots] - r_centre[:, None], axis=2).max(axis=1)
+
+    def octaves(radius):
+        key = np.floor(np.log2(np.maximum(radius, tol + 1e-300))).astype(np.int64)
+        return [np.flatnonzero(key == k) for k in np.unique(key)]
+    t_groups = [(g, cKDTree(centre[g]), t_radius[g].max()) for g in octaves(t_radius)]
+    ri, ti = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+    for rg in octaves(r_radius):
+        r_tree, r_max = cKDTree(r_centre[rg]), r_radius[rg].max()
+        for tg, t_tree, t_max in t_groups:
+            found = r_tree.sparse_distance_matrix(t_tree, r_max + t_max + tol,
+                                                  output_type="ndarray")
+            near = found["v"] <= r_radius[rg][found["i"]] + t_radius[tg][found["j"]] + tol
+            ri.append(rg[found["i"][near]])
+            ti.append(tg[found["j"][near]])
+    return roots[np.concatenate(ri)], np.concatenate(ti)
 
 
 def _plane_cut(tri, s, on):
