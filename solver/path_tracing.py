@@ -187,7 +187,10 @@ def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
             # what the last bounce's ray found itself, against drawing that point
             p_light = emitters.density[v.side, v.tri] * v.t ** 2 / v.cos
             L[path] += beta * v.E / np.pi / (1.0 + p_light / p_bounce)[:, None]
-            L[path] += beta * v.rho / np.pi * _direct(occluders, emitters, v.x, v.n, rng)
+            # the last vertex a cap allows has no continuation to share its direct light with
+            last = bounce == max_bounces - 1
+            L[path] += beta * v.rho / np.pi * _direct(occluders, emitters, v.x, v.n, rng,
+                                                        shared=not last)
         elif bounce == 0:
             L[path] += beta * v.E / np.pi
         beta = beta * v.rho
@@ -252,14 +255,15 @@ def _next_vertex(occluders, sides, origin, direction):
                    sides.rho[side, tri], sides.E[side, tri])
 
 
-def _direct(occluders, emitters, x, n, rng):
+def _direct(occluders, emitters, x, n, rng, shared=True):
     """(k, c) float64: the emitters' share of the irradiance at x, light-sampled.
 
     One point y drawn by ``emitters.sample`` and one shadow ray estimate
     the integral of L_e cos_x over the solid angle, L_e = E_y / pi; weighted
     by the balance heuristic against the cosine sampling of the next bounce,
     each sample gives L_e cos_x / (p_light + p_bounce), both densities per
-    unit solid angle: at most pi L_e, however close y lies.
+    unit solid angle: at most pi L_e, however close y lies. Not ``shared``
+    (no bounce follows), p_bounce is left out: L_e cos_x / p_light.
     """
     k, y = emitters.sample(rng, len(x))
     d = y - x
@@ -271,7 +275,7 @@ def _direct(occluders, emitters, x, n, rng):
     clear = occluders.segments_clear(x[faces], y[faces], n[faces], emitters.normal[k[faces]])
     lit = faces[clear]
     p_light = emitters.probability[k[lit]] / emitters.area[k[lit]] * r2[lit] / cos_y[lit]
-    p_bounce = cos_x[lit] / np.pi
+    p_bounce = cos_x[lit] / np.pi if shared else 0.0
     H = np.zeros((len(x), emitters.E.shape[1]))
     H[lit] = emitters.E[k[lit]] / np.pi * (cos_x[lit] / (p_light + p_bounce))[:, None]
     return H

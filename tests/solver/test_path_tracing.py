@@ -55,3 +55,15 @@ def test_back_of_an_emitter_is_black_unless_two_sided(two_sided, expected):
     scene = Scene("panel", (make_surface("panel", [panel], 0.0, 3.0, two_sided=two_sided),))
     traced = trace_sensor(scene, camera((0.5, 0.5, -1.0), (0.5, 0.5, 0.0), fov=20.0), samples=2)
     np.testing.assert_allclose(traced.mean, expected, rtol=1e-12)  # every ray hits the panel
+
+
+def test_one_bounce_cap_keeps_all_the_direct_light():
+    # capped at the first vertex, next-event estimation must carry all of the
+    # direct light (no bounce follows to take the other share of the balance heuristic)
+    rho, E = 0.5, 2.0
+    scene = analytic.parallel_squares(E=E, rho=rho)
+    cam = camera((0.5, 0.5, 0.6), (0.5, 0.5, 0.0), resolution=(12, 12), fov=70.0)
+    full = trace_sensor(scene, cam, samples=64)
+    capped = trace_sensor(scene, cam, samples=64, seed=1, max_bounces=1)
+    # one bounce is all there is here (the emitter is black): the two agree
+    assert (np.abs(capped.mean - full.mean) < SIGMAS * np.hypot(capped.stderr, full.stderr)).all()
