@@ -208,6 +208,27 @@ class SceneTriangles:
     front: np.ndarray
     back: np.ndarray
 
+    def seen_root(self, prim, directions):
+        """The root whose side rays see on the triangles they hit.
+
+        Parameters
+        ----------
+        prim : (k,) int64
+            Triangles hit (no misses).
+        directions : (k, 3) float64
+            The rays' directions.
+
+        Returns
+        -------
+        (k,) int64
+            A ray against the triangle's normal sees its front; else the
+            reversed copy, or -1 for the black back of a one-sided surface.
+        """
+        tri = self.triangles[prim]
+        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        front = np.einsum("ij,ij->i", directions, normal) < 0
+        return np.where(front, self.front[prim], self.back[prim])
+
 
 def roots_from_scene(scene):
     """Root elements and occluder triangles of a prepared scene.

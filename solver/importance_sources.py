@@ -161,11 +161,7 @@ def _trace(h, tris, occluders, origins, directions):
     """
     prim, t = occluders.first_hits(origins, directions)
     hit = prim >= 0
-    tri = tris.triangles[prim[hit]]
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    # a ray against the normal sees the front; else the reversed copy (or black)
-    front = np.einsum("ij,ij->i", directions[hit], normal) < 0
-    root = np.where(front, tris.front[prim[hit]], tris.back[prim[hit]])
+    root = tris.seen_root(prim[hit], directions[hit])
     leaf = np.full(len(prim), -1, np.int64)
     seen = np.flatnonzero(hit)[root >= 0]
     points = origins[seen] + t[seen, None] * directions[seen]

@@ -194,9 +194,6 @@ def enclosed(h, tris, occluders, elements, rays, rng):
     normal = np.repeat(h.normal[elements], rays, axis=0)
     direction = geometry.cosine_directions(rng, normal)
     prim, _ = occluders.first_hits(start + occluders.offset * normal, direction)
-    tri = np.maximum(prim, 0)
-    front_normal = np.cross(tris.triangles[tri, 1] - tris.triangles[tri, 0],
-                            tris.triangles[tri, 2] - tris.triangles[tri, 0])
-    front = np.einsum("ij,ij->i", direction, front_normal) < 0
-    reflects = (prim >= 0) & (front | (tris.back[tri] >= 0))
+    reflects = prim >= 0
+    reflects[reflects] = tris.seen_root(prim[reflects], direction[reflects]) >= 0
     return reflects.reshape(len(elements), rays).all(axis=1)
