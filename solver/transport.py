@@ -15,8 +15,9 @@ A link with a cluster at one end does not push or pull uniformly: it is
 ``Wr F Ws`` in K, where Ws takes the radiosity of the source's faces
 weighted by their projected area towards the receiver, and Wr hands the
 irradiance to the receiver's faces in proportion to their cosine towards
-the source (Smits, Arvo and Greenberg 1994): a face of a cluster turned away
-from a light receives nothing from it.
+the source (Smits, Arvo and Greenberg 1994), times whether each face sees the
+source (``visible_weights``): a face of a cluster turned away from a light,
+or hidden from it, receives nothing from it.
 """
 from __future__ import annotations
 
@@ -237,7 +238,8 @@ class ClusterTransfer:
             Only links with a cluster at one end.
         previous : ClusterTransfer, optional
             Of the last pass: the weights of the links it shares are taken
-            from it rather than computed again (they depend on geometry alone).
+            from it rather than computed again (they depend on the geometry and
+            on one draw of visibility rays, not on B).
         occluders : Occluders, optional
             With ``rng``, each weight is also multiplied by whether the root's
             centroid sees a point drawn on the other end (``visible_weights``).
