@@ -133,8 +133,8 @@ def _evaluate_clustered(h, receiver, source, occluders, rng, config):
     ahead = _ahead_of_faces(h, receiver, source)
     receiver, source = receiver[ahead], source[ahead]
     n = max(config.cluster_points, config.rays_per_link)
-    x, n_x, g_x = _sample_surfaces(h, receiver, source, n, rng, occluders.offset)
-    y, n_y, g_y = _sample_surfaces(h, source, receiver, n, rng, occluders.offset)
+    x, n_x, g_x = sample_surfaces(h, receiver, source, n, rng, occluders.offset)
+    y, n_y, g_y = sample_surfaces(h, source, receiver, n, rng, occluders.offset)
     d = (y - x).astype(np.float64)
     r2 = np.maximum(np.einsum("lkj,lkj->lk", d, d), 1e-300)
     G = (np.maximum(np.einsum("lkj,lkj->lk", d, n_x), 0.0)
@@ -154,7 +154,7 @@ def _evaluate_clustered(h, receiver, source, occluders, rng, config):
     return Links(receiver, source, F, F0, F.copy(), V)
 
 
-def _sample_surfaces(h, ids, others, count, rng, offset):
+def sample_surfaces(h, ids, others, count, rng, offset):
     """Random points on the surfaces of link ends, from the mixture of ``_evaluate_clustered``.
 
     Parameters

@@ -29,6 +29,7 @@ import scipy.sparse.linalg as spla
 
 from .clusters import orientation_weights
 from .hierarchy import ranks
+from .links import sample_surfaces
 
 # Krylov subspace kept between GMRES restarts: enough for reflectance 0.99
 # furnaces to converge without restarting stalls, small enough to be cheap.
@@ -247,12 +248,9 @@ class ClusterTransfer:
         """
         n = len(h)
         key = (links.receiver << 32) | links.source
-        known = np.zeros(len(links), bool)
-        if previous is not None and len(previous.key):
-            order = np.argsort(previous.key)
-            at = np.minimum(np.searchsorted(previous.key, key, sorter=order), len(order) - 1)
-            known = previous.key[order[at]] == key
-            old = order[at[known]]
+        at = _find(previous.key, key) if previous is not None else np.full(len(key), -1)
+        known = at >= 0
+        old = at[known]
         fresh = links.take(~known)
         q_r, l_r, w_r = orientation_weights(h, fresh.receiver, h.centroid[fresh.source],
                                              h.radius[fresh.source])
@@ -275,12 +273,16 @@ class ClusterTransfer:
 
     def index(self, links):
         """(L,) int64: each link's column here, -1 for the links between faces."""
-        key = (links.receiver << 32) | links.source
-        if not len(self.key):
-            return np.full(len(key), -1)
-        order = np.argsort(self.key)
-        at = order[np.minimum(np.searchsorted(self.key, key, sorter=order), len(order) - 1)]
-        return np.where(self.key[at] == key, at, -1)
+        return _find(self.key, (links.receiver << 32) | links.source)
+
+
+def _find(keys, wanted):
+    """(k,) int64: the position of each ``wanted`` key in ``keys``, -1 where it is absent."""
+    if not len(keys):
+        return np.full(len(wanted), -1)
+    order = np.argsort(keys)
+    at = order[np.minimum(np.searchsorted(keys, wanted, sorter=order), len(order) - 1)]
+    return np.where(keys[at] == wanted, at, -1)
 
 
 def _ratio(target, value, low, empty=0.0):
@@ -298,7 +300,7 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng):
     a desk) a share of the light and takes it from the faces it does see
     (graz: visible faces of receiver clusters gathered half their light).
     One ray per root, from its centroid to a point drawn on the other end's
-    surfaces (``links._sample_surfaces``), makes the shares follow the
+    surfaces (``links.sample_surfaces``), makes the shares follow the
     shadows; renormalised, each link's weights keep their area-weighted mean
     of 1, so that F keeps its meaning. A link none of whose rays is clear
     keeps its orientation weights.
@@ -317,14 +319,12 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng):
     -------
     (k,) float64
     """
-    from .links import _sample_surfaces
-
     tested = np.flatnonzero(h.is_cluster[ends][l] & (w > 0))
     if not len(tested):
         return w
     links_tested, at = np.unique(l[tested], return_inverse=True)
     count = min(8, int(np.bincount(at).max()))
-    y, n_y, _ = _sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
+    y, n_y, _ = sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
                                  occluders.offset)
     pick = ranks(np.bincount(at)) % count  # entries come link by link
     x = h.centroid[q[tested]]
