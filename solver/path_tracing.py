@@ -27,6 +27,7 @@ from . import geometry
 from .hierarchy import roots_from_scene
 from .importance_sources import camera_rays
 from .prepare import prepare_scene
+from .solve import materials
 from .visibility import Occluders
 
 # Bounces before Russian roulette starts; after it a path survives with
@@ -59,80 +60,44 @@ class TracedSensor:
 
 
 @dataclass(frozen=True)
-class _Sides:
-    """Materials of both sides of every occluder triangle: side 0 is the front.
-
-    Attributes
-    ----------
-    normal : (t, 3) float64
-        Unit normal of each triangle's front.
-    rho, E : (2, t, c) float64
-        Reflectance and emission (W/m^2) per side; 0 where a side is the
-        black back of a one-sided surface.
-    exists : (2, t) bool
-        The side reflects or emits at all (fronts always; backs of two-sided surfaces).
-    """
-
-    normal: np.ndarray
-    rho: np.ndarray
-    E: np.ndarray
-    exists: np.ndarray
-
-    @classmethod
-    def of(cls, scene, h, tris):
-        rho_s = np.array([np.broadcast_to(s.rho, 3) for s in scene.surfaces], float)
-        E_s = np.array([np.broadcast_to(s.E, 3) for s in scene.surfaces], float)
-        root = np.stack([tris.front, tris.back])
-        exists = root >= 0
-        surface = h.surface[np.where(exists, root, 0)]
-        edge = np.cross(tris.triangles[:, 1] - tris.triangles[:, 0],
-                        tris.triangles[:, 2] - tris.triangles[:, 0])
-        normal = edge / np.linalg.norm(edge, axis=1, keepdims=True)
-        return cls(normal, np.where(exists[..., None], rho_s[surface], 0.0),
-                   np.where(exists[..., None], E_s[surface], 0.0), exists)
-
-
-@dataclass(frozen=True)
 class _Emitters:
     """Emitting triangle sides, drawn in proportion to their power.
 
     Attributes
     ----------
     triangles : (k, 3, 3) float64, m
-    normal : (k, 3) float64
-        Of the emitting side.
-    E : (k, c) float64, W/m^2
+    root : (k,) int64
+        The root whose side emits (the front's, or a two-sided surface's
+        reversed copy): its normal and emission are the side's.
     probability : (k,) float64
         Of drawing each, proportional to area * mean(E).
-    area : (k,) float64, m^2
-    density : (2, t) float64, 1/m^2
-        Area density of the points drawn, per side of every triangle (0 on
-        sides that do not emit).
+    density : (r,) float64, 1/m^2
+        Area density of the points drawn on each root: mean(E) over the
+        total power, the same on every triangle of a root (0 where it does
+        not emit).
     """
 
     triangles: np.ndarray
-    normal: np.ndarray
-    E: np.ndarray
+    root: np.ndarray
     probability: np.ndarray
-    area: np.ndarray
     density: np.ndarray
 
     @classmethod
-    def of(cls, sides, triangles):
-        side, tri = np.nonzero(sides.E.max(axis=2) > 0)
-        area = 0.5 * np.linalg.norm(np.cross(triangles[tri, 1] - triangles[tri, 0],
-                                             triangles[tri, 2] - triangles[tri, 0]), axis=1)
-        power = area * sides.E[side, tri].mean(axis=1)
-        normal = sides.normal[tri] * np.where(side == 0, 1.0, -1.0)[:, None]
-        probability = power / power.sum()
-        density = np.zeros(sides.exists.shape)
-        density[side, tri] = probability / area
-        return cls(triangles[tri], normal, sides.E[side, tri], probability, area, density)
+    def of(cls, h, tris, E):
+        tri = np.concatenate([np.arange(len(tris.front))] * 2)
+        root = np.concatenate([tris.front, tris.back])
+        emits = (root >= 0) & (E[np.maximum(root, 0)].max(axis=1) > 0)
+        tri, root = tri[emits], root[emits]
+        t = tris.triangles[tri]
+        area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+        total = (area * E[root].mean(axis=1)).sum()
+        density = E.mean(axis=1) / total
+        return cls(t, root, area * density[root], density)
 
     def sample(self, rng, n):
         """n points on the emitters: index (n,) int64, points (n, 3) float64, m."""
         k = np.minimum(np.searchsorted(np.cumsum(self.probability), rng.random(n)),
-                       len(self.area) - 1)
+                       len(self.probability) - 1)
         u, v = rng.random((2, n))
         flip = u + v > 1
         u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
@@ -169,28 +134,28 @@ def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
     prepared, _ = prepare_scene(scene)
     h, tris = roots_from_scene(prepared)
     occluders = Occluders(tris.triangles)
-    sides = _Sides.of(prepared, h, tris)
-    emitters = _Emitters.of(sides, tris.triangles) if sides.E.any() else None
+    rho, E = (m[h.surface] for m in materials(prepared, grey_channels=False))
+    emitters = _Emitters.of(h, tris, E) if E.any() else None
     rng = np.random.default_rng(seed)
     origin, direction = camera_rays(camera)
     n_pixels = len(origin)
     origin, direction = np.repeat(origin, samples, axis=0), np.repeat(direction, samples, axis=0)
-    L = np.zeros((len(origin), sides.rho.shape[2]))
+    L = np.zeros((len(origin), rho.shape[1]))
     path, beta = np.arange(len(origin)), np.ones_like(L)
     p_bounce = np.full(len(origin), np.inf)  # the camera's rays are not sampled: weight 1
     for bounce in range(max_bounces):
         if not len(path):
             break
-        v = _next_vertex(occluders, sides, origin, direction)
+        v = _next_vertex(occluders, tris, h.normal, rho, E, origin, direction)
         path, beta, p_bounce = path[v.ray], beta[v.ray], p_bounce[v.ray]
         if emitters is not None:
             # what the last bounce's ray found itself, against drawing that point
-            p_light = emitters.density[v.side, v.tri] * v.t ** 2 / v.cos
+            p_light = emitters.density[v.root] * v.t ** 2 / v.cos
             L[path] += beta * v.E / np.pi / (1.0 + p_light / p_bounce)[:, None]
             # the last vertex a cap allows has no continuation to share its direct light with
             last = bounce == max_bounces - 1
-            L[path] += beta * v.rho / np.pi * _direct(occluders, emitters, v.x, v.n, rng,
-                                                        shared=not last)
+            L[path] += beta * v.rho / np.pi * _direct(occluders, emitters, h.normal, E, v.x,
+                                                        v.n, rng, shared=not last)
         elif bounce == 0:
             L[path] += beta * v.E / np.pi
         beta = beta * v.rho
@@ -217,8 +182,8 @@ class _Vertex:
     ----------
     ray : (k,) int64
         Which of the rays cast.
-    tri, side : (k,) int64
-        The triangle and its side (0 front, 1 back).
+    root : (k,) int64
+        The root whose side is hit (``SceneTriangles.seen_root``).
     x : (k, 3) float64, m
     n : (k, 3) float64
         Normal of the side hit (towards the ray's origin).
@@ -230,8 +195,7 @@ class _Vertex:
     """
 
     ray: np.ndarray
-    tri: np.ndarray
-    side: np.ndarray
+    root: np.ndarray
     x: np.ndarray
     n: np.ndarray
     t: np.ndarray
@@ -240,22 +204,22 @@ class _Vertex:
     E: np.ndarray
 
 
-def _next_vertex(occluders, sides, origin, direction):
-    """The ``_Vertex`` of rays (origin, direction): (N, 3) float64."""
+def _next_vertex(occluders, tris, normal, rho, E, origin, direction):
+    """The ``_Vertex`` of rays (origin, direction): (N, 3) float64.
+
+    ``normal`` (r, 3), ``rho`` and ``E`` (r, c) are the roots'.
+    """
     prim, t = occluders.first_hits(origin, direction)
     ray = np.flatnonzero(prim >= 0)
-    tri = prim[ray]
-    cos = -np.einsum("ij,ij->i", direction[ray], sides.normal[tri])
-    side = (cos < 0).astype(np.int64)
-    keep = sides.exists[side, tri]
-    ray, tri, side, cos = ray[keep], tri[keep], side[keep], np.abs(cos[keep])
-    n = sides.normal[tri] * np.where(side == 0, 1.0, -1.0)[:, None]
+    root = tris.seen_root(prim[ray], direction[ray])
+    ray, root = ray[root >= 0], root[root >= 0]
+    n = normal[root]
+    cos = -np.einsum("ij,ij->i", direction[ray], n)
     x = origin[ray] + t[ray, None] * direction[ray]
-    return _Vertex(ray, tri, side, x, n, t[ray], np.maximum(cos, 1e-300),
-                   sides.rho[side, tri], sides.E[side, tri])
+    return _Vertex(ray, root, x, n, t[ray], np.maximum(cos, 1e-300), rho[root], E[root])
 
 
-def _direct(occluders, emitters, x, n, rng, shared=True):
+def _direct(occluders, emitters, normal, E, x, n, rng, shared=True):
     """(k, c) float64: the emitters' share of the irradiance at x, light-sampled.
 
     One point y drawn by ``emitters.sample`` and one shadow ray estimate
@@ -264,18 +228,20 @@ def _direct(occluders, emitters, x, n, rng, shared=True):
     each sample gives L_e cos_x / (p_light + p_bounce), both densities per
     unit solid angle: at most pi L_e, however close y lies. Not ``shared``
     (no bounce follows), p_bounce is left out: L_e cos_x / p_light.
+    ``normal`` (r, 3) and ``E`` (r, c) are the roots'.
     """
     k, y = emitters.sample(rng, len(x))
+    root = emitters.root[k]
     d = y - x
     r2 = np.einsum("ij,ij->i", d, d)
     r = np.sqrt(np.maximum(r2, 1e-300))
     cos_x = np.einsum("ij,ij->i", d, n) / r
-    cos_y = -np.einsum("ij,ij->i", d, emitters.normal[k]) / r
+    cos_y = -np.einsum("ij,ij->i", d, normal[root]) / r
     faces = np.flatnonzero((cos_x > 0) & (cos_y > 0))
-    clear = occluders.segments_clear(x[faces], y[faces], n[faces], emitters.normal[k[faces]])
+    clear = occluders.segments_clear(x[faces], y[faces], n[faces], normal[root[faces]])
     lit = faces[clear]
-    p_light = emitters.probability[k[lit]] / emitters.area[k[lit]] * r2[lit] / cos_y[lit]
+    p_light = emitters.density[root[lit]] * r2[lit] / cos_y[lit]
     p_bounce = cos_x[lit] / np.pi if shared else 0.0
-    H = np.zeros((len(x), emitters.E.shape[1]))
-    H[lit] = emitters.E[k[lit]] / np.pi * (cos_x[lit] / (p_light + p_bounce))[:, None]
+    H = np.zeros((len(x), E.shape[1]))
+    H[lit] = E[root[lit]] / np.pi * (cos_x[lit] / (p_light + p_bounce))[:, None]
     return H
