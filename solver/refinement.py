@@ -107,13 +107,12 @@ def contact_error(h, links, T, B, contact, importance=None):
     (n, c) float64
         Zero off the contact lines (and for clusters, which none crosses).
     """
-    _, sent = _link_ends(h, links, T, B, importance)
+    sent = _sent(links, T, B, T.clusters.index(links))
     on = contact[links.receiver]
     unoccluded = links.F0[on, None] * sent[on]
     gathered = np.stack([np.bincount(links.receiver[on], unoccluded[:, k], minlength=len(h))
                          for k in range(unoccluded.shape[1])], axis=1)
-    density = T.pull(T.rho) if importance is None else T.pull(T.rho) * importance
-    return np.where(contact[:, None], h.area[:, None] * density * gathered, 0.0)
+    return np.where(contact[:, None], h.area[:, None] * _density(T, importance) * gathered, 0.0)
 
 
 def _link_ends(h, links, T, B, importance):
@@ -123,14 +122,25 @@ def _link_ends(h, links, T, B, importance):
     -------
     received, sent : (L, c) float64
     """
-    density = T.pull(T.rho) if importance is None else T.pull(T.rho) * importance
-    gathered = h.area[:, None] * density
-    received, sent = gathered[links.receiver], B[links.source]
+    gathered = h.area[:, None] * _density(T, importance)
     at = T.clusters.index(links)
-    clustered = at >= 0
+    received, clustered = gathered[links.receiver], at >= 0
     received[clustered] = (T.clusters.Wr.T @ gathered)[at[clustered]]
+    return received, _sent(links, T, B, at)
+
+
+def _density(T, importance):
+    """(n, c) float64: rho_i of every element, times I_i when importance is given."""
+    rho = T.pull(T.rho)
+    return rho if importance is None else rho * importance
+
+
+def _sent(links, T, B, at):
+    """(L, c) float64: B_j of each link's source; for a cluster link (``at`` its column
+    in ``T.clusters``, else -1) the projected-area mean of the source's faces."""
+    sent, clustered = B[links.source], at >= 0
     sent[clustered] = (T.clusters.Ws @ B)[at[clustered]]
-    return received, sent
+    return sent
 
 
 @dataclass

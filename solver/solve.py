@@ -224,19 +224,18 @@ def pass_error(state, T, B):
     tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
     if config.method == "hr":
         roots = h.roots
-        emitted = float((h.area[roots, None] * state.E[h.surface[roots]]).mean(axis=1).sum())
-        return (link_error(h, state.links, T, state.B_elements).mean(axis=1), tol * emitted,
-                contact_error(h, state.links, T, state.B_elements, state.contact).mean(axis=1))
-    S = combine_sources(direct_fields(state), state.scene.combine)
-    I = solve_importance(state, T, S, rtol=_pass_rtol(config))
-    state.I_elements = T.pull(I)
-    state.pass_importance = S, I
-    sensor = float((T.leaf_area * S) @ B.mean(axis=1))
-    error = link_error(h, state.links, T, state.B_elements, state.I_elements,
-                       oracle=config.oracle).mean(axis=1)
-    return (error, tol * sensor,
-            contact_error(h, state.links, T, state.B_elements, state.contact,
-                          state.I_elements).mean(axis=1))
+        importance, oracle = None, "bound"
+        threshold = tol * float((h.area[roots, None] * state.E[h.surface[roots]]).mean(axis=1).sum())
+    else:
+        S = combine_sources(direct_fields(state), state.scene.combine)
+        I = solve_importance(state, T, S, rtol=_pass_rtol(config))
+        state.I_elements = T.pull(I)
+        state.pass_importance = S, I
+        importance, oracle = state.I_elements, config.oracle
+        threshold = tol * float((T.leaf_area * S) @ B.mean(axis=1))
+    error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
+    return error, threshold, contact_error(h, state.links, T, state.B_elements, state.contact,
+                                           importance).mean(axis=1)
 
 
 def refine_loop(state, min_area, on_pass=None):
