@@ -73,17 +73,18 @@ def scaling(names, references=None, tol=None):
     for name in names:
         r = runs[name] = run_scene(name, tol=tol)
         sensor = r["sensors"]["view"]
-        error = "-"
+        errors = ["-", "-"]
         if references is not None:
             ref = json.loads((Path(references) / name / "reference.json").read_text())
-            error = (f"{100 * sensor_error(sensor['direct'], ref['mean']):.2f} "
-                     f"(± {100 * np.mean(np.divide(ref['stderr'], ref['mean'])):.2f})")
+            spread = f" (± {100 * np.mean(np.divide(ref['stderr'], ref['mean'])):.2f})"
+            errors = [f"{100 * sensor_error(sensor[k], ref['mean']):.2f}{spread}"
+                      for k in ("direct", "gathered")]
         rows.append([name, f"{r['polygons']:,}", f"{r['roots']:,}", f"{r['links']:,}",
                      f"{r['leaves']:,}", f"{r['rays']:,}", r["passes"], f"{r['wall']:.1f}",
                      f"{r['peak_mb']:.0f}", f"{r['bytes_per_link']:.0f}",
                      f"{np.mean(sensor['direct']):.5g}",
                      f"{abs(np.mean(sensor['direct']) / np.mean(sensor['adjoint']) - 1):.1e}",
-                     error])
+                     f"{np.mean(sensor['gathered']):.5g}", *errors])
         print(f"{name}: {rows[-1]}", file=sys.stderr, flush=True)
     lines = ["## MGF scenes from RenderPark's views", "",
              f"importance at tol {tol or DEFAULT_TOL['importance']:g}"
@@ -91,7 +92,8 @@ def scaling(names, references=None, tol=None):
              "(wall includes loading and preparing the scene's faces).", "",
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
-                    "|<S,B>/<I,E> - 1|", "sensor error % (± reference)"], rows), ""]
+                    "|<S,B>/<I,E> - 1|", "final gather", "<S,B> error % (± reference)",
+                    "final gather error %"], rows), ""]
     if len(runs) >= 2:
         faces = np.log([r["polygons"] for r in runs.values()])
         for key, label in (("wall", "time"), ("links", "links")):

@@ -58,6 +58,10 @@ class Tolerances:
         A vertex closer to a face's plane than this fraction of the scene
         diagonal lies on it: an object resting on a floor touches it along
         a contact line (``solver.contacts``).
+    gather_share : float
+        In the final gather, a partly hidden link whose unoccluded share of
+        a point's irradiance is below this keeps the link's visible fraction
+        instead of casting rays from the point (``final_gather``).
     cluster_separation : float
         A link with a cluster at one end is made when the ends are farther
         apart than this many times the clusters' radii (``clusters.initial_pairs``):
@@ -80,6 +84,7 @@ class Tolerances:
     parallel: float = 1e-9
     cluster_size: int = 8
     cluster_separation: float = 1.5
+    gather_share: float = 1e-3
     contact: float = 1e-6
 
 
@@ -151,6 +156,11 @@ class SolverConfig:
     cluster_points : int
         Point pairs that estimate the unoccluded form factor of a link with a
         cluster at one end (``rays_per_link`` of them also cast a ray).
+    final_gather : bool
+        Cameras' images and ``gathered`` sensors by a final gather at their
+        hit points (``solver.final_gather``) instead of the leaves' values.
+    gather_rays : int
+        Rays from each hit point to each source its link saw partly hidden.
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -181,8 +191,10 @@ class SolverConfig:
     grey_channels: bool = True
     clusters: bool | None = None
     cluster_roots: int = 256
-    cluster_small: float = 0.02
+    cluster_small: float = 0.03
     cluster_points: int = 32
+    final_gather: bool = True
+    gather_rays: int = 4
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of

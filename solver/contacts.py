@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .hierarchy import ranks
+from .geometry import cross
 
 
 @dataclass(frozen=True)
@@ -179,7 +180,7 @@ def crosses_interior(poly, normal, a, b, tol):
     (p,) bool
     """
     edge = np.roll(poly, -1, axis=1) - poly
-    inward = np.cross(normal[:, None], edge)
+    inward = cross(normal[:, None], edge)
     norm = np.linalg.norm(inward, axis=2)
     real = norm > 0
     inward = inward / np.where(real, norm, 1.0)[..., None]

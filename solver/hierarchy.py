@@ -225,7 +225,7 @@ class SceneTriangles:
             reversed copy, or -1 for the black back of a one-sided surface.
         """
         tri = self.triangles[prim]
-        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        normal = geometry.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         front = np.einsum("ij,ij->i", directions, normal) < 0
         return np.where(front, self.front[prim], self.back[prim])
 

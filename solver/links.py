@@ -363,10 +363,28 @@ def _cast(lit, seen, n_r, n_s, k, occluders, rng, near=None):
         kernel vanishes, each ray weighs 1).
     """
     L, m = lit.shape[:2]
+    start = _points_on(lit.reshape(L * m, lit.shape[2], 3), k, rng, occluders.offset)
+    return cast_from(start.reshape(L, m * k, 3), seen, n_r, n_s, m, k, occluders, rng, near)
+
+
+def cast_from(start, seen, n_r, n_s, m, k, occluders, rng, near=None):
+    """``_cast`` from given ray starts, k in each of m cells per link.
+
+    Parameters
+    ----------
+    start : (L, m * k, 3) float32, m
+    seen : (L, 8, 3) float64, m
+    n_r, n_s : (L, 3) float64
+    m, k : int
+    near : (L,) bool, optional
+
+    Returns
+    -------
+    seen_weight, total_weight : (L, m) float64
+    """
+    L = len(start)
     f32 = np.float32
     near = np.zeros(L, bool) if near is None else near
-    start = _points_on(lit.reshape(L * m, lit.shape[2], 3), k, rng, occluders.offset)
-    start = start.reshape(L, m * k, 3)
     end = np.empty_like(start)
     end[~near] = _points_on(seen[~near], m * k, rng, occluders.offset)
     end[near], solid_angle = _points_by_solid_angle(start[near], seen[near], m, k, rng,
@@ -489,7 +507,7 @@ def unoccluded_roots(h, triangles, max_pairs=TOLERANCES.shaft_test_size):
     if len(roots) * len(triangles) > max_pairs:
         return None
     tol = 1e-9 * np.linalg.norm(np.ptp(triangles.reshape(-1, 3), axis=0))
-    n_root, n_tri = h.normal[roots], np.cross(triangles[:, 1] - triangles[:, 0],
+    n_root, n_tri = h.normal[roots], geometry.cross(triangles[:, 1] - triangles[:, 0],
                                              triangles[:, 2] - triangles[:, 0])
     n_tri /= np.linalg.norm(n_tri, axis=1, keepdims=True)
     # vertices of each triangle above each root's plane: (r, t)

@@ -12,6 +12,7 @@ from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
 from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
+from .final_gather import gather_at
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
@@ -129,7 +130,8 @@ def solve_radiosity(state, rtol=None):
     """
     h = state.h
     T = Transport.build(h, state.links, state.rho, enclosed=leaf_enclosure(state),
-                        previous=state.clusters, occluders=state.occluders, rng=state.rng)
+                        previous=state.clusters, occluders=state.occluders, rng=state.rng,
+                        E_surface=state.E)
     state.clusters = T.clusters
     E_leaf = state.E[state.h.surface[T.leaves]]
     with state.timer("solve"):
@@ -419,8 +421,11 @@ def add_sensors(solution, state, T, B):
             # the pixel rays are the camera's importance rays, already traced
             width, height = src.resolution
             image = rgb(hits[0].radiance(state.h, T.leaves, B)).reshape(height, width, -1)
-            solution.images[src.name] = image
             sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
+            if state.config.final_gather:
+                image = rgb(gathered_image(state, T, B, hits[0])).reshape(height, width, -1)
+                sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
+            solution.images[src.name] = image
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
     attach_importance(solution, state, T, S_all, I_all)
@@ -428,6 +433,20 @@ def add_sensors(solution, state, T, B):
     for name, mean in zip(solution.stats["surfaces"],
                           solution.surface_mean(solution.fields["importance"])):
         solution.stats["surfaces"][name]["importance"] = mean.tolist()
+
+
+def gathered_image(state, T, B, hits):
+    """(n_rays, c) float64, W/(m^2 sr): a camera's radiance by final gather at its hit points.
+
+    ``final_gather.gather_at`` says why this differs from the leaf values.
+    """
+    with state.timer("gather"):
+        row = np.searchsorted(T.leaves, hits.node)
+        H = gather_at(state.h, state.links, T, B, hits.node, hits.points, state.occluders,
+                      np.random.default_rng(state.config.seed), state.config.gather_rays)
+        image = np.zeros((hits.n_rays, B.shape[1]))
+        image[hits.ray] = (state.E[state.h.surface[hits.node]] + T.rho[row] * H) / np.pi
+        return image
 
 
 def attach_importance(solution, state, T, S, I):

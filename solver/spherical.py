@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import TOLERANCES
+from .geometry import cross
 
 
 def _dot(a, b):
@@ -140,7 +141,7 @@ def points_by_solid_angle(start, poly, shrink, u_pick, u2):
     ok = total > TOLERANCES.min_solid_angle
     # by solid angle where the start sees the polygon, else by the fans' areas
     edges = poly - poly[:, :1]
-    fan_area = np.linalg.norm(np.cross(edges[:, fans], edges[:, fans + 1]), axis=-1)
+    fan_area = np.linalg.norm(cross(edges[:, fans], edges[:, fans + 1]), axis=-1)
     t, u1 = _pick(np.where(ok, omega, fan_area.T[:, :, None]), u_pick)
 
     def vertex(j):

@@ -77,7 +77,7 @@ class Transport:
 
     @classmethod
     def build(cls, h, links, rho_surface, enclosed=None, normalise=True, previous=None,
-              occluders=None, rng=None):
+              occluders=None, rng=None, E_surface=None):
         """Operators for hierarchy ``h`` and its links.
 
         Parameters
@@ -98,6 +98,9 @@ class Transport:
             With ``rng``: cluster weights see which faces the other end
             can reach (``ClusterTransfer.build``); else by orientation alone.
         rng : numpy.random.Generator, optional
+        E_surface : (s, c) float64, optional
+            Emission of each scene surface: an emitting leaf's share of the
+            hemisphere is taken from its column (``normalise``).
         """
         leaves, P = h.push_matrix()
         n = len(h)
@@ -106,7 +109,9 @@ class Transport:
         K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
                 ClusterTransfer.build(h, links.take(clustered), previous, occluders, rng))
-        T.tau, T.sigma = T.normalise(enclosed) if normalise else (np.ones(len(leaves)),) * 2
+        emits = None if E_surface is None else (E_surface[h.surface[leaves]] > 0).any(axis=1)
+        T.tau, T.sigma = (T.normalise(enclosed, emits) if normalise
+                          else (np.ones(len(leaves)),) * 2)
         return T
 
     def coverage(self):
@@ -124,11 +129,36 @@ class Transport:
 
     def _gather(self, x):
         """Unscaled ``P K R x`` for leaf values x, (n_l, ...) -> (n_l, ...)."""
+        pulled = self.pull(x)
+        return self.P @ (self.K @ pulled + self._clustered(pulled))
+
+    def pull(self, x):
+        """``R x``: the area-weighted mean over each element of leaf values, (n_l, ...) -> (n, ...)."""
         shape = (-1, *[1] * (x.ndim - 1))
-        pulled = (self.P.T @ (self.leaf_area.reshape(shape) * x)) / self.area.reshape(shape)
+        return (self.P.T @ (self.leaf_area.reshape(shape) * x)) / self.area.reshape(shape)
+
+    def _clustered(self, pulled):
+        """What the links with a cluster at one end gather from element values, (n, ...)."""
         c = self.clusters
-        clustered = c.Wr @ (c.F.reshape(shape) * (c.Ws @ pulled))
-        return self.P @ (self.K @ pulled + clustered)
+        return c.Wr @ (c.F.reshape((-1, *[1] * (pulled.ndim - 1))) * (c.Ws @ pulled))
+
+    def parts(self, B):
+        """The two parts of ``irradiance``, for gathering the links between faces elsewhere.
+
+        Parameters
+        ----------
+        B : (n_l, c) float64, W/m^2
+
+        Returns
+        -------
+        pulled : (n, c) float64, W/m^2
+            ``R (sigma B)``: the radiosity each element sends over its links.
+        clustered : (n_l, c) float64, W/m^2
+            ``tau`` times what the links with a cluster at one end hand each leaf;
+            ``irradiance(B) = tau * P K pulled + clustered``.
+        """
+        pulled = self.pull(self.sigma[:, None] * B)
+        return pulled, self.tau[:, None] * (self.P @ self._clustered(pulled))
 
     def _scatter(self, y):
         """Unscaled ``A^-1 (P K R)^T A y``: where the power sent from each leaf lands."""
@@ -138,7 +168,7 @@ class Transport:
         clustered = c.Ws.T @ (c.F.reshape(shape) * (c.Wr.T @ W))
         return self.P @ ((self.K.T @ W + clustered) / self.area.reshape(shape))
 
-    def normalise(self, enclosed=None):
+    def normalise(self, enclosed=None, emits=None):
         """Row and column scalings that make each leaf's form factors sum to its hemisphere.
 
         A leaf whose hemisphere is closed (``enclosed``) sees a surface in
@@ -155,10 +185,20 @@ class Transport:
         an occluder and what it hides, the excess goes). Every scaling is
         bounded by ``_MAX_SCALE``.
 
+        Row and column estimate the same share (reciprocity), each from the
+        links at one end, and refinement refines a link as its receiver's
+        reflectance asks: a leaf's row is the better estimate, except where
+        the leaf emits or does not reflect. There its column, the rows of
+        the leaves it lights, is (office2: a lamp's row 0.855 against its
+        column 0.98 dimmed its light by 14%; two squares: the emitter's
+        unrefined row would brighten the receiver by 7%).
+
         Parameters
         ----------
         enclosed : (n_l,) bool, optional
             None: cap every row at 1.
+        emits : (n_l,) bool, optional
+            Leaves that emit.
 
         Returns
         -------
@@ -166,8 +206,12 @@ class Transport:
             ``H = tau * P K R (sigma * B)``.
         """
         r = self.coverage()
-        target = np.minimum(r, 1.0) if enclosed is None else np.where(enclosed, 1.0,
-                                                                      np.minimum(r, 1.0))
+        closed = np.zeros(len(r), bool) if enclosed is None else np.asarray(enclosed, bool)
+        by_column = ~(self.rho > 0).any(axis=1)
+        if emits is not None:
+            by_column |= emits
+        share = np.where(by_column, self._scatter(np.ones_like(r)), r)
+        target = np.where(closed, 1.0, np.minimum(share, 1.0))
         tau, sigma = _ratio(target, r, 0.0), np.ones_like(r)
         for _ in range(_SWEEPS):
             sigma = _ratio(target, self._scatter(tau), 1.0 / _MAX_SCALE, 1.0)
@@ -182,10 +226,6 @@ class Transport:
         """(n_l,) float64: the share of the power leaving each leaf that the operator
         lands on a leaf (column sums, by reciprocity; the rest escapes)."""
         return self.sigma * self._scatter(self.tau)
-
-    def pull(self, x):
-        """Area-weighted mean over each element of leaf values: (n_l, c) -> (n, c)."""
-        return (self.P.T @ (self.leaf_area[:, None] * x)) / self.area[:, None]
 
     def irradiance(self, B):
         """Irradiance H on the leaves from leaf radiosity B, both (n_l, c), W/m^2."""
@@ -259,9 +299,12 @@ class ClusterTransfer:
         if occluders is not None and rng is not None:
             w_r = visible_weights(h, q_r, l_r, w_r, fresh.receiver, fresh.source, occluders, rng)
             w_s = visible_weights(h, q_s, l_s, w_s, fresh.source, fresh.receiver, occluders, rng)
-        Wr = sp.csc_matrix((w_r, (q_r, l_r)), shape=(n, len(fresh)))
-        Ws = sp.csr_matrix((h.area[q_s] * w_s / h.area[fresh.source][l_s], (l_s, q_s)),
-                           shape=(len(fresh), n))
+        # most roots of a large cluster face away from the other end or are hidden
+        # from it (graz: 83% of the weights): no entries for them
+        r, s = w_r > 0, w_s > 0
+        Wr = sp.csc_matrix((w_r[r], (q_r[r], l_r[r])), shape=(n, len(fresh)))
+        Ws = sp.csr_matrix((h.area[q_s[s]] * w_s[s] / h.area[fresh.source][l_s[s]],
+                            (l_s[s], q_s[s])), shape=(len(fresh), n))
         if known.any():
             kept_r, kept_s = previous.Wr[:, old], previous.Ws[old]
             Wr = sp.hstack([sp.csc_matrix((kept_r.data, kept_r.indices, kept_r.indptr),

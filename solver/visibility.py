@@ -91,6 +91,8 @@ class Occluders:
             True where nothing lies between the two ends, N the number of
             segments, flattened in C order.
         """
+        # in embree's float32 from the start: the offsets are scale-aware already
+        start, end = np.asarray(start, np.float32), np.asarray(end, np.float32)
         d = end - start
         length = np.sqrt(np.einsum("...j,...j->...", d, d))[..., None]
         u = d / np.where(length > 0, length, 1)
@@ -99,9 +101,11 @@ class Occluders:
         # it, and a move along the normal alone (parallel to that wall) would
         # leave the ray starting on the wall, blocked at t = 0. At most a
         # quarter of the segment, so that the ends of a short one cannot cross.
-        along = np.minimum(self.offset, 0.25 * length) * u
-        a = start + along + (0.0 if start_normal is None else self.offset * start_normal)
-        b = end - along + (0.0 if end_normal is None else self.offset * end_normal)
+        along = np.minimum(np.float32(self.offset), 0.25 * length) * u
+        a = start + along + (0.0 if start_normal is None
+                             else np.float32(self.offset) * np.asarray(start_normal, np.float32))
+        b = end - along + (0.0 if end_normal is None
+                           else np.float32(self.offset) * np.asarray(end_normal, np.float32))
         direction = (b - a).reshape(-1, 3)
         far = np.sqrt(np.einsum("ij,ij->i", direction, direction))
         direction /= np.where(far > 0, far, 1)[:, None]

@@ -184,7 +184,8 @@ def summary(stats):
              f"{t['total']:.2f} s, peak {stats['peak_memory_mb']:.0f} MB"]
     for name, s in stats.get("sensors", {}).items():
         direct, adjoint = np.mean(s["direct"]), np.mean(s["adjoint"])
-        lines.append(f"  sensor {name}: <S,B> {direct:.5g}  <I,E> {adjoint:.5g}  "
+        gathered = f"  final gather {np.mean(s['gathered']):.5g}" if "gathered" in s else ""
+        lines.append(f"  sensor {name}: <S,B> {direct:.5g}  <I,E> {adjoint:.5g}{gathered}  "
                      f"error estimate {np.mean(s['error_estimate']):.3g} W/(m^2 sr)")
     width = max(len(name) for name in stats["surfaces"])
     for name, s in stats["surfaces"].items():

@@ -1,0 +1,125 @@
+"""Final gather: the irradiance at the points a camera sees, from the solution's links.
+
+The solution is constant on each leaf, and ``<S, B>`` (or an image drawn
+from leaf values) weights each leaf by the share of the camera's rays that
+land on it as if its radiosity were even over it. Where a leaf is seen only
+in part and its irradiance varies, the part seen is not the mean: a camera
+near the lights sees the lit floor in front of a desk, not the shadow under
+it (graz: the direct light is 15% brighter at the points the camera sees
+than over the leaves it sees, both path-traced). A final gather
+(Lischinski, Tampieri and Greenberg 1993; the local pass of Smits, Arvo and
+Greenberg 1994) evaluates every link of the seen leaf and of its ancestors
+at the seen point itself: the closed-form point-to-polygon factor to the
+source, times the share of rays from the point that reach it where the
+link's own rays found it partly hidden. The links, and the sources'
+radiosity, are the solution's; only the receiver end becomes a point.
+
+Links with a cluster at one end keep what they hand the leaf: they carry
+light between distant groups of faces, whose factor varies little over a
+leaf.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .config import TOLERANCES
+from .form_factors import clip_to_front, point_factors
+from .hierarchy import ranks
+from .links import cast_from, near_field
+
+# (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
+_CHUNK = 65536
+
+
+def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
+    """Irradiance at points on leaves, gathered over the links above each point.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+        The links the transport ``T`` was built from.
+    T : Transport
+    B : (n_l, c) float64, W/m^2
+        Leaf radiosity on ``T.leaves``.
+    leaf : (k,) int64
+        Leaf element under each point.
+    x : (k, 3) float64, m
+        Points, on the front of their leaves.
+    occluders : Occluders
+    rng : numpy.random.Generator
+    rays : int
+        Rays per point to each source its link saw only partly.
+
+    Returns
+    -------
+    (k, c) float64, W/m^2
+        ``tau`` times the gathered face links plus the cluster links' share,
+        the point version of ``T.irradiance(B)``.
+    """
+    pulled, clustered = T.parts(B)
+    row = np.searchsorted(T.leaves, leaf)
+    # what each point's leaf gathers: the scale a link's share is judged against
+    enough = TOLERANCES.gather_share * T.irradiance(B).mean(axis=1)[row]
+    faces = links.take(~(h.is_cluster[links.receiver] | h.is_cluster[links.source]))
+    point, link = _point_links(h, faces, leaf)
+    near = np.zeros(len(faces), bool)
+    partial = np.unique(link[faces.V[link] < 1])
+    near[partial] = near_field(h, faces.receiver[partial], faces.source[partial])
+    H = np.zeros((len(leaf), B.shape[1]))
+    for lo in range(0, len(point), _CHUNK):
+        p, l = point[lo:lo + _CHUNK], link[lo:lo + _CHUNK]
+        F = _visible_factors(h, faces, near, p, l, x, h.normal[leaf], occluders, rng, rays,
+                             pulled[faces.source[l]].mean(axis=1), enough[p])
+        for c in range(B.shape[1]):
+            H[:, c] += np.bincount(p, F * pulled[faces.source[l], c], minlength=len(leaf))
+    return T.tau[row, None] * H + clustered[row]
+
+
+def _point_links(h, faces, leaf):
+    """Every (point, link) pair whose receiver is a point's leaf or a face above it.
+
+    Returns
+    -------
+    point, link : (q,) int64
+    """
+    order = np.argsort(faces.receiver, kind="stable")
+    count = np.bincount(faces.receiver, minlength=len(h))
+    start = np.concatenate([[0], np.cumsum(count)])
+    points, elements = [], []
+    p, e = np.arange(len(leaf)), np.asarray(leaf)
+    while len(p):
+        points.append(p)
+        elements.append(e)
+        up = h.parent[e]
+        keep = up >= 0
+        keep[keep] = ~h.is_cluster[up[keep]]
+        p, e = p[keep], up[keep]
+    p, e = np.concatenate(points), np.concatenate(elements)
+    n = count[e]
+    return np.repeat(p, n), order[np.repeat(start[e], n) + ranks(n)]
+
+
+def _visible_factors(h, faces, near, p, l, x, n, occluders, rng, rays, weight, enough):
+    """(q,) float64: point factor from each point p to the source of link l, with visibility.
+
+    A link whose rays all arrived is taken as clear from the point too, and
+    one whose unoccluded factor times the source's ``weight`` (q,) (its mean
+    radiosity) is below ``enough`` (q,) keeps its own visible fraction; the
+    others cast ``rays`` from the point (``links.cast_from``, by solid angle
+    where the link is in the near field: ``near`` (links,) bool).
+    """
+    source = faces.source[l]
+    seen, straddles = clip_to_front(h.vertices[source], x[p], n[p])
+    F = point_factors(x[p][:, None], n[p], seen, straddles)[:, 0]
+    hidden = faces.V[l] < 1
+    minor = hidden & (F * weight < enough)
+    F[minor] *= faces.V[l[minor]]
+    partial = np.flatnonzero(hidden & ~minor & (F > 0))
+    if len(partial) and rays > 0:
+        start = np.repeat(x[p[partial], None].astype(np.float32), rays, axis=1)
+        visible, total = cast_from(start, seen[partial], n[p[partial]],
+                                   h.normal[source[partial]], 1, rays, occluders, rng,
+                                   near[l[partial]])
+        F[partial] *= visible[:, 0] / total[:, 0]
+    return F

@@ -1,0 +1,91 @@
+"""The final gather at a camera's hit points, against closed forms and path tracing."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from solver import analytic, make_surface, solve
+from solver.form_factors import point_to_polygon
+from solver.importance_sources import camera_rays
+from solver.path_tracing import trace_sensor
+from solver.scene import Camera, Scene
+
+# The gathered sensor must land within this many standard errors of the path
+# tracer, plus the bias of estimating each hit point's visible share of a
+# source with a ratio of 4 rays (gather_rays); see the test.
+SIGMAS = 4.0
+
+
+def camera(eye, target, resolution=(16, 16), fov=40.0):
+    return Camera("camera", np.asarray(eye, float), np.asarray(target, float),
+                  np.array([0.0, 1.0, 0.0]), fov, resolution)
+
+
+def floor_hits(cam):
+    """Where the camera's rays meet the plane z = 0: (N, 3) float64, m."""
+    origin, direction = camera_rays(cam)
+    return origin + (-origin[:, 2] / direction[:, 2])[:, None] * direction
+
+
+def test_gathered_pixel_is_rho_E_F_at_the_point_seen():
+    # one receiver root, never split: its leaf value is the mean over the
+    # square, while each pixel must get rho E F(x) / pi with F the closed-form
+    # point factor at the very point it sees (the link is unoccluded: no rays),
+    # times the transport's row and column scalings of the two leaves
+    rho, E = 0.5, 2.0
+    cam = camera((0.5, 0.5, 0.9), (0.5, 0.5, 0.0), resolution=(12, 12), fov=50.0)
+    scene = Scene("squares", analytic.parallel_squares(E=E, rho=rho).surfaces, importance=(cam,))
+    sol = solve(scene, method="hr", tol=1e9)
+    assert len(sol.leaves) == 2, "nothing refined: the receiver is one leaf"
+    x = floor_hits(cam)
+    emitter = scene.surfaces[0].vertices[scene.surfaces[0].faces[0]]
+    F = point_to_polygon(x[:, None], np.tile([0.0, 0.0, 1.0], (len(x), 1)),
+                         np.repeat(emitter[None], len(x), axis=0))[:, 0]
+    T = sol.transport
+    lit, receiver = (np.flatnonzero(sol.E[:, 0] > 0)[0], np.flatnonzero(sol.E[:, 0] == 0)[0])
+    expected = T.tau[receiver] * T.sigma[lit] * rho * E * F / np.pi
+    image = sol.images["camera"][..., 0].ravel()
+    # the same closed form at points that differ by embree's float32 hit distances
+    assert_allclose(image, expected, rtol=1e-6)
+    assert np.ptp(image) > 0.2 * image.mean(), "the gathered image varies over the leaf"
+    assert_allclose(sol.stats["sensors"]["camera"]["gathered"][0], image.mean(), rtol=1e-12)
+
+
+def shadowed_floor(cam):
+    """A 2 x 2 m floor under a 0.5 m square light; a plate at z = 0.5 hides the floor's left
+    half from it, so a single floor leaf is half dark."""
+    floor = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0]], float)
+    light = np.array([[0.75, 0.75, 1], [0.75, 1.25, 1], [1.25, 1.25, 1], [1.25, 0.75, 1]], float)
+    plate = np.array([[-1, -1, 0.5], [1.0, -1, 0.5], [1.0, 3, 0.5], [-1, 3, 0.5]], float)
+    return Scene("shadow", (make_surface("light", [light], 0.0, 10.0),
+                            make_surface("floor", [floor], 0.5),
+                            make_surface("plate", [plate], 0.0)), importance=(cam,))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_gathered_sensor_matches_path_tracing_on_a_leaf_seen_in_part(seed):
+    # the camera sees only the lit right half of the floor; the leaf value of the
+    # unrefined floor averages it with the shadowed half and must be far off,
+    # the final gather not
+    cam = camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)
+    scene = shadowed_floor(cam)
+    sol = solve(scene, method="hr", tol=1e9, seed=seed)
+    assert (floor_hits(cam)[:, 0] > 1.0).all(), "the camera sees only the lit half"
+    sensor = sol.stats["sensors"]["camera"]
+    traced = trace_sensor(scene, cam, samples=64, seed=seed)
+    assert (traced.stderr < 0.005 * traced.mean).all()
+    # the ratio estimate of the visible share (4 rays per point) is biased
+    # by less than 1% of the sensor here (within 0.22% at seeds 0-3 of 1024 paths per pixel)
+    bound = SIGMAS * traced.stderr + 0.01 * traced.mean
+    assert (np.abs(np.array(sensor["gathered"]) - traced.mean) < bound).all()
+    assert (np.abs(np.array(sensor["image_mean"]) / traced.mean - 1) > 0.2).all(), \
+        "the leaf value misses what the camera sees"
+
+
+def test_without_final_gather_the_image_is_the_leaf_values():
+    cam = camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)
+    sol = solve(shadowed_floor(cam), method="hr", tol=1e9, final_gather=False)
+    sensor = sol.stats["sensors"]["camera"]
+    assert "gathered" not in sensor
+    assert_allclose(sol.images["camera"].mean(axis=(0, 1)), sensor["image_mean"], rtol=1e-12)
