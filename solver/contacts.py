@@ -51,7 +51,7 @@ class ContactSegments:
         return cls(np.zeros(0, np.int64), z, z.copy(), tol)
 
 
-def contact_segments(h, triangles, tol, max_pairs=1 << 18):
+def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18):
     """Where the occluder triangles meet the roots' planes inside the roots.
 
     Parameters
@@ -62,6 +62,10 @@ def contact_segments(h, triangles, tol, max_pairs=1 << 18):
     tol : float, m
         A vertex this close to a plane lies on it (an object resting on a
         floor touches it within rounding).
+    twin : (r,) int64, optional
+        The root on the other side of each root's face, -1 for none
+        (``SceneTriangles.twins``): the two sides of a face share its
+        segments, found once.
     max_pairs : int
         (root, triangle) pairs tested per chunk (bounds the temporaries,
         about 100 bytes per pair); only pairs whose bounding spheres meet.
@@ -72,6 +76,8 @@ def contact_segments(h, triangles, tol, max_pairs=1 << 18):
     """
     roots = h.roots
     roots = roots[~h.is_cluster[roots]]
+    if twin is not None:
+        roots = roots[(twin[roots] < 0) | (roots < twin[roots])]
     parts = [ContactSegments.empty(tol)]
     ri_all, ti_all = _near_pairs(h, roots, triangles, tol)
     for lo in range(0, len(ri_all), max_pairs):
@@ -89,8 +95,12 @@ def contact_segments(h, triangles, tol, max_pairs=1 << 18):
         a, b = _plane_cut(triangles[ti], s, on)
         keep = crosses_interior(h.vertices[r], h.normal[r], a, b, tol)
         parts.append(ContactSegments(r[keep], a[keep], b[keep], tol))
-    segments = ContactSegments(*(np.concatenate([getattr(p, f) for p in parts])
-                                 for f in ("root", "a", "b")), tol)
+    root, a, b = (np.concatenate([getattr(p, f) for p in parts]) for f in ("root", "a", "b"))
+    if twin is not None:
+        other = np.flatnonzero(twin[root] >= 0)
+        root, a, b = (np.concatenate([root, twin[root[other]]]),
+                      *(np.concatenate([x, x[other]]) for x in (a, b)))
+    segments = ContactSegments(root, a, b, tol)
     order = np.argsort(segments.root, kind="stable")
     return ContactSegments(segments.root[order], segments.a[order], segments.b[order], tol)
 

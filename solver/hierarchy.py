@@ -230,6 +230,15 @@ class SceneTriangles:
         return np.where(front, self.front[prim], self.back[prim])
 
 
+    def twins(self, n_roots):
+        """(n_roots,) int64: the root on the other side of each root's face, -1 if one-sided."""
+        twin = np.full(n_roots, -1, np.int64)
+        two = self.back >= 0
+        twin[self.front[two]] = self.back[two]
+        twin[self.back[two]] = self.front[two]
+        return twin
+
+
 def roots_from_scene(scene):
     """Root elements and occluder triangles of a prepared scene.
 

@@ -342,7 +342,8 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     if method != "uniform":
         with state.timer("prepare"):
             state.contacts = contact_segments(h, triangles.triangles,
-                                              TOLERANCES.contact * occluders.diagonal)
+                                              TOLERANCES.contact * occluders.diagonal,
+                                              triangles.twins(len(h.roots)))
             state.contact = crossed(h, np.arange(len(h)), state.contacts)
         refine_loop(state, min_area, on_pass)
     # Solution.transport keeps the operator solved with

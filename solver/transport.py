@@ -365,7 +365,10 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng):
     tested = np.flatnonzero(h.is_cluster[ends][l] & (w > 0))
     if not len(tested):
         return w
-    links_tested, at = np.unique(l[tested], return_inverse=True)
+    # entries come link by link: runs of l, no sort needed
+    lt = l[tested]
+    start = np.concatenate([[True], lt[1:] != lt[:-1]])
+    links_tested, at = lt[start], np.cumsum(start) - 1
     count = min(8, int(np.bincount(at).max()))
     y, n_y, _ = sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
                                  occluders.offset)

@@ -55,6 +55,28 @@ def test_a_box_cutting_the_floor_gives_the_cut_on_the_floor_and_on_the_box():
     assert np.allclose(segments.a[~floor, 2], 0.0) and np.allclose(segments.b[~floor, 2], 0.0)
 
 
+def test_both_sides_of_a_two_sided_floor_share_its_contact_lines():
+    # the reversed copy of a two-sided floor lies in the same plane: with the
+    # twins given, its segments are the front's, found once, and none is lost
+    room = analytic.box_faces((0, 0, 0), (4, 4, 3))
+    box = analytic.box_faces((1.2, 1.4, -0.5), (2.2, 2.4, 0.5))
+    surfaces = (make_surface("floor", [room[0]], 0.5, two_sided=True),
+                make_surface("box", [f[::-1] for f in box], 0.5))
+    prepared, _ = prepare_scene(Scene("panel", surfaces))
+    h, tris = roots_from_scene(prepared)
+    twin = tris.twins(len(h.roots))
+    plain, shared = (contact_segments(h, tris.triangles, TOL, t) for t in (None, twin))
+    assert len(shared) == len(plain) > 0
+    for segments in (plain, shared):
+        floor = np.flatnonzero(h.surface[segments.root] == 0)
+        front, back = (floor[np.isin(segments.root[floor], side)]
+                       for side in (tris.front, tris.back[tris.back >= 0]))
+        lengths = [np.linalg.norm(segments.b[k] - segments.a[k], axis=1).sum() for k in (front, back)]
+        assert lengths == pytest.approx([4.0, 4.0])  # the cut's perimeter on each side
+    order = [np.lexsort((s.a[:, 1], s.a[:, 0], s.root)) for s in (plain, shared)]
+    np.testing.assert_allclose(shared.a[order[1]], plain.a[order[0]], atol=1e-12)
+
+
 def test_a_room_alone_has_no_contact_lines():
     h, tris, _ = room_with_box(1.0, 2.0)  # the box floats
     assert len(contact_segments(h, tris.triangles, TOL)) == 0
