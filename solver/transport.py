@@ -207,10 +207,13 @@ class Transport:
         """
         r = self.coverage()
         closed = np.zeros(len(r), bool) if enclosed is None else np.asarray(enclosed, bool)
-        by_column = ~(self.rho > 0).any(axis=1)
-        if emits is not None:
-            by_column |= emits
-        share = np.where(by_column, self._scatter(np.ones_like(r)), r)
+        reflects = (self.rho > 0).any(axis=1)
+        by_column = ~reflects if emits is None else ~reflects | emits
+        # a reflecting leaf's row misses what its links missed: the part of its
+        # column the reflecting (refined) leaves give may raise it, as far as
+        # its row can be scaled
+        column = np.minimum(self._scatter(reflects.astype(float)), _MAX_SCALE * r)
+        share = np.where(by_column, self._scatter(np.ones_like(r)), np.maximum(r, column))
         target = np.where(closed, 1.0, np.minimum(share, 1.0))
         tau, sigma = _ratio(target, r, 0.0), np.ones_like(r)
         for _ in range(_SWEEPS):
