@@ -58,6 +58,9 @@ class Tolerances:
         A vertex closer to a face's plane than this fraction of the scene
         diagonal lies on it: an object resting on a floor touches it along
         a contact line (``solver.contacts``).
+    weight_share : float
+        Roots holding less than this share of a cluster link's weight cast
+        no visibility rays for it (``transport.visible_weights``).
     gather_share : float
         In the final gather, a partly hidden link whose unoccluded share of
         a point's irradiance is below this keeps the link's visible fraction
@@ -85,6 +88,7 @@ class Tolerances:
     cluster_size: int = 8
     cluster_separation: float = 1.5
     gather_share: float = 1e-3
+    weight_share: float = 1e-3
     contact: float = 1e-6
 
 

@@ -27,7 +27,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import geometry
 from .clusters import orientation_weights
+from .config import TOLERANCES
 from .hierarchy import ranks
 from .links import sample_surfaces
 
@@ -38,6 +40,12 @@ _RESTART = 40
 # links cover less than a quarter of a hemisphere known to be closed is
 # missing links, not sampling them badly, and is left that dark.
 _MAX_SCALE = 4.0
+# ``visible_weights`` casts a ray per cluster link from each of a root's
+# 4**_WEIGHT_LEVEL quadrature cells: one ray from its centroid made a partly
+# hidden root all or nothing, and the renormalised weights then took light
+# from bright faces (classroom: cluster links handed the walls 10% too little
+# of the first bounce; the sensor 4.0% low, 1.9% with four rays).
+_WEIGHT_LEVEL = 1
 # Alternating row and column sweeps after the first row scaling: enough to
 # bring the power the leaves send within 1% of what they cover on the closed
 # Cornell box; the bound above keeps them from running away where a column
@@ -257,12 +265,16 @@ class ClusterTransfer:
     Ws : (Lc, n) csr_matrix
         ``Ws[l, q] = A_q w_q / A`` on the source of link l (the weights of the
         projected-area mean of the source's radiosity).
+    cells : (r, 4**_WEIGHT_LEVEL, 3) float32 or None, m
+        The roots' ray starts of ``visible_weights`` (the roots never change
+        during a solve: made once, handed on with ``previous``).
     """
 
     key: np.ndarray
     Wr: sp.csc_matrix
     F: np.ndarray
     Ws: sp.csr_matrix
+    cells: np.ndarray | None = None
 
     @classmethod
     def build(cls, h, links, previous=None, occluders=None, rng=None):
@@ -285,8 +297,8 @@ class ClusterTransfer:
             from it rather than computed again (they depend on the geometry and
             on one draw of visibility rays, not on B).
         occluders : Occluders, optional
-            With ``rng``, each weight is also multiplied by whether the root's
-            centroid sees a point drawn on the other end (``visible_weights``).
+            With ``rng``, each weight is also multiplied by the share of rays
+            from the root that reach the other end (``visible_weights``).
         rng : numpy.random.Generator, optional
         """
         n = len(h)
@@ -299,9 +311,13 @@ class ClusterTransfer:
                                              h.radius[fresh.source])
         q_s, l_s, w_s = orientation_weights(h, fresh.source, h.centroid[fresh.receiver],
                                              h.radius[fresh.receiver])
+        cells = None if previous is None else previous.cells
         if occluders is not None and rng is not None:
-            w_r = visible_weights(h, q_r, l_r, w_r, fresh.receiver, fresh.source, occluders, rng)
-            w_s = visible_weights(h, q_s, l_s, w_s, fresh.source, fresh.receiver, occluders, rng)
+            cells = root_cells(h, occluders.offset) if cells is None else cells
+            w_r = visible_weights(h, q_r, l_r, w_r, fresh.receiver, fresh.source, occluders,
+                                  rng, cells)
+            w_s = visible_weights(h, q_s, l_s, w_s, fresh.source, fresh.receiver, occluders,
+                                  rng, cells)
         # most roots of a large cluster face away from the other end or are hidden
         # from it (graz: 83% of the weights): no entries for them
         r, s = w_r > 0, w_s > 0
@@ -315,7 +331,7 @@ class ClusterTransfer:
             Ws = sp.vstack([sp.csr_matrix((kept_s.data, kept_s.indices, kept_s.indptr),
                                           shape=(len(old), n)), Ws], format="csr")
         return cls(np.concatenate([key[known], key[~known]]), Wr,
-                   np.concatenate([links.F[known], links.F[~known]]), Ws)
+                   np.concatenate([links.F[known], links.F[~known]]), Ws, cells)
 
     def index(self, links):
         """(L,) int64: each link's column here, -1 for the links between faces."""
@@ -337,19 +353,21 @@ def _ratio(target, value, low, empty=0.0):
     return np.where(ok, np.clip(target / np.where(ok, value, 1.0), low, _MAX_SCALE), empty)
 
 
-def visible_weights(h, q, l, w, ends, others, occluders, rng):
-    """Orientation weights times whether each root reaches the other end.
+def visible_weights(h, q, l, w, ends, others, occluders, rng, cells):
+    """Orientation weights times the share of each root that reaches the other end.
 
     A cluster link carries one visibility, the share of its point pairs
     that are clear. Handing its transfer out by orientation alone gives the
     faces the other end cannot see (the inside of a drawer, the underside of
     a desk) a share of the light and takes it from the faces it does see
     (graz: visible faces of receiver clusters gathered half their light).
-    One ray per root, from its centroid to a point drawn on the other end's
-    surfaces (``links.sample_surfaces``), makes the shares follow the
-    shadows; renormalised, each link's weights keep their area-weighted mean
-    of 1, so that F keeps its meaning. A link none of whose rays is clear
-    keeps its orientation weights.
+    A ray from each of a root's ``4**_WEIGHT_LEVEL`` cells to a point drawn
+    on the other end's surfaces (``links.sample_surfaces``) makes the shares
+    follow the shadows; renormalised, each link's weights keep their
+    area-weighted mean of 1, so that F keeps its meaning. Roots holding less
+    than ``TOLERANCES.weight_share`` of a link's weight cast no rays (graz:
+    57% of the entries, 0.6% of the weight). A link none of whose rays is
+    clear keeps its orientation weights.
 
     Parameters
     ----------
@@ -360,31 +378,46 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng):
         The weighted end of each link and the other end.
     occluders : Occluders
     rng : numpy.random.Generator
+    cells : (r, 4**_WEIGHT_LEVEL, 3) float32, m
+        ``root_cells``.
 
     Returns
     -------
     (k,) float64
     """
-    tested = np.flatnonzero(h.is_cluster[ends][l] & (w > 0))
+    mass = np.where(h.is_cluster[ends][l], h.area[q] * w, 0.0)
+    total = np.bincount(l, mass, minlength=len(ends))
+    tested = np.flatnonzero(mass >= TOLERANCES.weight_share * total[l])
+    tested = tested[mass[tested] > 0]
     if not len(tested):
         return w
     # entries come link by link: runs of l, no sort needed
     lt = l[tested]
     start = np.concatenate([[True], lt[1:] != lt[:-1]])
     links_tested, at = lt[start], np.cumsum(start) - 1
-    count = min(8, int(np.bincount(at).max()))
+    k = 4 ** _WEIGHT_LEVEL
+    count = min(2 * k, k * int(np.bincount(at).max()))
     y, n_y, _ = sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
                                  occluders.offset)
-    pick = ranks(np.bincount(at)) % count  # entries come link by link
-    x = h.centroid[q[tested]]
-    clear = occluders.segments_clear(x, y[at, pick].astype(np.float64), h.normal[q[tested]],
-                                     n_y[at, pick])
+    y += np.float32(occluders.offset) * n_y.astype(np.float32)
+    # entries come link by link; each takes k consecutive ends of its link's points
+    pick = (k * ranks(np.bincount(at)))[:, None] % count + np.arange(k)
+    roots = q[tested]
+    clear = occluders.clear_between(cells[roots], y[at[:, None], pick]).reshape(len(roots), k)
     seen = w.copy()
-    seen[tested] *= clear
+    seen[tested] *= clear.mean(axis=1)
     area = h.area[q] * seen
     total = np.bincount(l, area, minlength=len(ends))
     ok = (total > 0)[l]
     return np.where(ok, seen * h.area[ends][l] / np.where(ok, total[l], 1.0), w)
+
+
+def root_cells(h, offset):
+    """(r, 4**_WEIGHT_LEVEL, 3) float32, m: the roots' cell centroids, moved ``offset`` off
+    their fronts (the roots are the first rows of ``h``)."""
+    n = int(np.count_nonzero(h.level == 0))
+    cells = geometry.quadrature(h.vertices[:n], h.is_tri[:n], _WEIGHT_LEVEL)[0]
+    return (cells + offset * h.normal[:n, None]).astype(np.float32)
 
 
 def solve_fixed_point(bounce, b, x0, rtol, max_iterations):

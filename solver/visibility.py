@@ -106,10 +106,27 @@ class Occluders:
                              else np.float32(self.offset) * np.asarray(start_normal, np.float32))
         b = end - along + (0.0 if end_normal is None
                            else np.float32(self.offset) * np.asarray(end_normal, np.float32))
-        direction = (b - a).reshape(-1, 3)
+        return self.clear_between(a, b)
+
+    def clear_between(self, a, b):
+        """``segments_clear`` of ends already moved off their surfaces.
+
+        For ends well inside their faces (cell centroids, points kept off the
+        edges), moved off by ``offset`` along their normals beforehand.
+
+        Parameters
+        ----------
+        a, b : (..., 3) float32, m
+
+        Returns
+        -------
+        (N,) bool
+        """
+        a = np.asarray(a, np.float32).reshape(-1, 3)
+        direction = np.asarray(b, np.float32).reshape(-1, 3) - a
         far = np.sqrt(np.einsum("ij,ij->i", direction, direction))
         direction /= np.where(far > 0, far, 1)[:, None]
-        return self._run(a.reshape(-1, 3), direction, far)
+        return self._run(a, direction, far)
 
     def first_hits(self, origins, directions):
         """The first surface along each ray (INTERSECT query).
