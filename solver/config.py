@@ -164,7 +164,8 @@ class SolverConfig:
         Cameras' images and ``gathered`` sensors by a final gather at their
         hit points (``solver.final_gather``) instead of the leaves' values.
     gather_rays : int
-        Rays from each hit point to each source its link saw partly hidden.
+        Rays from each hit point to each source its link saw partly hidden;
+        0 takes each such link's own visible fraction.
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors

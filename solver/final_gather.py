@@ -49,7 +49,8 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
     occluders : Occluders
     rng : numpy.random.Generator
     rays : int
-        Rays per point to each source its link saw only partly.
+        Rays per point to each source its link saw only partly; 0 takes the
+        link's own visible fraction for all of them.
 
     Returns
     -------
@@ -113,10 +114,10 @@ def _visible_factors(h, faces, near, p, l, x, n, occluders, rng, rays, weight, e
     seen, straddles = clip_to_front(h.vertices[source], x[p], n[p])
     F = point_factors(x[p][:, None], n[p], seen, straddles)[:, 0]
     hidden = faces.V[l] < 1
-    minor = hidden & (F * weight < enough)
+    minor = hidden & ((F * weight < enough) | (rays == 0))
     F[minor] *= faces.V[l[minor]]
     partial = np.flatnonzero(hidden & ~minor & (F > 0))
-    if len(partial) and rays > 0:
+    if len(partial):
         start = np.repeat(x[p[partial], None].astype(np.float32), rays, axis=1)
         visible, total = cast_from(start, seen[partial], n[p[partial]],
                                    h.normal[source[partial]], 1, rays, occluders, rng,

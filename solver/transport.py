@@ -199,7 +199,9 @@ class Transport:
         the leaf emits or does not reflect. There its column, the rows of
         the leaves it lights, is (office2: a lamp's row 0.855 against its
         column 0.98 dimmed its light by 14%; two squares: the emitter's
-        unrefined row would brighten the receiver by 7%).
+        unrefined row would brighten the receiver by 7%). The larger of row
+        and column elsewhere brightened a coarse open scene by 25%: the rows of
+        its unrefined receivers overestimate.
 
         Parameters
         ----------
@@ -215,13 +217,10 @@ class Transport:
         """
         r = self.coverage()
         closed = np.zeros(len(r), bool) if enclosed is None else np.asarray(enclosed, bool)
-        reflects = (self.rho > 0).any(axis=1)
-        by_column = ~reflects if emits is None else ~reflects | emits
-        # a reflecting leaf's row misses what its links missed: the part of its
-        # column the reflecting (refined) leaves give may raise it, as far as
-        # its row can be scaled
-        column = np.minimum(self._scatter(reflects.astype(float)), _MAX_SCALE * r)
-        share = np.where(by_column, self._scatter(np.ones_like(r)), np.maximum(r, column))
+        by_column = ~(self.rho > 0).any(axis=1)
+        if emits is not None:
+            by_column |= emits
+        share = np.where(by_column, self._scatter(np.ones_like(r)), r)
         target = np.where(closed, 1.0, np.minimum(share, 1.0))
         tau, sigma = _ratio(target, r, 0.0), np.ones_like(r)
         for _ in range(_SWEEPS):

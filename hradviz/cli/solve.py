@@ -59,6 +59,12 @@ def add_parser(subparsers):
                         help="start hr and importance from a cluster tree above the faces "
                              "(auto: when the scene has more than "
                              f"{SolverConfig.cluster_roots} roots)")
+    parser.add_argument("--no-final-gather", dest="final_gather", action="store_false",
+                        help="camera images from the leaves' values instead of a final "
+                             "gather at each pixel's hit point")
+    parser.add_argument("--gather-rays", type=positive(int, 0),
+                        default=SolverConfig.gather_rays,
+                        help="final gather: rays from a hit point to each partly hidden source")
     parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -167,6 +173,7 @@ def run(args):
                      max_links=args.max_links, min_area=args.min_area,
                      rays_per_link=args.rays_per_link, seed=args.seed,
                      progress=not args.quiet, clusters=CLUSTERS[args.clusters],
+                     final_gather=args.final_gather, gather_rays=args.gather_rays,
                      importance=None if args.importance is None else tuple(args.importance))
     files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))

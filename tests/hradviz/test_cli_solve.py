@@ -281,6 +281,22 @@ def test_cli_camera_drives_the_importance_method_on_an_mgf(tmp_path, box_mgf, op
     assert np.load(out / f"image_{name}.npy").shape == (height, width, 3)
 
 
+@pytest.mark.parametrize("options, gathered", [((), True), (("--no-final-gather",), False),
+                                              (("--gather-rays", "0"), True)])
+def test_final_gather_options_choose_the_image(tmp_path, box_mgf, options, gathered):
+    # the saved image is the final gather (its mean the "gathered" sensor) unless
+    # turned off, when it is the leaves' values (the "image_mean" sensor)
+    out = tmp_path / "out"
+    assert solve(str(box_mgf), out, "--method", "importance", "--eye", *EYE, "--target", *TARGET,
+                 "--resolution", "32", "18", *options, *QUICK) == 0
+    _, stats = read(out)
+    sensor = stats["sensors"]["cli_camera"]
+    assert ("gathered" in sensor) == gathered
+    image = np.load(out / "image_cli_camera.npy")
+    assert_allclose(image.mean(axis=(0, 1)), sensor["gathered" if gathered else "image_mean"],
+                    rtol=1e-12)
+
+
 def test_importance_selects_the_cli_camera_beside_the_toml_sources(tmp_path, box_mgf):
     scene = tmp_path / "view.toml"
     scene.write_text(BOX_VIEW)
