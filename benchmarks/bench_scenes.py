@@ -67,11 +67,11 @@ def run_scene(name, **settings):
     return solve_fresh(view_spec(name), method="importance", **settings)
 
 
-def scaling(names, references=None, tol=None):
+def scaling(names, references=None, tol=None, seed=0):
     """The table and the log-log fits of time and links against input faces."""
     rows, runs = [], {}
     for name in names:
-        r = runs[name] = run_scene(name, tol=tol)
+        r = runs[name] = run_scene(name, tol=tol, seed=seed)
         sensor = r["sensors"]["view"]
         errors = ["-", "-"]
         if references is not None:
@@ -88,7 +88,7 @@ def scaling(names, references=None, tol=None):
         print(f"{name}: {rows[-1]}", file=sys.stderr, flush=True)
     lines = ["## MGF scenes from RenderPark's views", "",
              f"importance at tol {tol or DEFAULT_TOL['importance']:g}"
-             f"{'' if tol else ' (the default)'}, seed 0, each solve in a fresh process "
+             f"{'' if tol else ' (the default)'}, seed {seed}, each solve in a fresh process "
              "(wall includes loading and preparing the scene's faces).", "",
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
@@ -162,6 +162,7 @@ def main(argv=None):
                         help="importance tolerance (default: the method's default)")
     parser.add_argument("--references", metavar="DIR",
                         help="folder of path-traced references, DIR/<scene>/reference.json")
+    parser.add_argument("--seed", type=int, default=0, help="the solver's seed")
     parser.add_argument("--plot", metavar="PNG", help="draw time and links against faces")
     parser.add_argument("--make-references", metavar="DIR",
                         help="path-trace the references into DIR and stop")
@@ -171,7 +172,7 @@ def main(argv=None):
         make_references(names, args.make_references)
         return
     out = header(sys.argv if argv is None else ["benchmarks/bench_scenes.py", *argv])
-    lines, runs = scaling(names, args.references, args.tol)
+    lines, runs = scaling(names, args.references, args.tol, args.seed)
     if args.plot:
         plot(runs, args.plot, args.tol)
     print("\n".join(out + lines))
