@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .hierarchy import ranks
 from .geometry import cross
+from .hierarchy import ranks
 
 
 @dataclass(frozen=True)

@@ -229,7 +229,6 @@ class SceneTriangles:
         front = np.einsum("ij,ij->i", directions, normal) < 0
         return np.where(front, self.front[prim], self.back[prim])
 
-
     def twins(self, n_roots):
         """(n_roots,) int64: the root on the other side of each root's face, -1 if one-sided."""
         twin = np.full(n_roots, -1, np.int64)

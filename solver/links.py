@@ -508,7 +508,7 @@ def unoccluded_roots(h, triangles, max_pairs=TOLERANCES.shaft_test_size):
         return None
     tol = 1e-9 * np.linalg.norm(np.ptp(triangles.reshape(-1, 3), axis=0))
     n_root, n_tri = h.normal[roots], geometry.cross(triangles[:, 1] - triangles[:, 0],
-                                             triangles[:, 2] - triangles[:, 0])
+                                                    triangles[:, 2] - triangles[:, 0])
     n_tri /= np.linalg.norm(n_tri, axis=1, keepdims=True)
     # vertices of each triangle above each root's plane: (r, t)
     up = np.einsum("tkj,rj->rtk", triangles, n_root) - np.einsum(

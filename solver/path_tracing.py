@@ -89,7 +89,8 @@ class _Emitters:
         emits = (root >= 0) & (E[np.maximum(root, 0)].max(axis=1) > 0)
         tri, root = tri[emits], root[emits]
         t = tris.triangles[tri]
-        area = 0.5 * np.linalg.norm(geometry.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+        area = 0.5 * np.linalg.norm(geometry.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]),
+                                    axis=1)
         total = (area * E[root].mean(axis=1)).sum()
         density = E.mean(axis=1) / total
         return cls(t, root, area * density[root], density)

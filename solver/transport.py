@@ -44,7 +44,7 @@ _MAX_SCALE = 4.0
 # 4**_WEIGHT_LEVEL quadrature cells: one ray from its centroid made a partly
 # hidden root all or nothing, and the renormalised weights then took light
 # from bright faces (classroom: cluster links handed the walls 10% too little
-# of the first bounce; the sensor 4.0% low, 1.9% with four rays).
+# of the first bounce; the sensor 4.6% low, 3.1% with four rays).
 _WEIGHT_LEVEL = 1
 # Alternating row and column sweeps after the first row scaling: enough to
 # bring the power the leaves send within 1% of what they cover on the closed
@@ -141,7 +141,10 @@ class Transport:
         return self.P @ (self.K @ pulled + self._clustered(pulled))
 
     def pull(self, x):
-        """``R x``: the area-weighted mean over each element of leaf values, (n_l, ...) -> (n, ...)."""
+        """``R x``: the area-weighted mean of leaf values over each element.
+
+        (n_l, ...) -> (n, ...)
+        """
         shape = (-1, *[1] * (x.ndim - 1))
         return (self.P.T @ (self.leaf_area.reshape(shape) * x)) / self.area.reshape(shape)
 
@@ -386,8 +389,7 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng, cells):
     """
     mass = np.where(h.is_cluster[ends][l], h.area[q] * w, 0.0)
     total = np.bincount(l, mass, minlength=len(ends))
-    tested = np.flatnonzero(mass >= TOLERANCES.weight_share * total[l])
-    tested = tested[mass[tested] > 0]
+    tested = np.flatnonzero((mass > 0) & (mass >= TOLERANCES.weight_share * total[l]))
     if not len(tested):
         return w
     # entries come link by link: runs of l, no sort needed

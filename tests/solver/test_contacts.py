@@ -71,7 +71,8 @@ def test_both_sides_of_a_two_sided_floor_share_its_contact_lines():
         floor = np.flatnonzero(h.surface[segments.root] == 0)
         front, back = (floor[np.isin(segments.root[floor], side)]
                        for side in (tris.front, tris.back[tris.back >= 0]))
-        lengths = [np.linalg.norm(segments.b[k] - segments.a[k], axis=1).sum() for k in (front, back)]
+        lengths = [np.linalg.norm(segments.b[k] - segments.a[k], axis=1).sum()
+                   for k in (front, back)]
         assert lengths == pytest.approx([4.0, 4.0])  # the cut's perimeter on each side
     order = [np.lexsort((s.a[:, 1], s.a[:, 0], s.root)) for s in (plain, shared)]
     np.testing.assert_allclose(shared.a[order[1]], plain.a[order[0]], atol=1e-12)
