@@ -65,6 +65,10 @@ class Tolerances:
         In the final gather, a partly hidden link whose unoccluded share of
         a point's irradiance is below this keeps the link's visible fraction
         instead of casting rays from the point (``final_gather``).
+    gather_radius : int
+        Pixels either side over which the indirect gather is smoothed
+        (``final_gather.smooth_over_surfaces``; graz at 16 rays: the pixel
+        noise 35% of the mean unsmoothed, 7% at 3, 6% at 5).
     cluster_separation : float
         A link with a cluster at one end is made when the ends are farther
         apart than this many times the clusters' radii (``clusters.initial_pairs``):
@@ -88,6 +92,7 @@ class Tolerances:
     cluster_size: int = 8
     cluster_separation: float = 1.5
     gather_share: float = 1e-3
+    gather_radius: int = 3
     weight_share: float = 1e-3
     contact: float = 1e-6
 
@@ -166,6 +171,9 @@ class SolverConfig:
     gather_rays : int
         Rays from each hit point to each source its link saw partly hidden;
         0 takes each such link's own visible fraction.
+    indirect_rays : int
+        Cosine rays from each hit point into the leaves' reflected radiosity
+        (``final_gather.indirect_at``); 0 gathers that over the links too.
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -200,6 +208,7 @@ class SolverConfig:
     cluster_points: int = 32
     final_gather: bool = True
     gather_rays: int = 4
+    indirect_rays: int = 16
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of

@@ -17,18 +17,30 @@ radiosity, are the solution's; only the receiver end becomes a point.
 Links with a cluster at one end keep what they hand the leaf: they carry
 light between distant groups of faces, whose factor varies little over a
 leaf.
+
+That is for the emitted light. The light the leaves reflect is gathered by
+rays into the leaves themselves (``indirect_at``): over the links, each
+source's mean radiosity stands for the part of it a point sees, and the
+parts a point sees tend to be the lit ones. The rays' noise is smoothed
+over each surface in the image (``smooth_over_surfaces``).
 """
 from __future__ import annotations
 
 import numpy as np
 
+from . import geometry, spherical
 from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import ranks
+from .importance_sources import hit_leaves
 from .links import cast_from, near_field
 
 # (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
 _CHUNK = 65536
+# rays per batch of the indirect gather: bounds its float64 (rays, 3) arrays
+_RAY_CHUNK = 1 << 21
+# normals this close (cosine) count as one side of one surface to the smoothing
+_ALIKE = 0.9
 
 
 def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
@@ -55,8 +67,8 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
     Returns
     -------
     (k, c) float64, W/m^2
-        ``tau`` times the gathered face links plus the cluster links' share,
-        the point version of ``T.irradiance(B)``.
+        The gathered face links, each scaled as ``T`` scales its row, plus the
+        cluster links' share: the point version of ``T.irradiance(B)``.
     """
     pulled, clustered = T.parts(B)
     row = np.searchsorted(T.leaves, leaf)
@@ -70,11 +82,95 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
     H = np.zeros((len(leaf), B.shape[1]))
     for lo in range(0, len(point), _CHUNK):
         p, l = point[lo:lo + _CHUNK], link[lo:lo + _CHUNK]
+        sent = sum(scale[row[p], None] * R[faces.source[l]] for scale, R in pulled)
         F = _visible_factors(h, faces, near, p, l, x, h.normal[leaf], occluders, rng, rays,
-                             pulled[faces.source[l]].mean(axis=1), enough[p])
+                             sent.mean(axis=1), enough[p])
         for c in range(B.shape[1]):
-            H[:, c] += np.bincount(p, F * pulled[faces.source[l], c], minlength=len(leaf))
-    return T.tau[row, None] * H + clustered[row]
+            H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
+    return H + clustered[row]
+
+
+def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays):
+    """Irradiance at points from the reflected radiosity of the leaves their rays see.
+
+    The links hand a point each source's mean radiosity, seen through the
+    share of its rays that arrive. Where an element is partly hidden, the
+    parts a point sees are, more often than not, the parts a light sees
+    (what is under a desk is dark and hidden alike): gathered from element
+    means, the light reflected once reached graz's view 7-9% short of what
+    rays from the same points into the same leaf radiosity found. Rays
+    cosine-distributed over each point's hemisphere (stratified) look the
+    leaves up instead: the one-level final gather of Lischinski, Tampieri
+    and Greenberg (1993), for the light the leaves reflect; the emitted
+    light keeps its links, whose point factors have no noise.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+        Built from ``tris.triangles``.
+    R : (n_l, c) float64, W/m^2
+        Reflected radiosity of the leaves ``leaves`` (B - E).
+    leaves : (n_l,) int64
+    x : (k, 3) float64, m
+        Points, on the front of their leaves.
+    n : (k, 3) float64
+        Their normals.
+    rng : numpy.random.Generator
+    rays : int
+
+    Returns
+    -------
+    (k, c) float64, W/m^2
+    """
+    H = np.zeros((len(x), R.shape[1]))
+    for c in np.array_split(np.arange(len(x)), max(1, len(x) * rays // _RAY_CHUNK)):
+        u = np.stack(spherical.stratified(len(c), 1, rays, rng)).reshape(2, -1)
+        normal = np.repeat(n[c], rays, axis=0)
+        d = geometry.cosine_directions(rng, normal, u)
+        seen = hit_leaves(h, tris, occluders, np.repeat(x[c], rays, axis=0)
+                          + occluders.offset * normal, d)
+        value = np.where((seen >= 0)[:, None], R[np.searchsorted(leaves, seen)], 0.0)
+        H[c] = value.reshape(len(c), rays, -1).mean(axis=1)
+    return H
+
+
+def smooth_over_surfaces(H, key, normal, radius):
+    """Average each pixel's value with its neighbours on the same surface, facing alike.
+
+    The indirect gather's few rays per point leave noise whose scale is the
+    pixel; what they estimate, light reflected by the room, varies slowly
+    across a surface. A box of (2 radius + 1)^2 pixels, cut at every change
+    of surface or of normal (an edge-aware filter), averages the noise
+    down without blurring light across edges.
+
+    Parameters
+    ----------
+    H : (height, width, c) float64
+    key : (height, width) int64
+        The surface seen at each pixel, -1 for none.
+    normal : (height, width, 3) float64
+    radius : int
+
+    Returns
+    -------
+    (height, width, c) float64
+    """
+    pad = ((radius, radius), (radius, radius))
+    Hp = np.pad(H, pad + ((0, 0),))
+    kp = np.pad(key, pad, constant_values=-1)
+    np_ = np.pad(normal, pad + ((0, 0),))
+    total, count = np.zeros_like(H), np.zeros(key.shape)
+    height, width = key.shape
+    for dy in range(2 * radius + 1):
+        for dx in range(2 * radius + 1):
+            window = (slice(dy, dy + height), slice(dx, dx + width))
+            alike = ((kp[window] == key) & (key >= 0)
+                     & (np.einsum("ijk,ijk->ij", np_[window], normal) > _ALIKE))
+            total += np.where(alike[..., None], Hp[window], 0.0)
+            count += alike
+    return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)
 
 
 def _point_links(h, faces, leaf):

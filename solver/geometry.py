@@ -135,7 +135,7 @@ def quadrature(poly, is_tri, level):
     return centroid(cells), area / np.where(total > 0, total, 1.0), cells
 
 
-def random_points(poly, count, rng, shrink=0.0, dtype=np.float64):
+def random_points(poly, count, rng, shrink=0.0, dtype=np.float64, index=None):
     """Uniform random points on convex polygons.
 
     Parameters
@@ -145,34 +145,39 @@ def random_points(poly, count, rng, shrink=0.0, dtype=np.float64):
     count : int
         Points per polygon.
     rng : numpy.random.Generator
-    shrink : float or (n,) float
+    shrink : float or (m,) float
         Each fan triangle is shrunk about its centroid by this fraction, so
         that no ray starts on a shared edge, where float32 rounding could put
         it inside the neighbour.
     dtype : numpy dtype
         float32 for ray ends, which embree takes in float32 anyway.
+    index : (m,) int64, optional
+        Sample ``poly[index]`` instead, each polygon's fan triangles measured
+        once however often it is drawn on (a cluster's roots, millions of
+        times over a pass's links).
 
     Returns
     -------
-    (n, count, 3) dtype, m
+    (m, count, 3) dtype, m
+        m = n without ``index``.
     """
-    n = len(poly)
     v0 = poly[:, 0, :]
     edges = poly[:, 1:, :] - v0[:, None, :]
     fan = np.linalg.norm(cross(edges[:, :-1], edges[:, 1:]), axis=-1)
     cumulative = np.cumsum(fan, axis=1)
-    u, v, pick = rng.random((3, n, count), dtype=dtype)
+    rows = np.arange(len(poly)) if index is None else np.asarray(index)
+    u, v, pick = rng.random((3, len(rows), count), dtype=dtype)
     flip = u + v > 1
     u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
     shrink = np.asarray(shrink, dtype=dtype).reshape(-1, 1)
     u, v = (1 - shrink) * u + shrink / 3, (1 - shrink) * v + shrink / 3
     # fan triangle t = (v0, v_t+1, v_t+2), picked with its share of the area
-    t = (pick[..., None] * cumulative[:, None, -1:] > cumulative[:, None, :]).sum(axis=2)
+    c = cumulative[rows]
+    t = (pick[..., None] * c[:, None, -1:] > c[:, None, :]).sum(axis=2)
     t = np.minimum(t, fan.shape[1] - 1)
     e = edges.astype(dtype)
-    rows = np.arange(n)[:, None]
-    return (v0.astype(dtype)[:, None, :] + u[..., None] * e[rows, t]
-            + v[..., None] * e[rows, t + 1])
+    r = rows[:, None]
+    return v0.astype(dtype)[r] + u[..., None] * e[r, t] + v[..., None] * e[r, t + 1]
 
 
 def distance_to_polygon(points, poly):
@@ -201,7 +206,7 @@ def distance_to_polygon(points, poly):
     return np.where(inside, np.abs(height), to_edge)
 
 
-def cosine_directions(rng, normal):
+def cosine_directions(rng, normal, u=None):
     """Unit directions about normals with density cos / pi (Malley's method).
 
     Parameters
@@ -209,12 +214,15 @@ def cosine_directions(rng, normal):
     rng : numpy.random.Generator
     normal : (k, 3) float64
         Unit normals.
+    u : (2, k) float64, optional
+        The uniform numbers in [0, 1) to map (stratified ones, say); drawn
+        from ``rng`` when omitted.
 
     Returns
     -------
     (k, 3) float64
     """
-    u1, u2 = rng.random((2, len(normal)))
+    u1, u2 = rng.random((2, len(normal))) if u is None else u
     r, phi = np.sqrt(u1), 2 * np.pi * u2
     a = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     s = cross(normal, a)

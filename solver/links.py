@@ -191,8 +191,8 @@ def sample_surfaces(h, ids, others, count, rng, offset):
     entry = np.clip(np.searchsorted(cumulative, target, side="right") - 1,
                     first[:, None], last[:, None]).ravel()
     face = q[entry]
-    points = geometry.random_points(h.vertices[face], 1, rng,
-                                    shrink_for_area(h.area[face], offset), np.float32)
+    points = geometry.random_points(h.vertices, 1, rng, shrink_for_area(h.area[face], offset),
+                                    np.float32, index=face)
     return (points.reshape(len(ids), count, 3), h.normal[face].reshape(len(ids), count, 3),
             (1.0 / (0.5 + 0.5 * w[entry])).reshape(len(ids), count))
 

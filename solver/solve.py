@@ -12,7 +12,7 @@ from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
 from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
-from .final_gather import gather_at
+from .final_gather import gather_at, indirect_at, smooth_over_surfaces
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
@@ -424,7 +424,7 @@ def add_sensors(solution, state, T, B):
             image = rgb(hits[0].radiance(state.h, T.leaves, B)).reshape(height, width, -1)
             sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
             if state.config.final_gather:
-                image = rgb(gathered_image(state, T, B, hits[0])).reshape(height, width, -1)
+                image = rgb(gathered_image(state, T, B, hits[0], (height, width)))
                 sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
             solution.images[src.name] = image
     S_all = combine_sources(fields, state.scene.combine)
@@ -436,18 +436,39 @@ def add_sensors(solution, state, T, B):
         solution.stats["surfaces"][name]["importance"] = mean.tolist()
 
 
-def gathered_image(state, T, B, hits):
-    """(n_rays, c) float64, W/(m^2 sr): a camera's radiance by final gather at its hit points.
+def gathered_image(state, T, B, hits, shape):
+    """(height, width, c) float64, W/(m^2 sr): a camera's radiance by final gather.
 
-    ``final_gather.gather_at`` says why this differs from the leaf values.
+    The emitted light comes over the links (``final_gather.gather_at``), the
+    light the leaves reflect by rays into them (``final_gather.indirect_at``,
+    smoothed over each surface), unless ``config.indirect_rays`` is 0.
     """
+    config, h = state.config, state.h
     with state.timer("gather"):
         row = np.searchsorted(T.leaves, hits.node)
-        H = gather_at(state.h, state.links, T, B, hits.node, hits.points, state.occluders,
-                      np.random.default_rng(state.config.seed), state.config.gather_rays)
+        rng = np.random.default_rng(config.seed)
+        E = state.E[h.surface[T.leaves]]
+        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node,
+                      hits.points, state.occluders, rng, config.gather_rays)
+        if config.indirect_rays:
+            normal = h.normal[hits.node]
+            reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
+                                    hits.points, normal, rng, config.indirect_rays)
+            H += on_pixels(hits, reflected, shape, h.surface[hits.node], normal)
         image = np.zeros((hits.n_rays, B.shape[1]))
-        image[hits.ray] = (state.E[state.h.surface[hits.node]] + T.rho[row] * H) / np.pi
-        return image
+        image[hits.ray] = (E[row] + T.rho[row] * H) / np.pi
+        return image.reshape(*shape, -1)
+
+
+def on_pixels(hits, H, shape, surface, normal):
+    """``H`` (k, c) at a camera's hit points, smoothed over each surface in its image."""
+    def image(values, empty):
+        out = np.full((hits.n_rays, *values.shape[1:]), empty, values.dtype)
+        out[hits.ray] = values
+        return out.reshape(*shape, *values.shape[1:])
+    smooth = smooth_over_surfaces(image(H, 0.0), image(surface, -1), image(normal, 0.0),
+                                  TOLERANCES.gather_radius)
+    return smooth.reshape(-1, H.shape[1])[hits.ray]
 
 
 def attach_importance(solution, state, T, S, I):

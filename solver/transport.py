@@ -22,6 +22,7 @@ or hidden from it, receives nothing from it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -72,6 +73,10 @@ class Transport:
         Leaf reflectance per channel.
     tau, sigma : (n_l,) float64
         Scaling of each leaf's row and column (``normalise``).
+    emits : (n_l,) float64
+        1 on the leaves that emit, whose links ``normalise`` leaves unscaled.
+    tau_e : (n_l,) float64
+        Scaling of each leaf's row of links from emitting leaves (at most 1).
     """
 
     leaves: np.ndarray
@@ -82,6 +87,8 @@ class Transport:
     clusters: "ClusterTransfer"
     tau: np.ndarray | None = None
     sigma: np.ndarray | None = None
+    emits: np.ndarray | None = None
+    tau_e: np.ndarray | None = None
 
     @classmethod
     def build(cls, h, links, rho_surface, enclosed=None, normalise=True, previous=None,
@@ -107,8 +114,8 @@ class Transport:
             can reach (``ClusterTransfer.build``); else by orientation alone.
         rng : numpy.random.Generator, optional
         E_surface : (s, c) float64, optional
-            Emission of each scene surface: an emitting leaf's share of the
-            hemisphere is taken from its column (``normalise``).
+            Emission of each scene surface: the links from emitting leaves
+            are not scaled (``normalise``).
         """
         leaves, P = h.push_matrix()
         n = len(h)
@@ -117,9 +124,10 @@ class Transport:
         K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
                 ClusterTransfer.build(h, links.take(clustered), previous, occluders, rng))
-        emits = None if E_surface is None else (E_surface[h.surface[leaves]] > 0).any(axis=1)
-        T.tau, T.sigma = (T.normalise(enclosed, emits) if normalise
-                          else (np.ones(len(leaves)),) * 2)
+        T.emits = np.zeros(len(leaves)) if E_surface is None else \
+            (E_surface[h.surface[leaves]] > 0).any(axis=1).astype(float)
+        T.tau, T.sigma, T.tau_e = (T.normalise(enclosed) if normalise else
+                                   (np.ones(len(leaves)), 1.0 - T.emits, np.ones(len(leaves))))
         return T
 
     def coverage(self):
@@ -153,8 +161,53 @@ class Transport:
         c = self.clusters
         return c.Wr @ (c.F.reshape((-1, *[1] * (pulled.ndim - 1))) * (c.Ws @ pulled))
 
+    def terms(self):
+        """The operator's terms ``(row, column, gather, scatter)``: ``H = sum of row *
+        gather(column * B)``, (n_l,) float64 scales and the unscaled ``P K R`` and
+        its adjoint. The links from emitting leaves form their own term, unscaled
+        but for a cap on each row (``normalise``), gathered from the few elements
+        above the emitting leaves only (``_emitted``)."""
+        scaled = (self.tau, self.sigma, self._gather, self._scatter)
+        if not self.emits.any():
+            return (scaled,)
+        return scaled, (self.tau_e, self.emits, self._gather_emitted, self._scatter_emitted)
+
+    @cached_property
+    def _emitted(self):
+        """``P K R`` restricted to the sources above an emitting leaf.
+
+        Returns
+        -------
+        above : (k,) int64
+            The elements with an emitting leaf below them (or one themselves).
+        P, K, Wr, F, Ws : sparse matrices and (u,) float64
+            ``self.P`` and ``self.K`` cut to those columns; the cluster links
+            whose source weights reach them.
+        """
+        above = np.flatnonzero(self.P.T @ self.emits > 0)
+        c = self.clusters
+        Ws = c.Ws[:, above]
+        used = np.flatnonzero(np.diff(Ws.indptr))
+        return (above, self.P[:, above].tocsc(), self.K[:, above].tocsr(),
+                c.Wr[:, used].tocsr(), c.F[used], Ws[used])
+
+    def _gather_emitted(self, x):
+        """``_gather`` of leaf values zero but on the emitting leaves, (n_l, ...)."""
+        above, P, K, Wr, F, Ws = self._emitted
+        shape = (-1, *[1] * (x.ndim - 1))
+        pulled = (P.T @ (self.leaf_area.reshape(shape) * x)) / self.area[above].reshape(shape)
+        return self.P @ (K @ pulled + Wr @ (F.reshape(shape) * (Ws @ pulled)))
+
+    def _scatter_emitted(self, y):
+        """``_scatter`` on the emitting leaves (zero elsewhere), (n_l, ...)."""
+        above, P, K, Wr, F, Ws = self._emitted
+        shape = (-1, *[1] * (y.ndim - 1))
+        W = self.P.T @ (self.leaf_area.reshape(shape) * y)
+        sent = K.T @ W + Ws.T @ (F.reshape(shape) * (Wr.T @ W))
+        return self.emits.reshape(shape) * (P @ (sent / self.area[above].reshape(shape)))
+
     def parts(self, B):
-        """The two parts of ``irradiance``, for gathering the links between faces elsewhere.
+        """The parts of ``irradiance``, for gathering the links between faces elsewhere.
 
         Parameters
         ----------
@@ -162,14 +215,15 @@ class Transport:
 
         Returns
         -------
-        pulled : (n, c) float64, W/m^2
-            ``R (sigma B)``: the radiosity each element sends over its links.
+        pulled : list of ((n_l,) float64, (n, c) float64 W/m^2)
+            Per term, its row scale and ``R (column * B)``: the radiosity each
+            element sends over its links.
         clustered : (n_l, c) float64, W/m^2
-            ``tau`` times what the links with a cluster at one end hand each leaf;
-            ``irradiance(B) = tau * P K pulled + clustered``.
+            What the links with a cluster at one end hand each leaf, scaled;
+            ``irradiance(B) = sum of row * P K pulled + clustered``.
         """
-        pulled = self.pull(self.sigma[:, None] * B)
-        return pulled, self.tau[:, None] * (self.P @ self._clustered(pulled))
+        pulled = [(row, self.pull(column[:, None] * B)) for row, column, _, _ in self.terms()]
+        return pulled, sum(row[:, None] * (self.P @ self._clustered(x)) for row, x in pulled)
 
     def _scatter(self, y):
         """Unscaled ``A^-1 (P K R)^T A y``: where the power sent from each leaf lands."""
@@ -179,7 +233,7 @@ class Transport:
         clustered = c.Ws.T @ (c.F.reshape(shape) * (c.Wr.T @ W))
         return self.P @ ((self.K.T @ W + clustered) / self.area.reshape(shape))
 
-    def normalise(self, enclosed=None, emits=None):
+    def normalise(self, enclosed=None):
         """Row and column scalings that make each leaf's form factors sum to its hemisphere.
 
         A leaf whose hemisphere is closed (``enclosed``) sees a surface in
@@ -196,53 +250,55 @@ class Transport:
         an occluder and what it hides, the excess goes). Every scaling is
         bounded by ``_MAX_SCALE``.
 
-        Row and column estimate the same share (reciprocity), each from the
-        links at one end, and refinement refines a link as its receiver's
-        reflectance asks: a leaf's row is the better estimate, except where
-        the leaf emits or does not reflect. There its column, the rows of
-        the leaves it lights, is (office2: a lamp's row 0.855 against its
-        column 0.98 dimmed its light by 14%; two squares: the emitter's
-        unrefined row would brighten the receiver by 7%). The larger of row
-        and column elsewhere brightened a coarse open scene by 25%: the rows of
-        its unrefined receivers overestimate.
+        The links from emitting leaves are left out of the scaling: refinement
+        resolves them first (they carry the most power), and a row short of
+        other links would scale them too, each receiver by its own deficit,
+        the sweeps then dimming the light to restore its column on average
+        (graz: a lamp's column scaled by 0.84 dimmed the view's direct light by
+        6%). A row is made up from its other links, its emitted part only
+        capped at the row's target, unless it has no other links (a furnace,
+        where every leaf emits). A leaf that does not reflect takes its
+        target from its column, the rows of the leaves it sends to: its own
+        row is never refined.
 
         Parameters
         ----------
         enclosed : (n_l,) bool, optional
             None: cap every row at 1.
-        emits : (n_l,) bool, optional
-            Leaves that emit.
 
         Returns
         -------
-        tau, sigma : (n_l,) float64
-            ``H = tau * P K R (sigma * B)``.
+        tau, sigma, tau_e : (n_l,) float64
+            ``H = tau * P K R (sigma * B) + tau_e * P K R (emits * B)``;
+            ``sigma`` is 0 on the emitting leaves.
         """
-        r = self.coverage()
-        closed = np.zeros(len(r), bool) if enclosed is None else np.asarray(enclosed, bool)
-        by_column = ~(self.rho > 0).any(axis=1)
-        if emits is not None:
-            by_column |= emits
-        share = np.where(by_column, self._scatter(np.ones_like(r)), r)
+        emitted = self._gather_emitted(self.emits)
+        other = self._gather(1.0 - self.emits)
+        closed = np.zeros(len(other), bool) if enclosed is None else np.asarray(enclosed, bool)
+        share = np.where((self.rho > 0).any(axis=1), emitted + other,
+                         self._scatter(np.ones_like(other)))
         target = np.where(closed, 1.0, np.minimum(share, 1.0))
-        tau, sigma = _ratio(target, r, 0.0), np.ones_like(r)
+        tau_e = _ratio(np.where(other > 0, np.minimum(target, emitted), target), emitted, 0.0, 1.0)
+        rest = target - tau_e * emitted
+        tau = _ratio(rest, other, 0.0)
         for _ in range(_SWEEPS):
-            sigma = _ratio(target, self._scatter(tau), 1.0 / _MAX_SCALE, 1.0)
-            tau = _ratio(target, self._gather(sigma), 0.0)
-        return tau, sigma
+            sigma = _ratio(target, self._scatter(tau), 1.0 / _MAX_SCALE, 1.0) * (1.0 - self.emits)
+            tau = _ratio(rest, self._gather(sigma), 0.0)
+        return tau, sigma, tau_e
 
     def row_sums(self):
         """(n_l,) float64: each leaf's form factors summed in the normalised operator."""
-        return self.tau * self._gather(self.sigma)
+        return sum(row * gather(column) for row, column, gather, _ in self.terms())
 
     def sent(self):
         """(n_l,) float64: the share of the power leaving each leaf that the operator
         lands on a leaf (column sums, by reciprocity; the rest escapes)."""
-        return self.sigma * self._scatter(self.tau)
+        return sum(column * scatter(row) for row, column, _, scatter in self.terms())
 
     def irradiance(self, B):
         """Irradiance H on the leaves from leaf radiosity B, both (n_l, c), W/m^2."""
-        return self.tau[:, None] * self._gather(self.sigma[:, None] * B)
+        return sum(row[:, None] * gather(column[:, None] * B)
+                   for row, column, gather, _ in self.terms())
 
     def bounce(self, B):
         """``rho * H(B)``: one gather and push-pull of radiosity."""
@@ -250,7 +306,8 @@ class Transport:
 
     def bounce_adjoint(self, I):
         """The adjoint of ``bounce`` under <x, y> = sum A x y: scatter importance."""
-        return self.sigma[:, None] * self._scatter(self.tau[:, None] * self.rho * I)
+        return sum(column[:, None] * scatter(row[:, None] * self.rho * I)
+                   for row, column, _, scatter in self.terms())
 
 
 @dataclass(frozen=True)

@@ -65,6 +65,10 @@ def add_parser(subparsers):
     parser.add_argument("--gather-rays", type=positive(int, 0),
                         default=SolverConfig.gather_rays,
                         help="final gather: rays from a hit point to each partly hidden source")
+    parser.add_argument("--indirect-rays", type=positive(int, 0),
+                        default=SolverConfig.indirect_rays,
+                        help="final gather: cosine rays from a hit point into the reflected "
+                             "light (0: over the links)")
     parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -174,6 +178,7 @@ def run(args):
                      rays_per_link=args.rays_per_link, seed=args.seed,
                      progress=not args.quiet, clusters=CLUSTERS[args.clusters],
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
+                     indirect_rays=args.indirect_rays,
                      importance=None if args.importance is None else tuple(args.importance))
     files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))

@@ -282,7 +282,8 @@ def test_cli_camera_drives_the_importance_method_on_an_mgf(tmp_path, box_mgf, op
 
 
 @pytest.mark.parametrize("options, gathered", [((), True), (("--no-final-gather",), False),
-                                              (("--gather-rays", "0"), True)])
+                                              (("--gather-rays", "0"), True),
+                                              (("--indirect-rays", "0"), True)])
 def test_final_gather_options_choose_the_image(tmp_path, box_mgf, options, gathered):
     # the saved image is the final gather (its mean the "gathered" sensor) unless
     # turned off, when it is the leaves' values (the "image_mean" sensor)

@@ -64,3 +64,27 @@ def test_same_seed_same_numbers_other_seed_close(cornell):
         # the default tolerance promises surface means within 2% of converged;
         # two seeds, each within 2%, then differ by at most 4%
         assert_allclose(other[name], mean[name], rtol=4e-2, err_msg=name)
+
+
+def test_links_from_the_light_are_not_scaled_with_the_rest_of_a_row(cornell):
+    # Transport.normalise makes each row of the closed box sum to 1 from its
+    # links to reflecting leaves; the light's links keep the factors their
+    # quadrature gave (capped only where they alone exceed the row), so the
+    # direct irradiance is the unscaled gather of the emission
+    solution = solve(closed(cornell, without=("short_block", "tall_block")), method="hr",
+                     tol=1e-2)
+    T = solution.transport
+    E = solution.E
+    assert T.emits.sum() > 0 and (T.tau_e <= 1).all()
+    raw = T._gather(E)
+    capped = T.tau_e < 1
+    assert capped.mean() < 0.05, "the light's links rarely exceed a row"
+    assert_allclose(T.irradiance(E)[~capped], raw[~capped], rtol=1e-12)
+    # the rest makes up each enclosed row: 1 to the rounding of the sweeps that
+    # balance the columns; a leaf that also sees the light's black back (the
+    # ceiling around it) or a gap at an edge is not enclosed and keeps its links'
+    row = T.row_sums()
+    one = np.isclose(row, 1.0, rtol=1e-3)
+    assert (one | np.isclose(row, T.coverage(), rtol=1e-9)).all()
+    assert one.mean() > 0.9
+    assert (np.abs(T.tau - 1) > 1e-3).any(), "the rows were scaled"

@@ -6,10 +6,13 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import analytic, make_surface, solve
+from solver.final_gather import indirect_at, smooth_over_surfaces
 from solver.form_factors import point_to_polygon
+from solver.hierarchy import roots_from_scene
 from solver.importance_sources import camera_rays
 from solver.path_tracing import trace_sensor
 from solver.scene import Camera, Scene
+from solver.visibility import Occluders
 
 # The gathered sensor must land within this many standard errors of the path
 # tracer, plus the bias of estimating each hit point's visible share of a
@@ -44,7 +47,7 @@ def test_gathered_pixel_is_rho_E_F_at_the_point_seen():
                          np.repeat(emitter[None], len(x), axis=0))[:, 0]
     T = sol.transport
     lit, receiver = (np.flatnonzero(sol.E[:, 0] > 0)[0], np.flatnonzero(sol.E[:, 0] == 0)[0])
-    expected = T.tau[receiver] * T.sigma[lit] * rho * E * F / np.pi
+    expected = T.tau_e[receiver] * rho * E * F / np.pi
     image = sol.images["camera"][..., 0].ravel()
     # the same closed form at points that differ by embree's float32 hit distances
     assert_allclose(image, expected, rtol=1e-6)
@@ -89,3 +92,42 @@ def test_without_final_gather_the_image_is_the_leaf_values():
     sensor = sol.stats["sensors"]["camera"]
     assert "gathered" not in sensor
     assert_allclose(sol.images["camera"].mean(axis=(0, 1)), sensor["image_mean"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_indirect_gather_is_the_point_factor_to_what_reflects(seed):
+    # a closed box whose ceiling alone reflects radiosity 1: a floor point's
+    # indirect irradiance is its closed-form point factor to the ceiling
+    rng = np.random.default_rng(seed)
+    h, tris = roots_from_scene(analytic.furnace(0.5))
+    ceiling = np.flatnonzero(h.normal[h.leaves, 2] < -0.5)
+    floor = np.flatnonzero(h.normal[h.leaves, 2] > 0.5)[0]
+    R = np.zeros((len(h.leaves), 1))
+    R[ceiling] = 1.0
+    x = rng.uniform(0.05, 0.95, (20, 3)) * [1, 1, 0]
+    n = np.tile(h.normal[floor], (len(x), 1))
+    rays = 1024
+    H = indirect_at(h, tris, Occluders(tris.triangles), R, h.leaves, x, n, rng, rays)[:, 0]
+    F = point_to_polygon(x[:, None], n, np.repeat(h.vertices[ceiling], len(x), axis=0))[:, 0]
+    # each point's estimate is a share of ``rays`` stratified rays: within
+    # SIGMAS binomial standard errors (stratification only narrows it)
+    assert (np.abs(H - F) <= SIGMAS * np.sqrt(F * (1 - F) / rays)).all()
+    assert np.ptp(F) > 0.05, "the points see the ceiling at different factors"
+
+
+def test_smoothing_averages_within_a_surface_and_never_across():
+    # two surfaces side by side, each a constant plus noise: smoothing keeps
+    # each surface's level to the last pixel at the edge and cuts the noise
+    rng = np.random.default_rng(3)
+    key = np.repeat(np.arange(2), 20)[None].repeat(16, axis=0)
+    level = np.where(key == 0, 1.0, 5.0)
+    H = (level + rng.normal(0, 0.1, key.shape))[..., None]
+    normal = np.broadcast_to([0.0, 0.0, 1.0], (*key.shape, 3))
+    smooth = smooth_over_surfaces(H, key, normal, 3)[..., 0]
+    assert_allclose(smooth, level, atol=0.15)  # no bleed: 5 - 1 would show at the edge
+    assert np.std(smooth - level) < 0.3 * np.std(H[..., 0] - level)
+    # a pixel facing elsewhere is its own surface
+    turned = normal.copy()
+    turned[:, :3] = [1.0, 0.0, 0.0]
+    H[:, :3] = 9.0
+    assert_allclose(smooth_over_surfaces(H, key, turned, 3)[:, :3, 0], 9.0)
