@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import SceneError
+from .geometry import cross
 from .scene import Camera, CameraPath, ObjectImportance, ViewVolume
 
 
@@ -110,7 +111,7 @@ def _inside_depth(poly, normal, points):
         ignored (the edge normals lie in the plane), which is the projection.
     """
     edges = np.roll(poly, -1, axis=-2) - poly
-    inward = np.cross(normal[:, None, None, :], edges)  # length |edge|: left of a CCW edge
+    inward = cross(normal[:, None, None, :], edges)  # length |edge|: left of a CCW edge
     length = np.linalg.norm(edges, axis=-1)
     side = np.einsum("mcvj,mcvj->mcv", points[:, None, None, :] - poly, inward)
     # a triangle's repeated vertex makes a zero-length edge that bounds nothing
