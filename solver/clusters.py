@@ -262,11 +262,14 @@ def orientation_weights(h, ends, toward, reach):
     # cos / r^2 from each root's centroid: the point factor, with the other end a
     # sphere rather than a point (r at least its radius; a root whose plane cuts
     # the sphere still sees part of it: the cosine of the nearest of its points)
-    r, height, rad = np.linalg.norm(d, axis=1), np.einsum("kj,kj->k", d, h.normal[q]), reach[l]
+    r, height, rad = (np.sqrt(np.einsum("kj,kj->k", d, d)),
+                      np.einsum("kj,kj->k", d, h.normal[q]), reach[l])
     c = np.clip((height + rad) / np.maximum(r + rad, 1e-300), 0.0, 1.0) / np.maximum(
         np.maximum(r, rad) ** 2, 1e-300)
-    c = np.where(h.is_cluster[ends][l], c, 1.0)
+    c[~h.is_cluster[ends][l]] = 1.0
     projected = np.bincount(l, h.area[q] * c, minlength=len(ends))
-    uniform = (projected <= 0)[l]
-    w = np.where(uniform, 1.0, c * h.area[ends][l] / np.where(uniform, 1.0, projected[l]))
+    uniform = projected <= 0
+    # scaled per link, then per entry: one division per link, not per root
+    w = c * np.where(uniform, 0.0, h.area[ends] / np.where(uniform, 1.0, projected))[l]
+    w[uniform[l]] = 1.0
     return q, l, w

@@ -58,6 +58,16 @@ class Links:
         """One Links from several."""
         return cls(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls)))
 
+    def reversed(self, h):
+        """The same links from the other end: by reciprocity A_i F_ij = A_j F_ji, the
+        visibility the same. Exact for the Monte Carlo estimate of a link with a
+        cluster at one end, whose point pairs serve either direction
+        (``_evaluate_clustered``); not for links between faces, integrated at
+        the receiver's cells."""
+        ratio = h.area[self.receiver] / h.area[self.source]
+        F0 = np.minimum(self.F0 * ratio, 1.0)
+        return Links(self.source, self.receiver, F0 * self.V, F0, self.spread * ratio, self.V)
+
     @classmethod
     def empty(cls):
         i, x = np.zeros(0, np.int64), np.zeros(0)
@@ -154,7 +164,7 @@ def _evaluate_clustered(h, receiver, source, occluders, rng, config):
     return Links(receiver, source, F, F0, F.copy(), V)
 
 
-def sample_surfaces(h, ids, others, count, rng, offset):
+def sample_surfaces(h, ids, others, count, rng, offset, weights=None):
     """Random points on the surfaces of link ends, from the mixture of ``_evaluate_clustered``.
 
     Parameters
@@ -169,6 +179,9 @@ def sample_surfaces(h, ids, others, count, rng, offset):
     rng : numpy.random.Generator
     offset : float, m
         The ray offset; points keep off the edges by ``shrink_for_area``.
+    weights : tuple of (k,) arrays, optional
+        ``clusters.orientation_weights(h, ids, ...)`` towards ``others``,
+        when the caller has them.
 
     Returns
     -------
@@ -178,7 +191,8 @@ def sample_surfaces(h, ids, others, count, rng, offset):
     g : (L, count) float64
         Uniform density over the mixture's at each point (at most 2).
     """
-    q, l, w = orientation_weights(h, ids, h.centroid[others], h.radius[others])
+    q, l, w = (orientation_weights(h, ids, h.centroid[others], h.radius[others])
+               if weights is None else weights)
     # mixture mass of each (root, link) entry; each link's entries sum to 1
     mass = h.area[q] * (0.5 + 0.5 * w) / h.area[ids][l]
     cumulative = np.concatenate([[0.0], np.cumsum(mass)])
@@ -524,6 +538,46 @@ def unoccluded_roots(h, triangles, max_pairs=TOLERANCES.shaft_test_size):
     return blockers < 0.5
 
 
+def _reverse_asked(h, receiver, source, among_r=None, among_s=None):
+    """(L,) bool: the links whose reverse is asked for too, the one of each such pair
+    with ``receiver > source`` (a link with itself never). With ``among_r, among_s``:
+    every link whose reverse is among those pairs instead."""
+    n = np.int64(len(h))
+    ask = receiver != source
+    if among_r is None:
+        among_r, among_s = receiver, source
+        ask &= receiver > source
+    keys = np.sort(among_r * n + among_s)
+    if not len(keys):
+        return np.zeros(len(receiver), bool)
+    wanted = source * n + receiver
+    return ask & (keys[np.minimum(np.searchsorted(keys, wanted), len(keys) - 1)] == wanted)
+
+
+def _reciprocal(h, receiver, source, later, occluders, rng, config, progress):
+    """``evaluate_batches`` of pairs asked both ways, each one way first (``later``: the others).
+
+    A link with a cluster at one end is estimated once and reversed
+    (``Links.reversed``). A link between faces is integrated at its
+    receiver's cells, so both ways are evaluated, but the second only where
+    the first found the source at all: visibility is symmetric, and most of
+    the initial pairs are wholly blocked (graz: 196,000 of 241,000 facing
+    pairs of faces).
+    """
+    once = evaluate_batches(h, receiver[~later], source[~later], occluders, rng, config,
+                            progress)
+    clustered = h.is_cluster[receiver[later]] | h.is_cluster[source[later]]
+    r, s = receiver[later][~clustered], source[later][~clustered]
+    found = _reverse_asked(h, r, s, once.receiver, once.source)
+    if progress is not None:
+        progress.update(int(later.sum() - found.sum()))
+    second = evaluate_batches(h, r[found], s[found], occluders, rng, config, progress)
+    flip = once.take((h.is_cluster[once.receiver] | h.is_cluster[once.source])
+                     & _reverse_asked(h, once.receiver, once.source, receiver[later],
+                                      source[later]))
+    return Links.concat([once, second, flip.reversed(h)])
+
+
 def evaluate_batches(h, receiver, source, occluders, rng, config, progress=None):
     """``evaluate`` over chunks of ``config.link_chunk`` pairs (bounded temporaries).
 
@@ -548,6 +602,9 @@ def evaluate_batches(h, receiver, source, occluders, rng, config, progress=None)
     own generator spawned from ``rng``, so the result does not depend on
     which thread finishes first.
     """
+    later = _reverse_asked(h, receiver, source)
+    if later.any():
+        return _reciprocal(h, receiver, source, later, occluders, rng, config, progress)
     chunks = [slice(lo, lo + config.link_chunk)
               for lo in range(0, len(receiver), config.link_chunk)]
 

@@ -373,9 +373,10 @@ class ClusterTransfer:
         cells = None if previous is None else previous.cells
         if occluders is not None and rng is not None:
             cells = root_cells(h, occluders.offset) if cells is None else cells
-            w_r = visible_weights(h, q_r, l_r, w_r, fresh.receiver, fresh.source, occluders,
+            ends_r, ends_s = (q_r, l_r, w_r), (q_s, l_s, w_s)
+            w_r = visible_weights(h, ends_r, fresh.receiver, fresh.source, ends_s, occluders,
                                   rng, cells)
-            w_s = visible_weights(h, q_s, l_s, w_s, fresh.source, fresh.receiver, occluders,
+            w_s = visible_weights(h, ends_s, fresh.source, fresh.receiver, ends_r, occluders,
                                   rng, cells)
         # most roots of a large cluster face away from the other end or are hidden
         # from it (graz: 83% of the weights): no entries for them
@@ -412,7 +413,7 @@ def _ratio(target, value, low, empty=0.0):
     return np.where(ok, np.clip(target / np.where(ok, value, 1.0), low, _MAX_SCALE), empty)
 
 
-def visible_weights(h, q, l, w, ends, others, occluders, rng, cells):
+def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cells):
     """Orientation weights times the share of each root that reaches the other end.
 
     A cluster link carries one visibility, the share of its point pairs
@@ -431,10 +432,12 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng, cells):
     Parameters
     ----------
     h : Hierarchy
-    q, l, w : (k,) int64, int64, float64
-        ``orientation_weights`` of the ends.
+    weights : tuple of (k,) int64, int64, float64
+        ``orientation_weights`` (q, l, w) of the ends.
     ends, others : (L,) int64
         The weighted end of each link and the other end.
+    other_weights : tuple
+        ``orientation_weights`` of the other ends, whose points the rays go to.
     occluders : Occluders
     rng : numpy.random.Generator
     cells : (r, 4**_WEIGHT_LEVEL, 3) float32, m
@@ -444,6 +447,7 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng, cells):
     -------
     (k,) float64
     """
+    q, l, w = weights
     mass = np.where(h.is_cluster[ends][l], h.area[q] * w, 0.0)
     total = np.bincount(l, mass, minlength=len(ends))
     tested = np.flatnonzero((mass > 0) & (mass >= TOLERANCES.weight_share * total[l]))
@@ -456,7 +460,7 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng, cells):
     k = 4 ** _WEIGHT_LEVEL
     count = min(2 * k, k * int(np.bincount(at).max()))
     y, n_y, _ = sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
-                                 occluders.offset)
+                                 occluders.offset, _restricted(other_weights, links_tested))
     y += np.float32(occluders.offset) * n_y.astype(np.float32)
     # entries come link by link; each takes k consecutive ends of its link's points
     pick = (k * ranks(np.bincount(at)))[:, None] % count + np.arange(k)
@@ -468,6 +472,14 @@ def visible_weights(h, q, l, w, ends, others, occluders, rng, cells):
     total = np.bincount(l, area, minlength=len(ends))
     ok = (total > 0)[l]
     return np.where(ok, seen * h.area[ends][l] / np.where(ok, total[l], 1.0), w)
+
+
+def _restricted(weights, links):
+    """``orientation_weights`` entries (q, l, w) of the sorted ``links`` only, l renumbered."""
+    q, l, w = weights
+    at = np.minimum(np.searchsorted(links, l), len(links) - 1)
+    keep = links[at] == l
+    return q[keep], at[keep], w[keep]
 
 
 def root_cells(h, offset):

@@ -9,7 +9,7 @@ from solver import analytic, geometry, solve
 from solver.clusters import cluster_roots, initial_pairs, split_self_links
 from solver.config import SolverConfig
 from solver.hierarchy import roots_from_scene
-from solver.links import evaluate
+from solver.links import evaluate, evaluate_batches
 from solver.scene import Scene
 from solver.scene_loader import make_surface
 from solver.transport import Transport
@@ -254,3 +254,38 @@ def test_visible_weights_give_a_shadowed_face_nothing():
         assert (H[on == 1] == 0).all() == seen, "visibility decides the dark plate's share"
         # either way the link's power is all handed out
         assert_allclose((T.leaf_area * H).sum(), h.area[plates] * links.F[0], rtol=1e-12)
+
+
+def test_links_asked_both_ways_keep_reciprocity_and_skip_blocked_returns():
+    # a cluster link's Monte Carlo estimate serves both directions: A_i F_ij = A_j F_ji
+    # to rounding (independent estimates would differ by their noise)
+    h, triangles = clustered(scattered_squares(np.random.default_rng(4)), 3)
+    receiver, source = initial_pairs(h, 1.5, 0.0)
+    links = evaluate_batches(h, receiver, source, Occluders(triangles.triangles),
+                             np.random.default_rng(0), SolverConfig())
+    n = len(h)
+    key, reverse = links.receiver * n + links.source, links.source * n + links.receiver
+    clustered_ = (h.is_cluster[links.receiver] | h.is_cluster[links.source]) & (reverse != key)
+    order = np.argsort(key)
+    partner = order[np.searchsorted(key, reverse[clustered_], sorter=order)]
+    assert_array_equal(key[partner], reverse[clustered_])
+    assert_allclose(h.area[links.receiver[clustered_]] * links.F[clustered_],
+                    h.area[links.source[clustered_]] * links.F[partner], rtol=1e-12)
+    assert len(np.unique(key)) == len(key)
+
+
+def test_a_face_pair_blocked_one_way_is_not_cast_the_other_way():
+    # two faces hidden from each other by a plate: the second direction casts no rays
+    squares = analytic.parallel_squares().surfaces
+    plate = make_surface("plate", [[[-1, -1, 0.5], [2, -1, 0.5], [2, 2, 0.5], [-1, 2, 0.5]]],
+                         0.0, two_sided=True)
+    h, triangles = roots_from_scene(Scene("hidden", squares + (plate,)))
+    occluders = Occluders(triangles.triangles)
+    a, b = 0, 1
+    one_way = evaluate_batches(h, np.array([b]), np.array([a]), occluders,
+                               np.random.default_rng(0), SolverConfig())
+    rays = occluders.rays
+    both = evaluate_batches(h, np.array([a, b]), np.array([b, a]), occluders,
+                            np.random.default_rng(0), SolverConfig())
+    assert len(one_way) == len(both) == 0
+    assert rays > 0 and occluders.rays == 2 * rays
