@@ -65,10 +65,12 @@ class Tolerances:
         In the final gather, a partly hidden link whose unoccluded share of
         a point's irradiance is below this keeps the link's visible fraction
         instead of casting rays from the point (``final_gather``).
-    gather_radius : int
+    gather_blur : float
         Pixels either side over which the indirect gather is smoothed
-        (``final_gather.smooth_over_surfaces``; graz at 16 rays: the pixel
-        noise 35% of the mean unsmoothed, 7% at 3, 6% at 5).
+        (``final_gather.smooth_over_surfaces``), as a share of the image
+        width: 3 at 160 pixels (graz at 16 rays: the pixel noise 35% of the
+        mean unsmoothed, 7% at 3 pixels), 13 at 640, where 3 left the walls
+        mottled.
     cluster_separation : float
         A link with a cluster at one end is made when the ends are farther
         apart than this many times the clusters' radii (``clusters.initial_pairs``):
@@ -92,7 +94,7 @@ class Tolerances:
     cluster_size: int = 8
     cluster_separation: float = 1.5
     gather_share: float = 1e-3
-    gather_radius: int = 3
+    gather_blur: float = 0.02
     weight_share: float = 1e-3
     contact: float = 1e-6
 

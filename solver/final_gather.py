@@ -37,8 +37,8 @@ from .links import cast_from, near_field
 
 # (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
 _CHUNK = 65536
-# rays per batch of the indirect gather: bounds its float64 (rays, 3) arrays
-_RAY_CHUNK = 1 << 21
+# rays per batch of the indirect gather: bounds locate's (rays, 4, 4, 3) float64 arrays
+_RAY_CHUNK = 1 << 18
 # normals this close (cosine) count as one side of one surface to the smoothing
 _ALIKE = 0.9
 
@@ -146,7 +146,9 @@ def smooth_over_surfaces(H, key, normal, radius):
     pixel; what they estimate, light reflected by the room, varies slowly
     across a surface. A box of (2 radius + 1)^2 pixels, cut at every change
     of surface or of normal (an edge-aware filter), averages the noise
-    down without blurring light across edges.
+    down without blurring light across edges. It is applied as a row pass
+    and then a column pass, each cut where the surface changes: the cost
+    grows with the radius, not its square.
 
     Parameters
     ----------
@@ -160,19 +162,23 @@ def smooth_over_surfaces(H, key, normal, radius):
     -------
     (height, width, c) float64
     """
-    pad = ((radius, radius), (radius, radius))
-    Hp = np.pad(H, pad + ((0, 0),))
-    kp = np.pad(key, pad, constant_values=-1)
-    np_ = np.pad(normal, pad + ((0, 0),))
+    for axis in (1, 0):
+        H = _smooth_along(H, key, normal, radius, axis)
+    return H
+
+
+def _smooth_along(H, key, normal, radius, axis):
+    """One pass of ``smooth_over_surfaces`` along image axis 0 (columns) or 1 (rows)."""
     total, count = np.zeros_like(H), np.zeros(key.shape)
-    height, width = key.shape
-    for dy in range(2 * radius + 1):
-        for dx in range(2 * radius + 1):
-            window = (slice(dy, dy + height), slice(dx, dx + width))
-            alike = ((kp[window] == key) & (key >= 0)
-                     & (np.einsum("ijk,ijk->ij", np_[window], normal) > _ALIKE))
-            total += np.where(alike[..., None], Hp[window], 0.0)
-            count += alike
+    for shift in range(-radius, radius + 1):
+        # np.roll wraps around; the wrapped pixels are masked off below
+        k, n, value = (np.roll(a, shift, axis=axis) for a in (key, normal, H))
+        index = np.arange(key.shape[axis]) - shift
+        inside = ((index >= 0) & (index < key.shape[axis])).reshape(
+            (-1, 1) if axis == 0 else (1, -1))
+        alike = inside & (k == key) & (key >= 0) & (np.einsum("ijk,ijk->ij", n, normal) > _ALIKE)
+        total += np.where(alike[..., None], value, 0.0)
+        count += alike
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)
 
 

@@ -467,7 +467,7 @@ def on_pixels(hits, H, shape, surface, normal):
         out[hits.ray] = values
         return out.reshape(*shape, *values.shape[1:])
     smooth = smooth_over_surfaces(image(H, 0.0), image(surface, -1), image(normal, 0.0),
-                                  TOLERANCES.gather_radius)
+                                  max(1, round(TOLERANCES.gather_blur * shape[1])))
     return smooth.reshape(-1, H.shape[1])[hits.ray]
 
 
