@@ -38,7 +38,7 @@ from .links import cast_from, near_field
 # (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
 _CHUNK = 65536
 # rays per batch of the indirect gather: bounds locate's (rays, 4, 4, 3) float64 arrays
-_RAY_CHUNK = 1 << 18
+_RAY_CHUNK = 1 << 16
 # normals this close (cosine) count as one side of one surface to the smoothing
 _ALIKE = 0.9
 

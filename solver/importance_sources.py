@@ -94,29 +94,27 @@ def path_cameras(path):
             for i in range(frames)]
 
 
-def _inside_depth(poly, normal, points):
-    """Smallest signed distance (m) of points to the edges of convex polygons.
-
-    Parameters
-    ----------
-    poly : (m, c, 4, 3) float64, m
-    normal : (m, 3) float64
-        Unit normal of the plane all c polygons of a row lie in.
-    points : (m, 3) float64, m
+def _edge_planes(h):
+    """Each element's edges as in-plane lines: unit inward normals and offsets.
 
     Returns
     -------
-    (m, c) float64, m
-        Positive inside, negative outside; the off-plane part of a point is
-        ignored (the edge normals lie in the plane), which is the projection.
+    inward : (n, 4, 3) float64
+        Unit, in the element's plane, pointing inside (left of a CCW edge).
+    offset : (n, 4) float64, m
+        ``inward . vertex``: a point's signed distance to the edge is
+        ``inward . point - offset``, the off-plane part ignored (the
+        projection). A triangle's repeated vertex makes a zero-length edge
+        that bounds nothing: its offset is -inf.
     """
-    edges = np.roll(poly, -1, axis=-2) - poly
-    inward = cross(normal[:, None, None, :], edges)  # length |edge|: left of a CCW edge
-    length = np.linalg.norm(edges, axis=-1)
-    side = np.einsum("mcvj,mcvj->mcv", points[:, None, None, :] - poly, inward)
-    # a triangle's repeated vertex makes a zero-length edge that bounds nothing
-    dist = np.divide(side, length, out=np.full_like(side, np.inf), where=length > 0)
-    return dist.min(axis=-1)
+    poly = h.vertices
+    edges = np.roll(poly, -1, axis=1) - poly
+    inward = cross(h.normal[:, None, :], edges)
+    length = np.sqrt(np.einsum("nvj,nvj->nv", inward, inward))
+    unit = np.divide(inward, length[..., None], out=np.zeros_like(inward),
+                     where=length[..., None] > 0)
+    offset = np.where(length > 0, np.einsum("nvj,nvj->nv", unit, poly), -np.inf)
+    return unit, offset
 
 
 def locate(h, roots, points):
@@ -140,9 +138,14 @@ def locate(h, roots, points):
     node = np.array(roots, dtype=np.int64)
     points = np.asarray(points, float)
     todo = np.flatnonzero(h.first_child[node] >= 0)
+    if not len(todo):
+        return node
+    inward, offset = _edge_planes(h)
     while len(todo):
         kids = h.first_child[node[todo]][:, None] + np.arange(4)
-        depth = _inside_depth(h.vertices[kids], h.normal[node[todo]], points[todo])
+        # smallest signed distance to a child's edges: positive inside it
+        depth = (np.einsum("mcvj,mj->mcv", inward[kids], points[todo])
+                 - offset[kids]).min(axis=-1)
         node[todo] = kids[np.arange(len(todo)), depth.argmax(axis=1)]
         todo = todo[h.first_child[node[todo]] >= 0]
     return node
