@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import cross
+from .geometry import inward_edges
 from .hierarchy import ranks
 
 
@@ -189,11 +189,7 @@ def crosses_interior(poly, normal, a, b, tol):
     -------
     (p,) bool
     """
-    edge = np.roll(poly, -1, axis=1) - poly
-    inward = cross(normal[:, None], edge)
-    norm = np.linalg.norm(inward, axis=2)
-    real = norm > 0
-    inward = inward / np.where(real, norm, 1.0)[..., None]
+    inward, real = inward_edges(poly, normal)
     # Cyrus-Beck: the parameter interval of a + u (b - a) inside every edge's half plane
     h0 = np.einsum("pkj,pkj->pk", a[:, None] - poly, inward) - tol
     dh = np.einsum("pj,pkj->pk", b - a, inward)

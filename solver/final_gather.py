@@ -76,8 +76,7 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
     enough = TOLERANCES.gather_share * T.irradiance(B).mean(axis=1)[row]
     # links from sources that send nothing (all but the lights, gathering E) are skipped
     sends = np.logical_or.reduce([(R != 0).any(axis=1) for _, R in pulled])
-    faces = links.take(~(h.is_cluster[links.receiver] | h.is_cluster[links.source])
-                       & sends[links.source])
+    faces = links.take(~links.clustered(h) & sends[links.source])
     point, link = _point_links(h, faces, leaf)
     near = np.zeros(len(faces), bool)
     partial = np.unique(link[faces.V[link] < 1])

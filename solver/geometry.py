@@ -26,6 +26,29 @@ def cross(a, b):
     return out
 
 
+def inward_edges(poly, normal):
+    """Unit in-plane normals of convex polygons' edges, pointing inside.
+
+    Parameters
+    ----------
+    poly : (..., k, 3) float64, m
+        Counter-clockwise about ``normal``; a triangle may repeat a vertex.
+    normal : (..., 3) float64
+        Unit normal of each polygon's plane.
+
+    Returns
+    -------
+    inward : (..., k, 3) float64
+        Edge v_i -> v_i+1's normal (left of it), 0 for a zero-length edge.
+    real : (..., k) bool
+        The edges of non-zero length: a repeated vertex bounds nothing.
+    """
+    inward = cross(normal[..., None, :], np.roll(poly, -1, axis=-2) - poly)
+    length = np.linalg.norm(inward, axis=-1)
+    real = length > 0
+    return inward / np.where(real, length, 1.0)[..., None], real
+
+
 def newell(poly):
     """Twice the vector area of planar polygons.
 

@@ -185,6 +185,15 @@ def ranks(counts):
     return np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
 
 
+def find(keys, wanted):
+    """(k,) int64: the position of each ``wanted`` key in ``keys``, -1 where it is absent."""
+    if not len(keys):
+        return np.full(len(wanted), -1)
+    order = np.argsort(keys)
+    at = order[np.minimum(np.searchsorted(keys, wanted, sorter=order), len(order) - 1)]
+    return np.where(keys[at] == wanted, at, -1)
+
+
 def _radius(vertices, centroid):
     """(n,) float64, m: largest vertex distance from the centroid of (n, 4, 3) polygons."""
     return np.linalg.norm(vertices - centroid[:, None], axis=2).max(axis=1)

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import SceneError
-from .geometry import cross
+from .geometry import inward_edges
 from .scene import Camera, CameraPath, ObjectImportance, ViewVolume
 
 
@@ -107,14 +107,8 @@ def _edge_planes(h):
         projection). A triangle's repeated vertex makes a zero-length edge
         that bounds nothing: its offset is -inf.
     """
-    poly = h.vertices
-    edges = np.roll(poly, -1, axis=1) - poly
-    inward = cross(h.normal[:, None, :], edges)
-    length = np.sqrt(np.einsum("nvj,nvj->nv", inward, inward))
-    unit = np.divide(inward, length[..., None], out=np.zeros_like(inward),
-                     where=length[..., None] > 0)
-    offset = np.where(length > 0, np.einsum("nvj,nvj->nv", unit, poly), -np.inf)
-    return unit, offset
+    inward, real = inward_edges(h.vertices, h.normal)
+    return inward, np.where(real, np.einsum("nvj,nvj->nv", inward, h.vertices), -np.inf)
 
 
 def locate(h, roots, points):

@@ -16,6 +16,7 @@ from .clusters import orientation_weights
 from .config import TOLERANCES
 from .errors import NonFiniteError
 from .form_factors import clip_to_front, point_factors
+from .hierarchy import find
 
 
 @dataclass
@@ -57,6 +58,10 @@ class Links:
     def concat(cls, parts):
         """One Links from several."""
         return cls(*(np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls)))
+
+    def clustered(self, h):
+        """(L,) bool: the links with a cluster at one end (or both)."""
+        return h.is_cluster[self.receiver] | h.is_cluster[self.source]
 
     def reversed(self, h):
         """The same links from the other end: by reciprocity A_i F_ij = A_j F_ji, the
@@ -547,11 +552,7 @@ def _reverse_asked(h, receiver, source, among_r=None, among_s=None):
     if among_r is None:
         among_r, among_s = receiver, source
         ask &= receiver > source
-    keys = np.sort(among_r * n + among_s)
-    if not len(keys):
-        return np.zeros(len(receiver), bool)
-    wanted = source * n + receiver
-    return ask & (keys[np.minimum(np.searchsorted(keys, wanted), len(keys) - 1)] == wanted)
+    return ask & (find(among_r * n + among_s, source * n + receiver) >= 0)
 
 
 def _reciprocal(h, receiver, source, later, occluders, rng, config, progress):
@@ -572,9 +573,8 @@ def _reciprocal(h, receiver, source, later, occluders, rng, config, progress):
     if progress is not None:
         progress.update(int(later.sum() - found.sum()))
     second = evaluate_batches(h, r[found], s[found], occluders, rng, config, progress)
-    flip = once.take((h.is_cluster[once.receiver] | h.is_cluster[once.source])
-                     & _reverse_asked(h, once.receiver, once.source, receiver[later],
-                                      source[later]))
+    flip = once.take(once.clustered(h) & _reverse_asked(h, once.receiver, once.source,
+                                                        receiver[later], source[later]))
     return Links.concat([once, second, flip.reversed(h)])
 
 

@@ -31,7 +31,7 @@ import scipy.sparse.linalg as spla
 from . import geometry
 from .clusters import orientation_weights
 from .config import TOLERANCES
-from .hierarchy import ranks
+from .hierarchy import find, ranks
 from .links import sample_surfaces
 
 # Krylov subspace kept between GMRES restarts: enough for reflectance 0.99
@@ -119,7 +119,7 @@ class Transport:
         """
         leaves, P = h.push_matrix()
         n = len(h)
-        clustered = h.is_cluster[links.receiver] | h.is_cluster[links.source]
+        clustered = links.clustered(h)
         faces = links.take(~clustered)
         K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
@@ -362,7 +362,7 @@ class ClusterTransfer:
         """
         n = len(h)
         key = (links.receiver << 32) | links.source
-        at = _find(previous.key, key) if previous is not None else np.full(len(key), -1)
+        at = find(previous.key, key) if previous is not None else np.full(len(key), -1)
         known = at >= 0
         old = at[known]
         fresh = links.take(~known)
@@ -395,16 +395,7 @@ class ClusterTransfer:
 
     def index(self, links):
         """(L,) int64: each link's column here, -1 for the links between faces."""
-        return _find(self.key, (links.receiver << 32) | links.source)
-
-
-def _find(keys, wanted):
-    """(k,) int64: the position of each ``wanted`` key in ``keys``, -1 where it is absent."""
-    if not len(keys):
-        return np.full(len(wanted), -1)
-    order = np.argsort(keys)
-    at = order[np.minimum(np.searchsorted(keys, wanted, sorter=order), len(order) - 1)]
-    return np.where(keys[at] == wanted, at, -1)
+        return find(self.key, (links.receiver << 32) | links.source)
 
 
 def _ratio(target, value, low, empty=0.0):
@@ -475,10 +466,10 @@ def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cel
 
 
 def _restricted(weights, links):
-    """``orientation_weights`` entries (q, l, w) of the sorted ``links`` only, l renumbered."""
+    """``orientation_weights`` entries (q, l, w) of ``links`` only, l renumbered."""
     q, l, w = weights
-    at = np.minimum(np.searchsorted(links, l), len(links) - 1)
-    keep = links[at] == l
+    at = find(links, l)
+    keep = at >= 0
     return q[keep], at[keep], w[keep]
 
 
