@@ -113,9 +113,11 @@ def test_round_trip_units_padding_and_defaults(tmp_path):
         assert_allclose(surface.vertices[surface.faces], 1e-3 * np.array(polygons), rtol=1e-15)
     assert len(walls.vertices) == 6, "equal vertices of the two quads are shared"
     assert_allclose(walls.rho, [0.25] * 3)
-    assert_allclose(walls.E, 0) and not walls.two_sided and walls.remesh is None
+    assert_allclose(walls.E, 0)
+    assert not walls.two_sided and walls.remesh is None
     assert_allclose(floor.rho, [0.1, 0.2, 0.3])
-    assert_allclose(floor.E, [1, 2, 3]) and floor.two_sided
+    assert_allclose(floor.E, [1, 2, 3])
+    assert floor.two_sided
 
 
 def test_transform_scale_rotate_translate(tmp_path):
@@ -213,8 +215,10 @@ def test_obj_scene_one_surface_per_material(tmp_path):
     scene = load_scene(write(tmp_path, OBJ, "room.obj"))
     assert scene.name == "room" and [s.name for s in scene.surfaces] == ["white", "lamp"]
     white, lamp = scene.surfaces
-    assert_allclose(white.rho, [0.7, 0.6, 0.5]) and assert_allclose(white.E, 0)
-    assert_allclose(lamp.rho, [0.2] * 3) and assert_allclose(lamp.E, [5, 4, 3])
+    assert_allclose(white.rho, [0.7, 0.6, 0.5])
+    assert_allclose(white.E, 0)
+    assert_allclose(lamp.rho, [0.2] * 3)
+    assert_allclose(lamp.E, [5, 4, 3])
     assert white.faces.shape == (2, 4) and lamp.faces.shape == (1, 4)
     assert_allclose(lamp.vertices[lamp.faces[0, :3]], [[0, 0, 0], [1, 0, 0], [0, 0, 1]])
     assert len(white.vertices) == 5 and len(lamp.vertices) == 3, "only the vertices used"
@@ -277,7 +281,8 @@ def test_include_brings_the_mgf_surfaces_with_their_materials(tmp_path, box_mgf,
     assert lamp.E[0] > lamp.E[2] > 0  # 3000 K is warm
     camera, walls = scene.importance
     assert isinstance(camera, Camera) and camera.name == "cam"
-    assert_allclose(camera.target, [0.5, 1, 0.5]) and camera.resolution == (16, 9)
+    assert_allclose(camera.target, [0.5, 1, 0.5])
+    assert camera.resolution == (16, 9)
     assert walls == ObjectImportance("walls", ("white",))
 
 
@@ -530,12 +535,15 @@ def test_importance_tables_parse_into_dataclasses(tmp_path):
     camera, path, volume, statue, unnamed = scene.importance
     assert scene.combine == "sum"
     assert isinstance(camera, Camera) and camera.name == "cam"
-    assert_allclose(camera.eye, [0.005, 0.005, 0.01]) and assert_allclose(camera.up, [0, 1, 0])
+    assert_allclose(camera.eye, [0.005, 0.005, 0.01])
+    assert_allclose(camera.up, [0, 1, 0])
     assert (camera.fov, camera.resolution) == (40.0, (32, 24))
     assert isinstance(path, CameraPath) and path.frames == 10 and path.eyes.shape == (2, 3)
-    assert_allclose(path.eyes[1], [0.02, 0, 0.01]) and assert_allclose(path.targets, 0)
+    assert_allclose(path.eyes[1], [0.02, 0, 0.01])
+    assert_allclose(path.targets, 0)
     assert isinstance(volume, ViewVolume) and volume.samples == 100
-    assert_allclose(volume.hi, 0.01) and assert_allclose(volume.direction, [0, 0, 1])
+    assert_allclose(volume.hi, 0.01)
+    assert_allclose(volume.direction, [0, 0, 1])
     assert volume.half_angle == 30.0
     assert statue == ObjectImportance("statue", ("floor",))
     assert unnamed.name == "camera4"
