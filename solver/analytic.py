@@ -1,4 +1,4 @@
-"""Analytic scenes with textbook answers (DESIGN.md section 4), built in code.
+"""Analytic scenes with textbook answers (docs/design.md section 4), built in code.
 
 Howell's catalogue values of the form factors, and closed boxes for the
 furnace test (B = E / (1 - rho) everywhere).

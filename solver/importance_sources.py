@@ -1,7 +1,7 @@
 """Direct importance S on the leaves, from cameras, camera paths, audience volumes and objects.
 
 Every source is normalised so that the sensor response <S, B> = sum_i A_i S_i B_i
-is the mean radiance (W/m^2/sr) the sensor sees, radiance being B / pi (DESIGN.md
+is the mean radiance (W/m^2/sr) the sensor sees, radiance being B / pi (docs/design.md
 section 1): a ray that hits leaf i contributes 1 / (pi N A_i) to S_i, N the rays
 cast, misses and black back faces included (they see nothing, i.e. radiance 0).
 Fields are (n_leaves,) float64 in the order of ``Hierarchy.leaves``, in 1/(sr m^2),

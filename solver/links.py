@@ -2,7 +2,7 @@
 
 A link's form factor is the closed-form point-to-polygon factor at the
 receiver's quadrature points, each weighted by the visible fraction of jittered
-rays from its quadrature cell to the source (DESIGN.md section 3).
+rays from its quadrature cell to the source (docs/design.md section 5).
 """
 from __future__ import annotations
 

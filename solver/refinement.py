@@ -78,7 +78,7 @@ def contact_error(h, links, T, B, contact, importance=None):
     error falls by four whichever end is split, and BF refinement splits the
     larger end (Hanrahan et al. 1991), the source, until each link is small,
     while the floor element still averages its lit and its dark part (the
-    4 x 4 m room of DESIGN.md section 6 ended with its contact-line leaves no
+    4 x 4 m room of docs/design.md section 6 ended with its contact-line leaves no
     smaller than the rest of the floor). Nor do the rays single it out: with
     4 receiver cells, a boundary through a corner of an element shows as a
     few blocked rays in one cell, the same as a penumbra. The element's
@@ -196,7 +196,7 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     closed scene). Links held at an ancestor would be integrated over the
     ancestor's points instead; their row sums miss 1 by the variation of the
     point factor across the ancestor, an error a reflectance of 0.99
-    amplifies a hundredfold (DESIGN.md section 6, the furnace).
+    amplifies a hundredfold (docs/design.md section 6, the furnace).
 
     A cluster's link with itself is replaced by the links between its
     children (``clusters.split_self_links``); it does not move with the

@@ -7,7 +7,7 @@ K the link matrix (K[i, j] = F_ij), one bounce is
     B <- E + rho * P K R B            (gather at every level, push to the leaves)
 
 and importance, its adjoint under the area-weighted inner product
-(DESIGN.md section 1), flows the other way on the same links:
+(docs/design.md section 1), flows the other way on the same links:
 
     I <- S + P A^-1 K^T P^T (A rho I).
 

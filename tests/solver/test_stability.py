@@ -1,4 +1,4 @@
-"""Where radiosity methods fail (DESIGN.md section 6): one test, or set, per case.
+"""Where radiosity methods fail (docs/design.md section 6): one test, or set, per case.
 
 Each case asserts the physically right behaviour. Where the solver does not
 (yet) behave so, the test is marked ``xfail(strict=True)`` with the numbers
