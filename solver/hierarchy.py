@@ -271,7 +271,8 @@ def roots_from_scene(scene):
         k = len(s.faces)
         orders = [s.faces]
         if s.two_sided:
-            orders.append(np.where(is_tri[:, None], s.faces[:, [0, 2, 1, 1]], s.faces[:, [0, 3, 2, 1]]))
+            orders.append(np.where(is_tri[:, None], s.faces[:, [0, 2, 1, 1]],
+                                   s.faces[:, [0, 3, 2, 1]]))
         for faces in orders:
             verts.append(s.vertices[faces])
             tris.append(is_tri)

@@ -227,7 +227,8 @@ def pass_error(state, T, B):
     if config.method == "hr":
         roots = h.roots
         importance, oracle = None, "bound"
-        threshold = tol * float((h.area[roots, None] * state.E[h.surface[roots]]).mean(axis=1).sum())
+        emitted = h.area[roots, None] * state.E[h.surface[roots]]
+        threshold = tol * float(emitted.mean(axis=1).sum())
     else:
         S = combine_sources(direct_fields(state), state.scene.combine)
         I = solve_importance(state, T, S, rtol=_pass_rtol(config))

@@ -38,7 +38,8 @@ def scattered_squares(rng, count=60):
     v /= np.linalg.norm(v, axis=1, keepdims=True)
     size = rng.uniform(0.05, 0.4, (count, 1, 1))
     corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], float)
-    quads = centre[:, None] + size * (corners[None, :, :1] * u[:, None] + corners[None, :, 1:] * v[:, None])
+    quads = centre[:, None] + size * (corners[None, :, :1] * u[:, None]
+                                      + corners[None, :, 1:] * v[:, None])
     return Scene("cloud", (make_surface("squares", quads, 0.5, 0.0, two_sided=True),))
 
 
@@ -232,7 +233,8 @@ def test_visible_weights_give_a_shadowed_face_nothing():
     up = tiled(analytic.square(0.0)[None], 1)
     lamp = analytic.square(0.0, facing=-1.0)[None] * np.array([0.2, 0.2, 1.0]) + [1.0, 0.4, 5.0]
     board = analytic.square(0.0)[None] * np.array([1.2, 1.2, 1.0]) + [1.4, -0.1, 1.0]
-    scene = Scene("shadow", (make_surface("lit", up, 0.5), make_surface("dark", up + [1.5, 0, 0], 0.5),
+    scene = Scene("shadow", (make_surface("lit", up, 0.5),
+                             make_surface("dark", up + [1.5, 0, 0], 0.5),
                              make_surface("board", board, 0.5, two_sided=True),
                              make_surface("lamp", lamp, 0.0, 1.0)))
     # the plates in a tree (one cluster) of their own
@@ -245,7 +247,7 @@ def test_visible_weights_give_a_shadowed_face_nothing():
                      np.random.default_rng(1), SolverConfig(cluster_points=4000))
     assert 0.2 < links.V[0] < 0.8, "the board hides part of the cluster"
     rho = np.array([[0.5], [0.5], [0.5], [0.0]])
-    for seen, blind in ((True, False), (False, True)):
+    for seen in (True, False):
         T = Transport.build(h, links, rho, normalise=False,
                             **({"occluders": occluders, "rng": np.random.default_rng(2)}
                                if seen else {}))

@@ -46,7 +46,7 @@ def test_gathered_pixel_is_rho_E_F_at_the_point_seen():
     F = point_to_polygon(x[:, None], np.tile([0.0, 0.0, 1.0], (len(x), 1)),
                          np.repeat(emitter[None], len(x), axis=0))[:, 0]
     T = sol.transport
-    lit, receiver = (np.flatnonzero(sol.E[:, 0] > 0)[0], np.flatnonzero(sol.E[:, 0] == 0)[0])
+    receiver = np.flatnonzero(sol.E[:, 0] == 0)[0]
     expected = T.tau_e[receiver] * rho * E * F / np.pi
     image = sol.images["camera"][..., 0].ravel()
     # the same closed form at points that differ by embree's float32 hit distances
