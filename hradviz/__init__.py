@@ -5,9 +5,12 @@ Examples
 >>> import hradviz
 >>> result = hradviz.load_result("out/cornell")                       # doctest: +SKIP
 >>> hradviz.plot(result, field="importance").screenshot("imp.png")    # doctest: +SKIP
->>> hradviz.figure(result).screenshot("figure.png")                    # doctest: +SKIP
+>>> hradviz.figure(result).savefig("figure.pdf")                       # doctest: +SKIP
 """
-from .plotting import figure, plot
+from .figures import figure, picture, radiance_view, write_picture
+from .plotting import plot
 from .results import load_result
+from .tonemap import tone_map
 
-__all__ = ["figure", "load_result", "plot"]
+__all__ = ["figure", "load_result", "picture", "plot", "radiance_view", "tone_map",
+           "write_picture"]

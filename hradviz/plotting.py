@@ -1,17 +1,22 @@
-"""Pictures of a solution: tone-mapped radiance, importance and error fields, the refinement mesh.
+"""Pictures of a solution's leaves in 3D: radiance, importance and error fields, the mesh.
 
-Radiosity is shown as radiance L = B / pi, exposed and sRGB-encoded into an RGB
-cell array drawn with lighting off: the solution is the shading. Importance,
-direct importance, the link error, element area and irradiance are drawn on a
-logarithmic colour scale (cells at 0 in a neutral dark grey), the refinement
-level on a discrete linear one. Importance sources are drawn as overlays:
-cameras as frusta, camera paths as a polyline through the eyes with small
-frusta, audience volumes as a wireframe box with their cone axis as an arrow,
-object surfaces as a contrasting outline.
+Radiosity is shown as radiance L = B / pi, tone-mapped (``hradviz.tonemap``)
+into an RGB array drawn with lighting off: the solution is the shading,
+interpolated over a crack-free triangulation by default, flat (the leaves as
+they are) on request. Importance, direct importance, the link error, element
+area and irradiance are drawn on a logarithmic colour scale (cells at 0 in
+grey), the refinement level and the error bands on discrete ones. Importance
+sources are drawn as thin overlays in colours no colour map uses: cameras as
+frusta, camera paths as the curve through their eyes with a few frusta,
+audience volumes as a wireframe box with their cone axis as a line arrow,
+object surfaces as an outline.
 
 Back faces are culled: each leaf is drawn on its front side only, the side the
 solver lights (two-sided surfaces have a leaf for each side), so an outside
 view of a closed room looks into it through the walls that face away.
+
+Pictures seen from a camera with the solver's final gather, and figures for
+print, are composed in ``hradviz.figures``.
 """
 from __future__ import annotations
 
@@ -24,20 +29,26 @@ import numpy as np
 from solver.importance_sources import path_cameras
 from solver.scene import Camera, CameraPath, ObjectImportance, ViewVolume
 
-from .results import ResultError, as_result, cell_values
+from .errors import ResultError
+from .results import as_result, cell_values
+from .tonemap import LUMINANCE, auto_exposure, tone_map
 
-__all__ = ["FIELDS", "conforming_triangulation", "figure", "plot", "tone_map"]
+__all__ = ["FIELDS", "conforming_triangulation", "plot"]
 
-#: Rec. 709 / sRGB luminance weights of linear RGB.
-LUMINANCE = np.array([0.2126, 0.7152, 0.0722])
 #: Colour of cells whose value is 0 on a logarithmic scale (no importance, no error).
-ZERO_COLOR = (0.25, 0.25, 0.25)
-#: Colours of the overlays.
-FRUSTUM_COLOR = "#ff8c00"
-PATH_COLOR = "#00bcd4"
-VOLUME_COLOR = "#ffd400"
-OBJECT_COLOR = "#ff00ff"
+ZERO_COLOR = (0.5, 0.5, 0.5)
+#: Colours of the overlays: none of them is in viridis or cividis, the colour maps
+#: of the fields, so an overlay never reads as a value.
+FRUSTUM_COLOR = "#e41a1c"
+PATH_COLOR = FRUSTUM_COLOR
+VOLUME_COLOR = "#ff00ff"
+OBJECT_COLOR = "#ff7f00"
+LINK_COLOR = "#000000"
 EDGE_COLOR = (0.1, 0.1, 0.1)
+#: Frusta drawn along a camera path (its first, middle and last frame).
+PATH_FRUSTA = 3
+#: Cumulative shares of the total link error that bound the bands of ``error_share``.
+ERROR_SHARES = (0.5, 0.9, 0.99)
 
 
 @dataclass(frozen=True)
@@ -46,7 +57,7 @@ class FieldSpec:
 
     Attributes
     ----------
-    kind : {"rgb", "log", "level"}
+    kind : {"rgb", "log", "level", "share"}
     title : str
         Scalar bar title, with the unit.
     cmap : str
@@ -61,91 +72,20 @@ class FieldSpec:
 
 
 #: The fields ``plot`` can show. (n, 3) arrays other than radiosity are shown
-#: by their channel mean.
+#: by their channel mean. Colour maps are perceptually uniform and readable with
+#: colour-blindness (viridis, cividis).
 FIELDS = {
     "radiosity": FieldSpec("rgb", "radiance L = B/pi, W/(m² sr)", None, "radiosity"),
     "importance": FieldSpec("log", "importance, 1/(sr m²)", "viridis", "importance"),
     "direct_importance": FieldSpec("log", "direct importance, 1/(sr m²)", "viridis",
                                    "direct_importance"),
-    "error": FieldSpec("log", "error at the sensor, W/(m² sr)", "inferno", "error"),
+    "error": FieldSpec("log", "error at the sensor, W/(m² sr)", "cividis", "error"),
+    "error_share": FieldSpec("share", "share of the total link error, largest first",
+                             "cividis_r", "error"),
     "level": FieldSpec("level", "level", "viridis", "level"),
     "area": FieldSpec("log", "element area, m²", "cividis", "area"),
-    "irradiance": FieldSpec("log", "irradiance, W/m²", "plasma", "irradiance"),
+    "irradiance": FieldSpec("log", "irradiance, W/m²", "viridis", "irradiance"),
 }
-
-
-# --------------------------------------------------------------------------- tone mapping
-
-def srgb_encode(linear):
-    """The sRGB transfer curve (IEC 61966-2-1) of linear values in [0, 1] (clipped)."""
-    x = np.clip(np.asarray(linear, dtype=np.float64), 0.0, 1.0)
-    return np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-
-
-def _weighted_percentile(values, weights, q):
-    """The ``q``-th percentile (0-100) of ``values`` weighted by ``weights``."""
-    order = np.argsort(values)
-    v, w = values[order], weights[order]
-    cum = np.cumsum(w)
-    if cum[-1] <= 0:
-        return float(np.percentile(values, q))
-    return float(v[min(np.searchsorted(cum, q / 100 * cum[-1]), len(v) - 1)])
-
-
-def auto_exposure(radiance, emission=None, area=None, percentile=99.0):
-    """The exposure that maps the ``percentile`` of non-emitter luminance to 1.
-
-    Parameters
-    ----------
-    radiance : (n, 3) float64, W/(m² sr)
-    emission : (n, 3) float64, optional
-        Cells that emit are left out (they would set the exposure to the lamp).
-    area : (n,) float64, m², optional
-        Percentile weights (so that a finely refined corner does not count more).
-    percentile : float
-
-    Returns
-    -------
-    float, m² sr / W
-        1 if every cell is black.
-
-    Examples
-    --------
-    >>> auto_exposure(np.array([[0.5, 0.5, 0.5], [2.0, 2.0, 2.0]]), percentile=100)
-    0.5
-    """
-    radiance = np.asarray(radiance, dtype=np.float64).reshape(len(radiance), -1)
-    lum = radiance @ LUMINANCE if radiance.shape[1] == 3 else radiance.mean(axis=1)
-    keep = np.ones(len(lum), bool)
-    if emission is not None:
-        keep = ~(np.asarray(emission).reshape(len(lum), -1) > 0).any(axis=1)
-        keep = keep if keep.any() else np.ones(len(lum), bool)
-    weights = np.ones(len(lum)) if area is None else np.asarray(area, float)
-    level = _weighted_percentile(lum[keep], weights[keep], percentile)
-    if not np.isfinite(level) or level <= 0:
-        level = float(lum.max()) if len(lum) else 0.0
-    return 1.0 / level if np.isfinite(level) and level > 0 else 1.0
-
-
-def tone_map(radiance, exposure):
-    """Linear radiance to display sRGB: ``srgb_encode(exposure * radiance)`` as uint8.
-
-    Parameters
-    ----------
-    radiance : (n, 3) float64, W/(m² sr)
-    exposure : float, m² sr / W
-        Radiance times exposure is the linear display value; 1 is full white.
-
-    Returns
-    -------
-    (n, 3) uint8
-
-    Examples
-    --------
-    >>> tone_map(np.array([[0.0, 0.5, 4.0]]), 0.5).tolist()
-    [[0, 137, 255]]
-    """
-    return np.round(255 * srgb_encode(exposure * np.asarray(radiance, float))).astype(np.uint8)
 
 
 # --------------------------------------------------------------------------- smooth display
@@ -429,7 +369,66 @@ def _object_outline(mesh, names, surfaces):
                                            manifold_edges=False, non_manifold_edges=False)
 
 
-def add_overlays(plotter, result, view=None, line_width=2):
+def _arrow_lines(start, direction, length):
+    """A line arrow: a shaft of ``length`` along unit ``direction`` and a two-stroke head."""
+    import pyvista as pv
+
+    side = np.cross(direction, [0.0, 0.0, 1.0] if abs(direction[2]) < 0.9 else [1.0, 0, 0])
+    side /= np.linalg.norm(side)
+    tip = start + length * direction
+    back = tip - 0.25 * length * direction
+    points = np.array([start, tip, back + 0.12 * length * side, back - 0.12 * length * side])
+    return pv.PolyData(points, lines=np.array([2, 0, 1, 2, 1, 2, 2, 1, 3]))
+
+
+def overlay_meshes(result, view=None):
+    """What ``add_overlays`` draws: (source name, kind, colour, lines) per overlay.
+
+    Cameras are frusta (never the viewing camera's own), a camera path is the
+    curve through its frames' eyes with ``PATH_FRUSTA`` small frusta, a view
+    volume its box and its cone axis as a line arrow, an object its outline.
+
+    Returns
+    -------
+    list of (str, str, str, pyvista.PolyData)
+        Kind is "camera", "path", "volume" or "object".
+    """
+    import pyvista as pv
+
+    size = max(float(result.mesh.length), 1e-9)
+    names, shown = result.surface_names, []
+    for src in result.sources:
+        if isinstance(src, Camera):
+            if view is None or not _same_view(view, src):
+                shown.append((src.name, "camera", FRUSTUM_COLOR, frustum(src, 0.25 * size)))
+        elif isinstance(src, CameraPath):
+            cams = path_cameras(src)
+            eyes = np.array([c.eye for c in cams])
+            picked = np.unique(np.linspace(0, len(cams) - 1, min(len(cams), PATH_FRUSTA))
+                               .round().astype(int))
+            parts = [frustum(cams[k], 0.08 * size) for k in picked
+                     if view is None or not _same_view(view, cams[k])]
+            if len(eyes) > 1:
+                parts.append(pv.lines_from_points(eyes))
+            if parts:
+                shown.append((src.name, "path", PATH_COLOR, pv.merge(parts)))
+        elif isinstance(src, ViewVolume):
+            lines = _box_lines(src.lo, src.hi)
+            if src.direction is not None:
+                lo, hi = np.asarray(src.lo, float), np.asarray(src.hi, float)
+                direction = np.asarray(src.direction, float)
+                lines = pv.merge([lines, _arrow_lines((lo + hi) / 2,
+                                                      direction / np.linalg.norm(direction),
+                                                      0.15 * size)])
+            shown.append((src.name, "volume", VOLUME_COLOR, lines))
+        elif isinstance(src, ObjectImportance):
+            outline = _object_outline(result.mesh, names, src.surfaces)
+            if outline is not None and outline.n_cells:
+                shown.append((src.name, "object", OBJECT_COLOR, outline))
+    return shown
+
+
+def add_overlays(plotter, result, view=None, line_width=1):
     """Draw the result's importance sources into the plotter's active renderer.
 
     Parameters
@@ -446,46 +445,77 @@ def add_overlays(plotter, result, view=None, line_width=2):
     list of str
         The names of the sources drawn.
     """
+    drawn = []
+    for name, _, colour, lines in overlay_meshes(result, view):
+        plotter.add_mesh(lines, color=colour, lighting=False, line_width=line_width,
+                         reset_camera=False, pickable=False)
+        drawn.append(name)
+    return drawn
+
+
+def top_links(result, count):
+    """The ``count`` links of largest error at the sensor, as lines; None without links.vtp.
+
+    Parameters
+    ----------
+    result : Result
+    count : int
+
+    Returns
+    -------
+    pyvista.PolyData or None
+        Lines from receiver to source centre, with the cell arrays of links.vtp.
+    """
+    if result.links is None or "error" not in result.links.cell_data:
+        return None
     import pyvista as pv
 
-    size = max(float(result.mesh.length), 1e-9)
-    names, drawn = result.surface_names, []
-    style = dict(lighting=False, line_width=line_width, reset_camera=False, pickable=False)
-    for src in result.sources:
-        if isinstance(src, Camera):
-            if view is not None and _same_view(view, src):
-                continue
-            plotter.add_mesh(frustum(src, 0.25 * size), color=FRUSTUM_COLOR, **style)
-        elif isinstance(src, CameraPath):
-            cams = path_cameras(src)
-            eyes = np.array([c.eye for c in cams])
-            if len(eyes) > 1:
-                plotter.add_mesh(pv.lines_from_points(eyes), color=PATH_COLOR, **style)
-            shown = np.unique(np.linspace(0, len(cams) - 1, min(len(cams), 6)).round().astype(int))
-            for k in shown:
-                if view is not None and _same_view(view, cams[k]):
-                    continue
-                plotter.add_mesh(frustum(cams[k], 0.08 * size), color=FRUSTUM_COLOR, **style)
-        elif isinstance(src, ViewVolume):
-            plotter.add_mesh(_box_lines(src.lo, src.hi), color=VOLUME_COLOR, **style)
-            if src.direction is not None:
-                lo, hi = np.asarray(src.lo, float), np.asarray(src.hi, float)
-                direction = np.asarray(src.direction, float)
-                arrow = pv.Arrow(start=(lo + hi) / 2,
-                                 direction=direction / np.linalg.norm(direction),
-                                 scale=0.2 * size, shaft_radius=0.03, tip_radius=0.08)
-                plotter.add_mesh(arrow, color=VOLUME_COLOR, lighting=False, reset_camera=False,
-                                 pickable=False)
-        elif isinstance(src, ObjectImportance):
-            outline = _object_outline(result.mesh, names, src.surfaces)
-            if outline is None or outline.n_cells == 0:
-                continue
-            plotter.add_mesh(outline, color=OBJECT_COLOR, lighting=False,
-                             line_width=line_width + 1, reset_camera=False, pickable=False)
-        else:
-            continue
-        drawn.append(src.name)
-    return drawn
+    error = np.asarray(result.links.cell_data["error"], float)
+    order = np.argsort(np.where(np.isfinite(error), error, -np.inf))[::-1][:count]
+    order = order[error[order] > 0]
+    if len(order) == 0:
+        return None
+    # links.vtp: one two-point line per link
+    ends = np.asarray(result.links.lines).reshape(-1, 3)[order, 1:]
+    k = np.arange(len(order))
+    lines = pv.PolyData(np.asarray(result.links.points)[ends.ravel()],
+                        lines=np.column_stack([np.full(len(k), 2), 2 * k, 2 * k + 1]).ravel())
+    for name in result.links.cell_data:
+        lines.cell_data[name] = np.asarray(result.links.cell_data[name])[order]
+    return lines
+
+
+def error_bands(error):
+    """Each cell's band of the total link error: 0 for the cells carrying its first half.
+
+    The cells are ranked by error, largest first; a cell is in band k when the
+    cells ranked before it carry less than ``ERROR_SHARES[k]`` of the total
+    (bands 0-3: the top 50%, the next 40%, the next 9%, the last 1%).
+
+    Parameters
+    ----------
+    error : (n,) float64, W/(m² sr)
+
+    Returns
+    -------
+    (n,) float64
+        0-3, NaN where the error is 0 (or not finite).
+
+    Examples
+    --------
+    >>> error_bands(np.array([6.0, 3.0, 0.9, 0.1, 0.0])).tolist()
+    [0.0, 1.0, 2.0, 3.0, nan]
+    """
+    error = np.asarray(error, dtype=np.float64)
+    positive = np.isfinite(error) & (error > 0)
+    values = np.where(positive, error, 0.0)
+    order = np.argsort(-values, kind="stable")
+    before = np.cumsum(values[order]) - values[order]
+    bands = np.full(len(error), np.nan)
+    bands[order] = np.searchsorted(ERROR_SHARES, before / max(values.sum(), 1e-300),
+                                   side="right")
+    bands[~positive] = np.nan
+    return bands
 
 
 # --------------------------------------------------------------------------- cameras
@@ -660,6 +690,8 @@ def _text_color(plotter):
 def field_values(result, field):
     """The cell values a field is drawn from: (n, 3) radiance for radiosity, else (n,).
 
+    ``error_share`` gives each cell's band of the total link error (``error_bands``).
+
     Raises
     ------
     ResultError
@@ -670,28 +702,34 @@ def field_values(result, field):
     spec = FIELDS[field]
     if spec.array not in result.mesh.cell_data:
         hint = (" (solve with --method importance and an importance source)"
-                if field in ("importance", "direct_importance", "error") else "")
+                if spec.array in ("importance", "direct_importance", "error") else "")
         raise ResultError(f"{_where(result)} has no {field!r} field{hint}")
     values = cell_values(result.mesh, spec.array)
     if spec.kind == "rgb":
         values = values.reshape(len(values), -1) / np.pi
         return np.repeat(values, 3, axis=1) if values.shape[1] == 1 else values
-    return values.mean(axis=1) if values.ndim > 1 else values
+    values = values.mean(axis=1) if values.ndim > 1 else values
+    return error_bands(values) if spec.kind == "share" else values
+
+
+def check_exposure(exposure):
+    """``exposure`` as a float; ResultError unless it is positive and finite."""
+    exposure = float(exposure)
+    if not np.isfinite(exposure) or exposure <= 0:
+        raise ResultError(f"exposure must be a positive number, not {exposure}")
+    return exposure
 
 
 def result_exposure(result, exposure=None):
-    """The exposure a radiance picture of ``result`` uses: ``exposure`` or ``auto_exposure``."""
+    """The exposure a leaf picture of ``result`` uses: ``exposure`` or ``auto_exposure``."""
     if exposure is not None:
-        exposure = float(exposure)
-        if not np.isfinite(exposure) or exposure <= 0:
-            raise ResultError(f"exposure must be a positive number, not {exposure}")
-        return exposure
+        return check_exposure(exposure)
     mesh = result.mesh
     return auto_exposure(field_values(result, "radiosity"), cell_values(mesh, "emission"),
                          cell_values(mesh, "area"))
 
 
-def _log_clim(values):
+def log_clim(values):
     """Colour limits from the positive finite values (a decade if there are none)."""
     positive = values[np.isfinite(values) & (values > 0)]
     if len(positive) == 0:
@@ -700,6 +738,22 @@ def _log_clim(values):
     if hi <= lo * (1 + 1e-9):
         lo, hi = lo / np.sqrt(10), hi * np.sqrt(10)
     return lo, hi
+
+
+def field_clim(field, values):
+    """The colour limits of a colour-mapped field: (lo, hi), None for radiance.
+
+    Log fields span their positive values; ``level`` and ``error_share`` put
+    each whole number in the middle of one colour.
+    """
+    kind = FIELDS[field].kind
+    if kind == "log":
+        return log_clim(values)
+    if kind == "share":
+        return -0.5, len(ERROR_SHARES) + 0.5
+    if kind == "level":
+        return float(np.floor(np.nanmin(values))) - 0.5, float(np.ceil(np.nanmax(values))) + 0.5
+    return None
 
 
 def _custom_labels(plotter, title, values):
@@ -714,20 +768,59 @@ def _custom_labels(plotter, title, values):
     bar.SetCustomLabels(labels)
 
 
+def _scalar_bar_args(plotter, spec):
+    """A horizontal scalar bar along the bottom, its fonts scaled to the window."""
+    width, height = (np.asarray(plotter.window_size) / np.asarray(plotter.shape)[::-1])
+    return dict(title=spec.title, color=_text_color(plotter), vertical=False, fmt="%.2g",
+                position_x=0.15, position_y=0.02, width=0.7, height=0.15,
+                n_labels=3 if width < 400 else 5,
+                title_font_size=int(np.clip(round(height / 20), 8, 24)),
+                label_font_size=int(np.clip(round(height / 23), 7, 20)))
+
+
+def _add_field(plotter, shown, data, field, values, gain, scalar_bar):
+    """Add the field's actor: tone-mapped RGB, or a colour map with its limits."""
+    spec = FIELDS[field]
+    style = dict(lighting=False, culling="back", reset_camera=False)
+    if spec.kind == "rgb":
+        data["display_rgb"] = tone_map(values, gain)
+        return plotter.add_mesh(shown, scalars="display_rgb", rgb=True, **style)
+    clim = field_clim(field, values)
+    bar = _scalar_bar_args(plotter, spec)
+    if spec.kind == "log":
+        data[field] = np.where(values > 0, values, np.nan)
+        return plotter.add_mesh(shown, scalars=field, log_scale=True, clim=clim, cmap=spec.cmap,
+                                nan_color=ZERO_COLOR, scalar_bar_args=bar,
+                                show_scalar_bar=scalar_bar, **style)
+    # level and error bands: whole numbers, one colour each
+    data[field] = values
+    count = int(round(clim[1] - clim[0]))
+    actor = plotter.add_mesh(shown, scalars=field, clim=clim, cmap=spec.cmap, n_colors=count,
+                             nan_color=ZERO_COLOR, scalar_bar_args=dict(bar, fmt="%.0f"),
+                             show_scalar_bar=scalar_bar, **style)
+    if scalar_bar:
+        # one label at the middle of each colour (every other one past 9)
+        lo = int(clim[0] + 0.5)
+        _custom_labels(plotter, spec.title, range(lo, lo + count, 1 if count <= 9 else 2))
+    return actor
+
+
 def plot(result_or_folder_or_solution, field="radiosity", camera=None, size=(800, 800),
-         edges=False, smooth=False, overlays=True, exposure=None, plotter=None, title=None):
-    """Draw one field of a solution.
+         edges=False, smooth=None, overlays=True, exposure=None, plotter=None, title=None,
+         scalar_bar=True, off_screen=None):
+    """Draw one field of a solution's leaves in 3D.
 
     Parameters
     ----------
     result_or_folder_or_solution : Result, str, os.PathLike or solver.Solution
         A loaded result, a folder written by ``hradviz solve``, or a solution in memory.
-    field : {"radiosity", "importance", "direct_importance", "error", "level", "area", "irradiance"}
-        ``radiosity`` is shown as tone-mapped radiance B / pi (lighting off).
-        ``importance`` (1/(sr m²), channel mean), ``direct_importance``, ``error``
-        (W/(m² sr) at the sensor), ``area`` (m²) and ``irradiance`` (W/m², channel
-        mean) on a log colour scale, zeros in dark grey; ``level`` linear, one
-        colour per level.
+    field : str
+        A key of ``FIELDS``. ``radiosity`` is shown as tone-mapped radiance B / pi
+        (``hradviz.tonemap``, lighting off). ``importance`` (1/(sr m²), channel
+        mean), ``direct_importance``, ``error`` (W/(m² sr) at the sensor),
+        ``area`` (m²) and ``irradiance`` (W/m², channel mean) on a log colour
+        scale, zeros in grey; ``level`` one colour per level; ``error_share``
+        the bands of ``error_bands``.
     camera : str or Camera, optional
         Name of a Camera importance source of the result, ``"PATH[i]"`` (frame i
         of a camera path), ``"isometric"`` (an outside view fitted to the whole
@@ -739,27 +832,32 @@ def plot(result_or_folder_or_solution, field="radiosity", camera=None, size=(800
         Window width and height, pixels (ignored with ``plotter``).
     edges : bool
         Draw the element mesh in thin dark lines.
-    smooth : bool
+    smooth : bool, optional
         Interpolate cell values to the vertices of a conforming triangulation
         (``conforming_triangulation``: no cracks at T-vertices, no bleeding across
-        surfaces). The default flat display shows the exact constant elements.
+        surfaces); False shows the exact constant elements. Default: smooth for
+        radiance, flat for the other fields (``error_share`` is always flat).
     overlays : bool
         Draw the importance sources (``add_overlays``); never the viewing camera's
         own frustum.
     exposure : float, optional, m² sr / W
-        Radiance times exposure is the linear display value (1 is white) before
-        the sRGB curve. Default: the area-weighted 99th percentile of the
-        luminance of non-emitting cells maps to 1.
+        Radiance times exposure is the value the tone curve takes
+        (``hradviz.tonemap``). Default: the area-weighted 99th percentile of the
+        luminance of non-emitting cells maps to ``tonemap.KEY``.
     plotter : pyvista.Plotter, optional
         Draw into its active renderer (e.g. a subplot) instead of a new plotter.
     title : str, optional
-        Text at the top edge.
+        Text at the top edge (over the view: pictures for print put it in a
+        margin, ``hradviz.figures``).
+    scalar_bar : bool
+        Draw the colour bar into the view.
+    off_screen : bool, optional
+        For a new plotter, as ``new_plotter`` takes it.
 
     Returns
     -------
     pyvista.Plotter
-        Off screen when ``pyvista.OFF_SCREEN`` is set or there is no display;
-        call ``screenshot`` or ``show``.
+        Call ``screenshot`` or ``show``.
 
     Raises
     ------
@@ -776,14 +874,13 @@ def plot(result_or_folder_or_solution, field="radiosity", camera=None, size=(800
     spec = FIELDS.get(field)
     values = field_values(result, field)
     view = find_camera(result, camera)
-    if spec.kind == "rgb":
-        gain = result_exposure(result, exposure)
+    gain = result_exposure(result, exposure) if spec.kind == "rgb" else None
     if plotter is None:
-        plotter = new_plotter(size)
-    text_color = _text_color(plotter)
-
+        plotter = new_plotter(size, off_screen=off_screen)
     mesh = result.mesh
-    if smooth:
+    smooth = spec.kind == "rgb" if smooth is None else smooth
+    # bands are whole numbers: interpolating them would invent bands between
+    if smooth and spec.kind != "share":
         shown, weights = conforming_triangulation(mesh)
         values = weights @ values
         data = shown.point_data
@@ -791,39 +888,16 @@ def plot(result_or_folder_or_solution, field="radiosity", camera=None, size=(800
         shown = mesh.copy(deep=False)
         shown.clear_data()
         data = shown.cell_data
-    style = dict(lighting=False, culling="back", reset_camera=False)
-    width, height = (np.asarray(plotter.window_size) / np.asarray(plotter.shape)[::-1])
-    bar = dict(title=spec.title, color=text_color, vertical=False, fmt="%.2g",
-               position_x=0.15, position_y=0.02, width=0.7, height=0.15,
-               n_labels=3 if width < 400 else 5,
-               title_font_size=int(np.clip(round(height / 20), 8, 24)),
-               label_font_size=int(np.clip(round(height / 23), 7, 20)))
-    if spec.kind == "rgb":
-        data["display_rgb"] = tone_map(values, gain)
-        actor = plotter.add_mesh(shown, scalars="display_rgb", rgb=True, **style)
-    elif spec.kind == "log":
-        clim = _log_clim(values)
-        data[field] = np.where(values > 0, values, np.nan)
-        actor = plotter.add_mesh(shown, scalars=field, log_scale=True, clim=clim,
-                                 cmap=spec.cmap, nan_color=ZERO_COLOR, scalar_bar_args=bar,
-                                 **style)
-    else:  # level: integers, one colour each
-        lo, hi = int(np.floor(values.min())), int(np.ceil(values.max()))
-        count = hi - lo + 1
-        data[field] = values
-        actor = plotter.add_mesh(shown, scalars=field, clim=(lo - 0.5, hi + 0.5),
-                                 cmap=spec.cmap, n_colors=count,
-                                 scalar_bar_args=dict(bar, fmt="%.0f"), **style)
-        # one label at the middle of each colour (every other one past 9 levels)
-        _custom_labels(plotter, spec.title, range(lo, hi + 1, 1 if count <= 9 else 2))
+    actor = _add_field(plotter, shown, data, field, values, gain, scalar_bar)
     # lines drawn on the cells (edges, outlines) win the depth test against them
     actor.mapper.SetRelativeCoincidentTopologyPolygonOffsetParameters(2, 8)
     if overlays:
         add_overlays(plotter, result, view)
     if title:
+        height = plotter.window_size[1] / plotter.shape[0]
         text = plotter.add_text(title, position=(0.5, 0.985), viewport=True,
                                 font_size=int(np.clip(round(height / 40), 5, 24)),
-                                color=text_color)
+                                color=_text_color(plotter))
         text.prop.justification_horizontal = "center"
         text.prop.justification_vertical = "top"
     set_view(plotter, view, result)
@@ -832,59 +906,4 @@ def plot(result_or_folder_or_solution, field="radiosity", camera=None, size=(800
         # (VTK's show_edges would also hint at the diagonal each quad is rasterised with)
         plotter.add_mesh(front_edges(mesh, plotter.camera.position), color=EDGE_COLOR,
                          line_width=1, lighting=False, reset_camera=False, pickable=False)
-    return plotter
-
-
-def figure(result, size_per_panel=(600, 600), camera=None, exposure=None):
-    """A 2x2 figure for a paper: radiance, importance, refinement mesh, link error.
-
-    Every panel is seen from the same camera (the views are linked) and titled.
-    A result without importance fields shows radiance, refinement level, element
-    area and irradiance instead, and its first title says so.
-
-    Parameters
-    ----------
-    result : Result, str, os.PathLike or solver.Solution
-    size_per_panel : (int, int)
-        Width and height of each panel, pixels; the window is twice each.
-    camera : str or Camera, optional
-        As for ``plot``.
-    exposure : float, optional
-        As for ``plot``; the same on every radiance panel.
-
-    Returns
-    -------
-    pyvista.Plotter
-
-    Examples
-    --------
-    >>> import hradviz
-    >>> p = hradviz.figure("out/cornell", size_per_panel=(400, 400))   # doctest: +SKIP
-    >>> p.screenshot("cornell_figure.png")                             # doctest: +SKIP
-    """
-    result = as_result(result)
-    view = find_camera(result, camera)
-    exposure = result_exposure(result, exposure)
-    if result.has_importance:
-        panels = [("radiosity", False, "radiance"),
-                  ("importance", False, "importance"),
-                  ("radiosity", True, f"refinement: {result.mesh.n_cells} leaves"),
-                  ("error", False, "link error at the sensor")]
-    else:
-        method = result.stats.get("method", "no importance sources")
-        panels = [("radiosity", False, f"radiance (no importance fields: {method})"),
-                  ("level", False, "refinement level (no importance)"),
-                  ("area", False, "element area (no link error)"),
-                  ("irradiance", False, "irradiance")]
-    w, h = size_per_panel
-    plotter = new_plotter((2 * w, 2 * h), shape=(2, 2))
-    for k, (field, edges, title) in enumerate(panels):
-        plotter.subplot(k // 2, k % 2)
-        plot(result, field, camera=view if view is not None else "isometric", edges=edges,
-             exposure=exposure, plotter=plotter, title=title)
-    plotter.link_views()
-    plotter.subplot(0, 0)
-    set_view(plotter, view, result)
-    for renderer in plotter.renderers:
-        fit_clipping(renderer, view)
     return plotter

@@ -7,17 +7,12 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.scene import source_from_record
+from solver.scene import Camera, source_from_record
+
+from .errors import ResultError
 
 #: Cell arrays every solution.vtp carries (``solver.Solution.cell_arrays``).
 REQUIRED_ARRAYS = ("radiosity", "emission", "area", "level", "surface")
-
-
-class ResultError(Exception):
-    """A result folder, file or field that cannot be shown (the command line exits with 2).
-
-    The message is one line naming the folder or file and what is wrong.
-    """
 
 
 @dataclass
@@ -39,6 +34,9 @@ class Result:
     sources : list
         The importance sources (``Camera``, ``CameraPath``, ``ViewVolume``,
         ``ObjectImportance``) the solve used, in the order of stats.json.
+    images : dict of str to (h, w, 3) float64, W/(m² sr)
+        Each camera source's radiance image as the solver made it (the final
+        gather unless it was turned off): image_NAME.npy.
 
     Examples
     --------
@@ -52,6 +50,7 @@ class Result:
     links: object | None = None
     stats: dict = field(default_factory=dict)
     sources: list = field(default_factory=list)
+    images: dict = field(default_factory=dict)
 
     @classmethod
     def from_solution(cls, solution):
@@ -67,7 +66,7 @@ class Result:
         """
         links = solution.links_polydata() if solution.link_error is not None else None
         return cls(None, solution.to_polydata(), links, dict(solution.stats),
-                   list(solution.scene.importance))
+                   list(solution.scene.importance), dict(solution.images))
 
     @property
     def surface_names(self):
@@ -161,7 +160,37 @@ def load_result(folder):
                           f"({type(error).__name__}: {error})") from None
     links_path = folder / "links.vtp"
     links = _read_polydata(links_path) if links_path.is_file() else None
-    return Result(folder, mesh, links, stats, sources)
+    return Result(folder, mesh, links, stats, sources, read_images(folder, sources))
+
+
+def read_images(folder, sources):
+    """The image_NAME.npy of every camera source in ``folder`` that has one.
+
+    Returns
+    -------
+    dict of str to (h, w, 3) float64, W/(m² sr)
+
+    Raises
+    ------
+    ResultError
+        An image that cannot be read, or whose shape is not the camera's
+        resolution by 3 channels.
+    """
+    images = {}
+    for source in sources:
+        path = Path(folder) / f"image_{source.name}.npy"
+        if not isinstance(source, Camera) or not path.is_file():
+            continue
+        try:
+            image = np.load(path, allow_pickle=False)
+        except (OSError, ValueError) as error:
+            raise ResultError(f"{path}: unreadable: {error}") from None
+        width, height = source.resolution
+        if image.shape != (height, width, 3) or not np.isfinite(image).all():
+            raise ResultError(f"{path}: not a finite {height} x {width} x 3 image of camera "
+                              f"{source.name!r} (shape {image.shape})")
+        images[source.name] = np.asarray(image, dtype=np.float64)
+    return images
 
 
 def as_result(thing):

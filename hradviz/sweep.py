@@ -28,18 +28,14 @@ import subprocess
 import sys
 import time
 import uuid
-from contextlib import redirect_stderr, redirect_stdout
 from dataclasses import asdict, dataclass, replace
-from io import StringIO
 from pathlib import Path
+
+from .errors import SweepError
 
 #: The folder holding the ``hradviz`` and ``solver`` packages, put on the
 #: subprocesses' PYTHONPATH so that they import this very code.
 PACKAGE_ROOT = Path(__file__).resolve().parents[1]
-
-
-class SweepError(Exception):
-    """A sweep or a batch that cannot run as asked (exit status 2): the message is one line."""
 
 
 @dataclass(frozen=True)
@@ -275,46 +271,24 @@ def _write_record(job, process_s, fingerprint):
         pass
 
 
-def screenshots_available():
-    """Whether ``hradviz render`` (hradviz.plotting) is there to take screenshots."""
-    try:
-        import hradviz.cli.render  # noqa: F401
-        import hradviz.plotting  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 def take_screenshot(job, shot):
-    """Render one picture of ``job``'s solution with ``hradviz render`` in this process.
+    """Draw one picture of ``job``'s solution, as ``hradviz render`` would, in this process.
 
     Returns
     -------
     dict
-        ``out`` (the image path) and ``error`` (None, the render's one-line
-        error, or "not available" without hradviz.plotting).
+        ``out`` (the image path) and ``error`` (None, or the one-line reason
+        the picture could not be drawn).
     """
-    out = Path(job.out) / shot.out
-    if not screenshots_available():
-        return {"out": str(out), "error": "not available (hradviz.plotting is missing)"}
-    from hradviz.cli import main
+    from .errors import ResultError
+    from .figures import write_picture
 
-    argv = ["render", str(job.out), "--field", shot.field, "--out", str(out),
-            "--size", f"{shot.size[0]}x{shot.size[1]}"]
-    if shot.camera is not None:
-        argv += ["--camera", shot.camera]
-    if shot.edges:
-        argv.append("--edges")
-    err = StringIO()
+    out = Path(job.out) / shot.out
     try:
-        with redirect_stdout(StringIO()), redirect_stderr(err):
-            status = main(argv)
-    except SystemExit as exit_:  # argparse rejected an argument
-        status = exit_.code if isinstance(exit_.code, int) else 2
-    except Exception as error:  # noqa: BLE001 -- a screenshot must not stop the batch
-        return {"out": str(out), "error": f"{type(error).__name__}: {error}"}
-    if status:
-        return {"out": str(out), "error": last_line(err.getvalue()) or f"exit status {status}"}
+        write_picture(job.out, shot.field, out, camera=shot.camera, size=shot.size,
+                      edges=shot.edges)
+    except (ResultError, OSError) as error:
+        return {"out": str(out), "error": str(error)}
     return {"out": str(out), "error": None}
 
 

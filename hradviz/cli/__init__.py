@@ -6,16 +6,11 @@ import sys
 
 from solver.errors import BudgetError, NonFiniteError, SceneError
 
-from hradviz.results import ResultError
-from hradviz.sweep import SweepError
+from hradviz.errors import ResultError, SweepError, UsageError
 
 from . import animate, batch, chart, demo, figure, prepare, render, solve, view
 
 SUBCOMMANDS = (solve, prepare, render, figure, animate, view, demo, chart, batch)
-
-
-class UsageError(Exception):
-    """A command-line argument that cannot be used (exit status 2)."""
 
 
 def build_parser():

@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hradviz.cli.render import add_view_options
+from hradviz.errors import UsageError
+
+from .options import add_view_options, parse_size, positive
 
 #: Movie formats ``--out`` may name.
 FORMATS = (".gif", ".mp4")
@@ -30,7 +32,6 @@ def add_parser(subparsers):
     from hradviz.plotting import FIELDS
     from solver.config import SolverConfig
 
-    from .solve import positive
 
     fields = list(FIELDS)
     parser = subparsers.add_parser(
@@ -62,8 +63,6 @@ def add_parser(subparsers):
 
 def movie_path(text):
     """The output Path, its suffix checked; UsageError for anything but .gif and .mp4."""
-    from hradviz.cli import UsageError
-
     out = Path(text)
     if out.suffix.lower() not in FORMATS:
         raise UsageError(f"{out}: unknown movie format {out.suffix or '(no suffix)'!r} "
@@ -75,8 +74,6 @@ def movie_path(text):
 
 def ffmpeg_exe():
     """The ffmpeg executable imageio-ffmpeg provides; UsageError when there is none."""
-    from hradviz.cli import UsageError
-
     try:
         import imageio_ffmpeg
         return imageio_ffmpeg.get_ffmpeg_exe()
@@ -87,7 +84,6 @@ def ffmpeg_exe():
 
 def check_field(field, method):
     """UsageError for a field that cannot be drawn pass by pass with ``method``."""
-    from hradviz.cli import UsageError
     from hradviz.plotting import FIELDS
 
     if field not in FIELDS:
@@ -105,7 +101,6 @@ def scene_cameras(scene, camera, path):
     UsageError
         An unknown camera or camera path; the message lists the scene's.
     """
-    from hradviz.cli import UsageError
     from hradviz.plotting import camera_names, find_camera
     from hradviz.results import Result, ResultError
     from solver.importance_sources import path_cameras
@@ -132,11 +127,11 @@ def scene_cameras(scene, camera, path):
 
 def common_clim(results, field):
     """One colour range for a log-scaled field over every frame (None for other fields)."""
-    from hradviz.plotting import FIELDS, _log_clim, field_values
+    from hradviz.plotting import FIELDS, log_clim, field_values
 
     if FIELDS[field].kind != "log":
         return None
-    return _log_clim(np.concatenate([field_values(r, field) for r in results]))
+    return log_clim(np.concatenate([field_values(r, field) for r in results]))
 
 
 def draw(result, field, camera, size, exposure, clim, title, overlays=True):
@@ -190,14 +185,12 @@ def run(args):
     """Solve with an on_pass hook, draw the frames, write the movie; returns the exit status."""
     from tqdm import tqdm
 
-    from hradviz.cli import UsageError
     from hradviz.plotting import result_exposure
     from hradviz.results import Result
     from solver.scene_loader import load_scene
     from solver.solution import write_atomically
     from solver.solve import solve
 
-    from .render import parse_size
 
     out = movie_path(args.out)
     size = parse_size(args.size)

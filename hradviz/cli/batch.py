@@ -25,6 +25,8 @@ import string
 import tomllib
 from pathlib import Path
 
+from hradviz.errors import UsageError
+
 from .chart import add_cluster_options
 
 JOB_KEYS = ("scene", "method", "tol", "level", "importance", "seed", "out", "screenshots",
@@ -97,16 +99,14 @@ def _screenshot(where, k, n, record):
                           f"{field}.{unknown[0]}")
     if not isinstance(record.get("out"), str) or not record["out"]:
         raise where.error("is required: the image file", k, f"{field}.out")
-    try:
-        from hradviz.cli.render import RASTER, VECTOR
-        from hradviz.plotting import FIELDS
-    except ImportError:  # no plotting: the screenshot is reported as not available
-        FIELDS, RASTER, VECTOR = None, (), ()
+    from hradviz.figures import RASTER, VECTOR
+    from hradviz.plotting import FIELDS
+
     name = record.get("field", "radiosity")
-    if FIELDS is not None and name not in FIELDS:
+    if name not in FIELDS:
         raise where.error(f"unknown field {name!r} (choose from {', '.join(FIELDS)})", k,
                           f"{field}.field")
-    if RASTER and Path(record["out"]).suffix.lower() not in RASTER + VECTOR:
+    if Path(record["out"]).suffix.lower() not in RASTER + VECTOR:
         raise where.error(f"unknown image format {Path(record['out']).suffix or '(none)'!r}",
                           k, f"{field}.out")
     size = record.get("size", [800, 800])
@@ -287,7 +287,6 @@ def summary(rows):
 
 def run(args):
     """Read JOBS.toml, run the jobs, print the summary; 1 if any job failed."""
-    from hradviz.cli import UsageError
     from hradviz.sweep import run_jobs
 
     if args.workers < 1:

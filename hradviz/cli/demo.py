@@ -1,9 +1,10 @@
 """``hradviz demo``: the main job on the example scenes, one per kind of importance source.
 
 For each scene: an importance solve (solution.vtp, stats.json, links.vtp and
-the cameras' images, as ``hradviz solve`` writes them), the 2x2 figure
-(``hradviz figure``), the radiance from the scene's view and the importance
-from outside with the importance sources drawn. The scenes ship with the
+the cameras' final-gather images, as ``hradviz solve`` writes them), the 2x2
+figure for print (``hradviz figure``) as PNG and PDF, the radiance from the
+scene's view (the final gather where the view is a camera the solver
+gathered) and the importance from outside with the importance sources drawn. The scenes ship with the
 package (installed under ``<prefix>/share/hradviz/data``) or are read from
 ``data/`` of a clone.
 """
@@ -18,6 +19,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from hradviz.errors import UsageError
 
 #: Environment variable naming a folder of scenes to use instead.
 DATA_ENV = "HRADVIZ_DATA"
@@ -91,15 +94,16 @@ def add_parser(subparsers):
         "demo", help="solve and draw the example scenes (the main job)",
         description="Solve the example scenes with importance (" + "; ".join(
             f"{d.name}: {d.about}" for d in DEMOS) + ") and write, for each, "
-            "DIR/SCENE/ with the solution files, figure.png (radiance, importance, refinement, "
-            "link error), radiance.png (from the scene's view) and importance.png (from "
-            "outside, with the importance sources drawn). Prints every file it writes.")
+            "DIR/SCENE/ with the solution files, figure.png and figure.pdf (radiance, "
+            "importance, refinement, link error), radiance.png (from the scene's view: the "
+            "final gather from a camera) and importance.png (from outside, with the importance "
+            "sources drawn). Prints every file it writes.")
     parser.add_argument("--out", default="out/demo", metavar="DIR",
                         help="output folder (default out/demo)")
     parser.add_argument("--size", default=None, metavar="WxH",
-                        help="size of each picture in pixels (default 1200x1200, with "
-                             "--quick 320x320; the gallery's is lower, to fit the corridor); "
-                             "the figure's panels are half of it each way")
+                        help="largest size of each picture in pixels (default 1200x1200, "
+                             "with --quick 320x320; the gallery's is lower, to fit the "
+                             "corridor)")
     parser.add_argument("--quick", action="store_true",
                         help="coarse tolerances and small pictures (seconds, for tests)")
     parser.add_argument("--scenes", nargs="+", default=None, metavar="NAME",
@@ -138,8 +142,6 @@ def data_folder():
     UsageError
         None of ``data_candidates()`` has them.
     """
-    from hradviz.cli import UsageError
-
     folders = data_candidates()
     for folder in folders:
         if (folder / "cornell.toml").is_file():
@@ -155,38 +157,23 @@ def view_of(view):
 
 # --------------------------------------------------------------------------- pictures
 
-def save_picture(plotter, path):
-    """The plotter's picture to ``path`` (PNG), atomically; the plotter is closed."""
-    from .render import save
-    return save(plotter, path)
-
-
 def draw_demo(demo, result, folder, size):
-    """figure.png, radiance.png and importance.png of one solved demo; their paths.
+    """figure.png, figure.pdf, radiance.png and importance.png of one solved demo; their paths.
 
-    ``size`` is the size of each picture, its height divided by ``demo.aspect``;
-    the figure's panels are half of that each way.
+    ``size`` bounds each picture; an outside view's height is its width over
+    ``demo.aspect``, a camera's follows its resolution.
     """
-    from hradviz.plotting import figure, new_plotter, plot
+    from hradviz.figures import figure, save_figure, write_picture
 
-    width, height = size[0], max(16, round(size[1] / demo.aspect))
-    written = []
-    panel = (width // 2, height // 2)
-    plotter = figure(result, size_per_panel=panel, camera=view_of(demo.figure_view))
-    written.append(save_picture(plotter, folder / "figure.png"))
-    pictures = (("radiance.png", "radiosity", demo.radiance_view, False, False,
-                 f"radiance, {result.mesh.n_cells} elements"),
-                ("importance.png", "importance", demo.importance_view, True, True,
-                 "importance of " + " + ".join(s.name for s in result.sources)))
-    for name, field, view, edges, overlays, title in pictures:
-        plotter = new_plotter((width, height), off_screen=True)
-        try:
-            plot(result, field, camera=view_of(view), edges=edges, overlays=overlays,
-                 plotter=plotter, title=title)
-        except BaseException:
-            plotter.close()
-            raise
-        written.append(save_picture(plotter, folder / name))
+    fig = figure(result, size=size, camera=view_of(demo.figure_view), aspect=demo.aspect)
+    written = [save_figure(fig, folder / "figure.png"), save_figure(fig, folder / "figure.pdf")]
+    picture_size = (size[0], max(16, round(size[1] / demo.aspect)))
+    written.append(write_picture(result, "radiosity", folder / "radiance.png",
+                                 camera=view_of(demo.radiance_view), size=picture_size,
+                                 overlays=False))
+    written.append(write_picture(result, "importance", folder / "importance.png",
+                                 camera=view_of(demo.importance_view), size=picture_size,
+                                 edges=True))
     return written
 
 
@@ -194,14 +181,11 @@ def draw_demo(demo, result, folder, size):
 
 def run(args):
     """Solve and draw every demo scene, printing each file written; returns the exit status."""
-    import pyvista as pv
-
-    from hradviz.cli import UsageError
     from hradviz.results import Result
     from solver.scene_loader import load_scene
     from solver.solve import solve
 
-    from .render import parse_size
+    from .options import parse_size
     from .solve import summary
 
     size = parse_size(args.size or ("320x320" if args.quick else "1200x1200"))
@@ -214,25 +198,23 @@ def run(args):
     data = data_folder()
     out = Path(args.out)
     print(f"scenes from {data}")
-    before, pv.OFF_SCREEN = pv.OFF_SCREEN, True
-    try:
-        for demo in chosen:
-            path = data / f"{demo.name}.toml"
-            if not path.is_file():
-                print(f"{demo.name}: skipped ({path} is missing)")
-                continue
-            start = time.perf_counter()
-            tol = demo.quick_tol if args.quick else demo.tol
-            print(f"{demo.name}: {demo.about}; importance solve at tol {tol:g}", flush=True)
-            solution = solve(load_scene(str(path)), method="importance", tol=tol,
-                             progress=not args.quiet)
-            folder = out / demo.name
-            files = list(solution.save(folder).values())
-            print(summary(solution.stats))
-            files += draw_demo(demo, Result.from_solution(solution), folder, size)
-            for written in files:
-                print(f"wrote {written}")
-            print(f"{demo.name}: {time.perf_counter() - start:.1f} s", flush=True)
-    finally:
-        pv.OFF_SCREEN = before
+    for demo in chosen:
+        path = data / f"{demo.name}.toml"
+        if not path.is_file():
+            print(f"{demo.name}: skipped ({path} is missing)")
+            continue
+        start = time.perf_counter()
+        tol = demo.quick_tol if args.quick else demo.tol
+        print(f"{demo.name}: {demo.about}; importance solve at tol {tol:g}", flush=True)
+        solution = solve(load_scene(str(path)), method="importance", tol=tol,
+                         progress=not args.quiet)
+        folder = out / demo.name
+        files = list(solution.save(folder).values())
+        print(summary(solution.stats))
+        print(f"{demo.name}: drawing figure.png, figure.pdf, radiance.png, importance.png",
+              flush=True)
+        files += draw_demo(demo, Result.from_solution(solution), folder, size)
+        for written in files:
+            print(f"wrote {written}")
+        print(f"{demo.name}: {time.perf_counter() - start:.1f} s", flush=True)
     return 0

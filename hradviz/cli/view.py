@@ -14,6 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
+from hradviz.errors import UsageError
+
+from .options import parse_size
+
 #: Key, method of ViewerState, what it does, and its word in the window's key list.
 KEYS = (("f", "cycle_field", "next field", "field"),
         ("e", "toggle_edges", "element mesh on/off", "mesh"),
@@ -151,7 +155,7 @@ class ViewerState:
 
     def draw_links(self):
         """The links with a positive error, coloured by it on a log scale; None if none."""
-        from hradviz.plotting import _log_clim
+        from hradviz.plotting import log_clim
 
         links = self.result.links
         error = np.asarray(links.cell_data["error"], float)
@@ -163,7 +167,7 @@ class ViewerState:
                    width=0.06, height=0.45, fmt="%.0e", n_labels=3,
                    color=self._text_color())
         return self.plotter.add_mesh(shown, scalars="error", log_scale=True,
-                                     clim=_log_clim(error[keep]), cmap="inferno",
+                                     clim=log_clim(error[keep]), cmap="inferno",
                                      line_width=1, opacity=0.6, lighting=False,
                                      reset_camera=False, pickable=False, name="hradviz-links",
                                      scalar_bar_args=bar)
@@ -343,11 +347,9 @@ def build_viewer(result, off_screen=False, field="radiosity", camera=None, size=
 
 def run(args):
     """Open the window; returns the exit status once it is closed."""
-    from hradviz.cli import UsageError
     from hradviz.plotting import _display_available
     from hradviz.results import load_result
 
-    from .render import parse_size
 
     size = parse_size(args.size)
     result = load_result(args.dir)

@@ -1,7 +1,7 @@
 """The pyvista front end: every field and overlay, tone mapping, crack-free smoothing, the CLI.
 
 Screenshots are compared with the reference images in ``baseline/`` (200 x 200
-PNGs). To re-make them after a deliberate change of the pictures or of the
+PNGs; the figure's layout 400 pixels wide). To re-make them after a deliberate change of the pictures or of the
 solver, run ``HRADVIZ_UPDATE_BASELINE=1 pytest tests/hradviz/test_plotting.py``
 and look at every image before committing it.
 """
@@ -14,13 +14,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 import pyvista as pv
+from numpy.testing import assert_array_equal
 from PIL import Image
 
 import solver
 from hradviz import figure, load_result, plot
 from hradviz.cli import main
-from hradviz.plotting import conforming_triangulation, new_plotter, tone_map
-from hradviz.results import Result, ResultError
+from hradviz.errors import ResultError
+from hradviz.plotting import conforming_triangulation, new_plotter
+from hradviz.results import Result
+from hradviz.tonemap import tone_map
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 
 pv.OFF_SCREEN = True
@@ -36,7 +39,10 @@ UPDATE = os.environ.get("HRADVIZ_UPDATE_BASELINE") == "1"
 # x 1.05 gives 160, the camera moved by 1 mm 78, the Cornell box solved at tol 2.5e-3
 # instead of 3e-3 73, edges on 1150, another field 890.
 THRESHOLD = 40.0
-FIELD_NAMES = ("radiosity", "importance", "direct_importance", "error", "level", "area")
+FIELD_NAMES = ("radiosity", "importance", "direct_importance", "error", "error_share", "level",
+               "area")
+#: The overlays' colours (hradviz.plotting), 8-bit RGB.
+RED, MAGENTA, ORANGE = (228, 26, 28), (255, 0, 255), (255, 127, 0)
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -126,39 +132,113 @@ def test_each_field_matches_its_baseline(cornell_result, field):
     check_baseline(image, f"cornell_{field}")
 
 
-def test_edges_and_smooth_match_their_baselines(cornell_result):
-    check_baseline(shot(plot(cornell_result, size=SIZE, edges=True)), "cornell_edges")
-    check_baseline(shot(plot(cornell_result, size=SIZE, smooth=True)), "cornell_smooth")
+def test_edges_and_flat_match_their_baselines(cornell_result):
+    # the leaves as they are (the old default) stay drawable: flat, and flat with edges
+    check_baseline(shot(plot(cornell_result, size=SIZE, edges=True, smooth=False)),
+                   "cornell_edges")
+    check_baseline(shot(plot(cornell_result, size=SIZE, smooth=False)), "cornell_flat")
+
+
+def test_radiance_is_smooth_by_default_and_other_fields_flat(cornell_result):
+    smooth = shot(plot(cornell_result, size=SIZE, smooth=True))
+    assert pv.compare_images(shot(plot(cornell_result, size=SIZE)), smooth) == 0
+    flat = shot(plot(cornell_result, field="importance", size=SIZE, smooth=False))
+    assert pv.compare_images(shot(plot(cornell_result, field="importance", size=SIZE)),
+                             flat) == 0
 
 
 def test_camera_frustum_from_an_outside_view(cornell_result):
     image = shot(plot(cornell_result, camera="isometric", size=SIZE))
     check_baseline(image, "overlay_camera")
-    orange = (np.abs(image.astype(int) - (255, 140, 0)).sum(axis=2) < 60).sum()
-    assert orange > 30, "the camera frustum is not drawn"
+    red = (np.abs(image.astype(int) - RED).sum(axis=2) < 60).sum()
+    assert red > 30, "the camera frustum is not drawn"
     # from the camera itself its own frustum is left out
     own = shot(plot(cornell_result, size=SIZE))
-    assert (np.abs(own.astype(int) - (255, 140, 0)).sum(axis=2) < 20).sum() < 5
+    assert (np.abs(own.astype(int) - RED).sum(axis=2) < 20).sum() < 5
 
 
-@pytest.mark.parametrize("source, colour", [("walk", (255, 140, 0)), ("audience", (255, 212, 0)),
-                                            ("statue", (255, 0, 255))])
+@pytest.mark.parametrize("source, colour", [("walk", RED), ("audience", MAGENTA),
+                                            ("statue", ORANGE)])
 def test_each_importance_overlay_matches_its_baseline(tiny, source, colour):
     image = shot(plot(only(tiny, source), size=SIZE))
     check_baseline(image, f"overlay_{source}")
-    assert (np.abs(image.astype(int) - colour).sum(axis=2) < 40).sum() > 30, "overlay missing"
+    # one-pixel lines: the statue's outline is some 20 pixels of its colour at 200 x 200
+    assert (np.abs(image.astype(int) - colour).sum(axis=2) < 40).sum() > 10, "overlay missing"
     bare = shot(plot(only(tiny, source), size=SIZE, overlays=False))
     assert (np.abs(bare.astype(int) - colour).sum(axis=2) < 40).sum() < 5
 
 
-def test_figure_matches_its_baseline(cornell_result):
-    plotter = figure(cornell_result, size_per_panel=(150, 150))
-    assert plotter.shape == (2, 2)
-    cameras = {id(r.camera) for r in plotter.renderers}
-    assert len(cameras) == 1, "the panels' views are not linked"
-    image = shot(plotter)
-    assert image.shape == (300, 300, 3)
+def drawn(fig):
+    """The Agg canvas of a matplotlib figure, drawn."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return canvas
+
+
+def figure_pixels(fig):
+    """A matplotlib figure drawn: (h, w, 3) uint8."""
+    return np.asarray(drawn(fig).buffer_rgba())[..., :3].copy()
+
+
+def test_figure_layout_matches_its_baseline(cornell_result):
+    fig = figure(cornell_result, size=(400, 400))
+    image = figure_pixels(fig)
+    assert image.shape[1] == 400 and image.shape[0] <= 400
     check_baseline(image, "cornell_figure")
+
+
+def test_no_text_or_colour_bar_over_a_3d_view(cornell_result, tiny):
+    for result in (cornell_result, tiny):
+        fig = figure(result, size=(400, 400))
+        renderer = drawn(fig).get_renderer()
+        views = [ax for ax in fig.axes if ax.images]
+        others = [ax for ax in fig.axes if not ax.images]
+        assert len(views) == 4 and len(others) == 2, "four views, two colour bars"
+        boxes = [ax.get_window_extent() for ax in views]
+        for k, a in enumerate(boxes):
+            assert not any(a.overlaps(b) for b in boxes[k + 1:]), "views overlap"
+        margins = ([t.get_window_extent(renderer) for t in fig.texts if t.get_text()]
+                   + [ax.get_tightbbox(renderer) for ax in others]
+                   + [legend.get_window_extent(renderer) for legend in fig.legends])
+        for box in margins:
+            assert not any(box.overlaps(view) for view in boxes), box
+
+
+def test_the_figure_radiance_is_the_final_gather(cornell_result):
+    from hradviz.figures import radiance_view
+    from hradviz.plotting import find_camera
+    from hradviz.tonemap import image_exposure
+
+    view = find_camera(cornell_result, "camera")
+    gathered = cornell_result.images["camera"]
+    image, how = radiance_view(cornell_result, view, (256, 256), overlays=False)
+    assert how == "final gather"
+    # at the camera's own resolution the picture is the tone-mapped image, pixel for pixel
+    assert_array_equal(image, tone_map(gathered, image_exposure(gathered)))
+    image = radiance_view(cornell_result, view, (64, 64), overlays=False)[0]
+    assert image.shape == (64, 64, 3)
+    check_baseline(radiance_view(cornell_result, view, SIZE)[0], "cornell_gathered")
+    flat, how = radiance_view(cornell_result, view, (64, 64), flat=True, overlays=False)
+    assert how == "leaves, flat" and pv.compare_images(flat, image) > THRESHOLD
+    outside, how = radiance_view(cornell_result, None, (64, 64))
+    assert how == "leaves, interpolated"
+
+
+def test_gathered_radiance_has_no_clipped_channel(cornell_result):
+    from hradviz.figures import radiance_view
+    from hradviz.plotting import find_camera
+
+    image, _ = radiance_view(cornell_result, find_camera(cornell_result, None), (256, 256),
+                             overlays=False)
+    gathered = cornell_result.images["camera"]
+    white = image == 255
+    # the lamp's pixels (0.6% of the image) are the white point; the old clipped 8-11%
+    assert white.any(axis=2).mean() < 0.01
+    # nothing else clips: a channel reaches 255 only within the 8-bit step of the largest
+    # value (the curve's slope there is ~1/(1 + w), so 255 spans a few percent below w)
+    assert (gathered[white] >= 0.8 * gathered.max(axis=(0, 1))[np.nonzero(white)[2]]).all()
 
 
 # --------------------------------------------------------------------------- pictures
@@ -185,10 +265,20 @@ def test_cornell_red_wall_left_green_wall_right(cornell_result):
     assert right[1] > 1.2 * right[0] and right[1] > 1.5 * right[2], right
 
 
-def test_tone_map_exposure_and_srgb():
-    # 0.5 x 0.5 = 0.25 linear -> sRGB 0.537; 4 x 0.5 clips to white
-    assert tone_map(np.array([[0.0, 0.5, 4.0]]), 0.5).tolist() == [[0, 137, 255]]
+def test_tone_map_exposure_curve_and_srgb():
+    # x = 0.5 * [0, 0.5, 4] = [0, 0.25, 2], white point 2: 0.25 (1 + 0.25/4) / 1.25 = 0.2125,
+    # sRGB 0.4983 -> 127; the largest value is white and nothing is brighter
+    assert tone_map(np.array([[0.0, 0.5, 4.0]]), 0.5).tolist() == [[0, 127, 255]]
+    # below x = 1 the white point is 1 and the curve the identity: sRGB of 0.001 is 0.0129
     assert tone_map(np.array([[0.001, 0.001, 0.001]]), 1.0).tolist() == [[3, 3, 3]]
+    # a lamp 50 times the key: the largest value is white, and 255 is only the last 8-bit
+    # step below it (y = 1 - (1/a - a)/w at x = a w rounds to 255 from a = 0.9 at w = 50)
+    x = np.random.default_rng(0).uniform(0.0, 50.0, size=(1000, 3))
+    display = tone_map(x, 1.0).astype(int)
+    assert display[x == x.max()] == 255, "the largest value is the white point"
+    assert (x[display == 255] >= 0.85 * x.max()).all(), "nothing far below it clips"
+    order = np.argsort(x[:, 0])
+    assert (np.diff(display[order, 0]) >= 0).all(), "the curve is monotonic"
 
 
 def test_exposure_changes_the_radiance_picture(cornell_result):
@@ -212,23 +302,10 @@ def test_unknown_camera_and_field_are_clear_errors(cornell_result, tiny):
 
 def test_figure_without_importance_says_so(tmp_path):
     hr = solver.solve(solver.load_scene(str(ROOT / "data" / "two_squares.toml")), method="hr")
-    plotter = figure(hr, size_per_panel=(100, 100))
-    texts = " ".join(_texts(plotter))
-    shot(plotter)
+    fig = figure(hr, size=(200, 200))
+    texts = " ".join([t.get_text() for t in fig.texts]
+                     + [ax.get_xlabel() for ax in fig.axes])
     assert "no importance" in texts and "level" in texts and "area" in texts
-    assert "irradiance" in texts
-
-
-def _texts(plotter):
-    """Every string of the text actors of a plotter."""
-    found = []
-    for renderer in plotter.renderers:
-        for actor in renderer.actors.values():
-            if hasattr(actor, "GetInput"):
-                found.append(actor.GetInput() or "")
-            elif hasattr(actor, "GetText"):
-                found += [actor.GetText(k) or "" for k in range(8)]
-    return found
 
 
 # --------------------------------------------------------------------------- smooth display
@@ -350,20 +427,37 @@ def test_cli_render_missing_or_unreadable_result_exit_2(tmp_path, capsys):
     assert_one_line_error(capsys.readouterr().err, "render", "solution.vtp")
 
 
-def test_cli_figure_writes_a_png(cornell, tmp_path, capsys):
+def test_cli_figure_writes_png_and_pdf_with_vector_text(cornell, tmp_path, capsys):
     out = tmp_path / "figure.png"
     assert main(["figure", str(cornell), "--out", str(out), "--size", "300x300"]) == 0
     with Image.open(out) as picture:
-        assert picture.size == (300, 300)
+        assert picture.size[0] == 300 and picture.size[1] <= 300
+    pdf = tmp_path / "figure.pdf"
+    assert main(["figure", str(cornell), "--out", str(pdf), "--size", "300x300",
+                 "--no-overlays", "--links", "0"]) == 0
+    data = pdf.read_bytes()
+    assert data.startswith(b"%PDF") and b"/FontFile2" in data, "TrueType text, not paths"
 
 
-def test_cli_render_svg_via_save_graphic(cornell, tmp_path):
-    # gl2ps works off screen here; it embeds the 3D view as an image in the SVG
-    out = tmp_path / "radiance.svg"
-    assert main(["render", str(cornell), "--out", str(out), "--size", "200x200"]) == 0
+def test_cli_render_svg_has_text(cornell, tmp_path):
+    out = tmp_path / "importance.svg"
+    assert main(["render", str(cornell), "--field", "importance", "--out", str(out),
+                 "--size", "200x200"]) == 0
     text = out.read_text()
-    assert text.startswith("<?xml") and "<svg" in text
-    assert [p.name for p in tmp_path.iterdir()] == ["radiance.svg"]
+    assert "<svg" in text and "<text" in text and "importance" in text
+    assert [p.name for p in tmp_path.iterdir()] == ["importance.svg"]
+
+
+def test_cli_render_radiance_png_is_the_gathered_image(cornell, tmp_path):
+    out = tmp_path / "radiance.png"
+    assert main(["render", str(cornell), "--out", str(out), "--size", "128x128"]) == 0
+    with Image.open(out) as picture:
+        image = np.asarray(picture.convert("RGB"))
+    assert image.shape == (128, 128, 3)
+    assert main(["render", str(cornell), "--out", str(out), "--size", "128x128",
+                 "--flat"]) == 0
+    with Image.open(out) as picture:
+        assert pv.compare_images(np.asarray(picture.convert("RGB")), image) > THRESHOLD
 
 
 @pytest.mark.parametrize("near", [0.0, 0.3])
