@@ -4,8 +4,8 @@ For each scene: an importance solve (solution.vtp, stats.json, links.vtp and
 the cameras' final-gather images, as ``hradviz solve`` writes them), the 2x2
 figure for print (``hradviz figure``) as PNG and PDF, the radiance from the
 scene's view (the final gather where the view is a camera the solver
-gathered) and the importance from outside with the importance sources drawn. The scenes ship with the
-package (installed under ``<prefix>/share/hradviz/data``) or are read from
+gathered) and the importance from outside with the importance sources drawn.
+The scenes ship with the package (installed under ``<prefix>/share/hradviz/data``) or are read from
 ``data/`` of a clone.
 """
 from __future__ import annotations
