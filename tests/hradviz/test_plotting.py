@@ -3,7 +3,8 @@
 Screenshots are compared with the reference images in ``baseline/`` (200 x 200
 PNGs; the figure's layout 400 pixels wide). To re-make them after a deliberate
 change of the pictures or of the solver, run
-``HRADVIZ_UPDATE_BASELINE=1 pytest tests/hradviz/test_plotting.py`` and look at every image before committing it.
+``HRADVIZ_UPDATE_BASELINE=1 pytest tests/hradviz/test_plotting.py`` and look at every
+image before committing it.
 """
 from __future__ import annotations
 
