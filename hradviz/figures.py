@@ -472,6 +472,36 @@ def picture(result, field="radiosity", camera=None, size=(800, 800), edges=False
     return fig
 
 
+def titled(image, title):
+    """A picture with its title in a band above it (not over it): (h + band, w, 3) uint8.
+
+    Parameters
+    ----------
+    image : (h, w, 3) uint8
+    title : str
+        Its font shrinks to fit the width.
+
+    Returns
+    -------
+    (h + band, w, 3) uint8
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    height, width = image.shape[:2]
+    font = float(np.clip(1.6 * width / max(len(title), 1) * 72 / DPI, 4.0, 12.0))
+    band = int(np.ceil(2.0 * font * DPI / 72))
+    fig = Figure(figsize=(width / DPI, (height + band) / DPI), dpi=DPI)
+    ax = fig.add_axes([0, 0, 1, height / (height + band)])
+    ax.imshow(image, interpolation="nearest")
+    ax.set_axis_off()
+    fig.text(0.5, 1 - 0.75 * band / (height + band), title, ha="center", va="baseline",
+             fontsize=font)
+    canvas = FigureCanvasAgg(fig)
+    canvas.draw()
+    return np.asarray(canvas.buffer_rgba())[:height + band, :width, :3].copy()
+
+
 # --------------------------------------------------------------------------- files
 
 def save_figure(fig, out):

@@ -646,8 +646,10 @@ def _display_available():
     return True
 
 
-def new_plotter(size=(800, 800), shape=(1, 1), off_screen=None, background="white"):
-    """A Plotter off screen when ``pyvista.OFF_SCREEN`` is set or there is no display.
+def new_plotter(size=(800, 800), shape=(1, 1), off_screen=None, background="white",
+                row_weights=None):
+    """A Plotter, off screen when asked, or by default when ``pyvista.OFF_SCREEN`` is set
+    or there is no display.
 
     Parameters
     ----------
@@ -657,6 +659,8 @@ def new_plotter(size=(800, 800), shape=(1, 1), off_screen=None, background="whit
         Subplot rows and columns.
     off_screen : bool, optional
     background : color
+    row_weights : sequence of float, optional
+        Relative heights of the subplot rows.
 
     Returns
     -------
@@ -674,10 +678,10 @@ def new_plotter(size=(800, 800), shape=(1, 1), off_screen=None, background="whit
         vtkObject.GlobalWarningDisplayOff()
     try:
         plotter = pv.Plotter(off_screen=off_screen, window_size=tuple(int(s) for s in size),
-                             shape=shape, border=False)
+                             shape=shape, border=False, row_weights=row_weights)
     finally:
         vtkObject.SetGlobalWarningDisplay(shown)
-    plotter.set_background(background)
+    plotter.set_background(background)  # every renderer's
     return plotter
 
 

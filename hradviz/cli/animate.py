@@ -135,16 +135,25 @@ def common_clim(results, field):
 
 
 def draw(result, field, camera, size, exposure, clim, title, overlays=True):
-    """One frame: ``plot`` off screen with the element mesh; (h, w, 3) uint8."""
+    """One frame: the leaves with their mesh, its title in a band above; (h, w, 3) uint8.
+
+    ``size`` is the whole frame's; the band takes its top.
+    """
+    from hradviz.figures import render_view, titled
     from hradviz.plotting import FIELDS, new_plotter, plot
 
-    plotter = new_plotter(size, off_screen=True)
+    band = titled(np.zeros((16, size[0], 3), np.uint8), title).shape[0] - 16
+    view_size = (size[0], max(16, size[1] - band))
+    if clim is None:
+        return titled(render_view(result, field, camera, view_size, edges=True,
+                                  overlays=overlays, exposure=exposure), title)
+    plotter = new_plotter(view_size, off_screen=True)
     try:
         plot(result, field=field, camera=camera if camera is not None else "isometric",
-             edges=True, overlays=overlays, exposure=exposure, plotter=plotter, title=title)
-        if clim is not None:
-            plotter.update_scalar_bar_range(clim, name=FIELDS[field].title)
-        return plotter.screenshot(return_img=True)
+             edges=True, overlays=overlays, plotter=plotter, scalar_bar=True)
+        # one colour range over every frame
+        plotter.update_scalar_bar_range(clim, name=FIELDS[field].title)
+        return titled(plotter.screenshot(return_img=True), title)
     finally:
         plotter.close()
 

@@ -1,9 +1,12 @@
 """``hradviz view DIR``: an interactive window on a solution, with keys for what is drawn.
 
 Keys: ``f`` cycles the fields, ``e`` toggles the element mesh, ``l`` the links
-(links.vtp, coloured by their error at the sensor on a log scale), ``i`` the
-importance-source overlays, ``s`` saves a screenshot, ``h`` prints the keys
-(``q`` closes the window, as in every pyvista window). ``build_viewer`` does all
+(the ``VIEW_LINKS`` of links.vtp with the largest error at the sensor, coloured
+by it on a log scale), ``i`` the importance-source overlays, ``s`` saves a
+screenshot, ``h`` prints the keys (``q`` closes the window, as in every pyvista
+window). The keys, the state and the colour bars are in a margin under the
+view. Opened at a camera the solver gathered, the first picture is its
+final-gather image; the first drag or key turns to the leaves in 3D. ``build_viewer`` does all
 the work and can run off screen (the tests drive it through its state object);
 ``run`` only opens the window.
 """
@@ -21,14 +24,18 @@ from .options import parse_size
 #: Key, method of ViewerState, what it does, and its word in the window's key list.
 KEYS = (("f", "cycle_field", "next field", "field"),
         ("e", "toggle_edges", "element mesh on/off", "mesh"),
-        ("l", "toggle_links", "links (coloured by their error) on/off", "links"),
+        ("l", "toggle_links", "the links of largest error on/off", "links"),
         ("i", "toggle_overlays", "importance sources on/off", "sources"),
         ("s", "save_screenshot", "save a screenshot", "screenshot"),
         ("h", "print_help", "print this help", "help"))
 #: Title of the links' scalar bar.
-LINKS_TITLE = "link error\nW/(m² sr)"
-#: Names of the text actors.
-KEYS_TEXT, STATUS_TEXT = "hradviz-keys", "hradviz-status"
+LINKS_TITLE = "link error, W/(m² sr)"
+#: Name of the text actor (in the margin).
+KEYS_TEXT = "hradviz-keys"
+#: Links ``l`` draws: those of largest error at the sensor.
+VIEW_LINKS = 200
+#: Height of the margin under the view, pixels.
+MARGIN = 110
 
 
 def add_parser(subparsers):
@@ -74,6 +81,10 @@ class ViewerState:
     edge_actor, links_actor : pyvista.Actor or None
     screenshots : list of pathlib.Path
         Written so far.
+    messages : list of str
+        What the viewer printed.
+    gathered : bool
+        The final-gather image is shown instead of the leaves.
     """
 
     plotter: object
@@ -92,6 +103,7 @@ class ViewerState:
     links_actor: object = None
     screenshots: list = field(default_factory=list)
     messages: list = field(default_factory=list)
+    gathered: bool = False
 
     @property
     def field(self):
@@ -118,9 +130,24 @@ class ViewerState:
         draw()
         return [name for name in self.plotter.actors if name not in before]
 
+    def _in_margin(self, draw):
+        """Run ``draw()`` with the margin under the view as the active renderer."""
+        self.plotter.subplot(1, 0)
+        try:
+            return draw()
+        finally:
+            self.plotter.subplot(0, 0)
+
+    def _bar(self, title, mapper, lower):
+        """A horizontal colour bar in the margin's right half (upper or lower row)."""
+        return self._in_margin(lambda: self.plotter.add_scalar_bar(
+            title, mapper=mapper, vertical=False, position_x=0.55, width=0.42,
+            position_y=0.04 if lower else 0.52, height=0.42, n_labels=3, fmt="%.2g",
+            color=self._text_color(), title_font_size=11, label_font_size=10))
+
     def draw_field(self):
         """(Re)draw the current field, keeping the camera where the user left it."""
-        from hradviz.plotting import plot
+        from hradviz.plotting import FIELDS, plot
 
         plotter = self.plotter
         first = not self.field_actors
@@ -133,7 +160,10 @@ class ViewerState:
         self.field_actors = self._new_actors(lambda: plot(
             self.result, field=self.field,
             camera=self.camera if self.camera is not None else "isometric",
-            overlays=False, edges=False, plotter=plotter))
+            overlays=False, edges=False, plotter=plotter, scalar_bar=False))
+        spec = FIELDS[self.field]
+        if spec.kind != "rgb":
+            self._bar(spec.title, self.field_actor.mapper, lower=False)
         if not first:
             plotter.camera_position = position
             plotter.camera.view_angle = angle
@@ -154,50 +184,82 @@ class ViewerState:
                 name="hradviz-edges")
 
     def draw_links(self):
-        """The links with a positive error, coloured by it on a log scale; None if none."""
-        from hradviz.plotting import log_clim
+        """The ``VIEW_LINKS`` links of largest error, coloured by it on a log scale; None if
+        no link has an error."""
+        from hradviz.plotting import log_clim, top_links
 
-        links = self.result.links
-        error = np.asarray(links.cell_data["error"], float)
-        keep = np.flatnonzero(np.isfinite(error) & (error > 0))
-        if len(keep) == 0:
+        shown = top_links(self.result, VIEW_LINKS)
+        if shown is None:
             return None
-        shown = links.extract_cells(keep)
-        bar = dict(title=LINKS_TITLE, vertical=True, position_x=0.86, position_y=0.3,
-                   width=0.06, height=0.45, fmt="%.0e", n_labels=3,
-                   color=self._text_color())
-        return self.plotter.add_mesh(shown, scalars="error", log_scale=True,
-                                     clim=log_clim(error[keep]), cmap="inferno",
-                                     line_width=1, opacity=0.6, lighting=False,
-                                     reset_camera=False, pickable=False, name="hradviz-links",
-                                     scalar_bar_args=bar)
+        error = np.asarray(shown.cell_data["error"], float)
+        actor = self.plotter.add_mesh(shown, scalars="error", log_scale=True,
+                                      clim=log_clim(error), cmap="cividis", line_width=2,
+                                      lighting=False, reset_camera=False, pickable=False,
+                                      name="hradviz-links", show_scalar_bar=False)
+        self._bar(LINKS_TITLE, actor.mapper, lower=True)
+        return actor
 
     def _text_color(self):
         from hradviz.plotting import _text_color
         return _text_color(self.plotter)
 
     def update_text(self):
-        """The key list and the current state, top left."""
+        """The key list and what is drawn now, in the margin's left half."""
         on = {True: "on", False: "off"}
         keys = "   ".join(f"{k} {word}" for k, _, _, word in KEYS)
-        status = (f"{self.field}   mesh {on[self.edges]}   links {on[self.links]}   "
+        links = "off"
+        if self.links and self.links_actor is not None:
+            total = self.result.links.n_cells
+            links = f"the {self.links_actor.mapper.dataset.n_cells} of {total:,} of largest error"
+        shown = "final gather (drag or a key: the leaves)" if self.gathered else self.field
+        status = (f"{shown}\nmesh {on[self.edges]}   links {links}\n"
                   f"sources {on[self.overlays]}")
-        width, height = self.plotter.window_size
-        text = self.plotter.add_text(f"{keys}   q quit\n{status}", position=(0.01, 0.99),
-                                     viewport=True, color=self._text_color(), name=KEYS_TEXT,
-                                     font_size=int(np.clip(round(min(width, 1.6 * height) / 75),
-                                                           6, 14)))
-        text.prop.justification_vertical = "top"
+        self._in_margin(lambda: self.plotter.add_text(
+            f"{keys}   q quit\n{status}", position=(0.01, 0.95), viewport=True,
+            color=self._text_color(), name=KEYS_TEXT, font_size=7)
+        ).prop.justification_vertical = "top"
 
     def visible_actors(self):
         """Names of the actors drawn now (visible), for tests."""
         return [name for name, actor in self.plotter.actors.items()
                 if actor.GetVisibility()]
 
+    def show_gathered(self, image):
+        """Show the tone-mapped final-gather image ``image`` ((h, w, 3) uint8) in place of
+        the leaves, until ``leave_gathered``."""
+        import tempfile
+
+        from PIL import Image
+
+        with tempfile.TemporaryDirectory() as folder:
+            path = Path(folder) / "gathered.png"
+            Image.fromarray(image).save(path)
+            self.plotter.add_background_image(str(path), as_global=False)
+        self._set_scene_visible(False)
+        self.gathered = True
+        self.update_text()
+
+    def leave_gathered(self):
+        """Turn from the final-gather image to the leaves in 3D (nothing if not shown)."""
+        if not self.gathered:
+            return
+        self.plotter.remove_background_image()
+        self.gathered = False
+        self._set_scene_visible(True)
+        self.update_text()
+
+    def _set_scene_visible(self, visible):
+        """Show or hide the field and the overlays as they are toggled."""
+        for name in self.field_actors:
+            self.plotter.actors[name].SetVisibility(visible)
+        for name in self.overlay_actors:
+            self.plotter.actors[name].SetVisibility(visible and self.overlays)
+
     # ----------------------------------------------------------------- keys
 
     def cycle_field(self):
         """``f``: the next field of the result."""
+        self.leave_gathered()
         self.field_index = (self.field_index + 1) % len(self.fields)
         self.draw_field()
         self._say(f"field: {self.field}")
@@ -205,6 +267,7 @@ class ViewerState:
 
     def toggle_edges(self):
         """``e``: the element mesh on or off."""
+        self.leave_gathered()
         self.edges = not self.edges
         self.draw_edges()
         self.update_text()
@@ -212,6 +275,7 @@ class ViewerState:
 
     def toggle_links(self):
         """``l``: the links on or off (a message if the result has no links.vtp)."""
+        self.leave_gathered()
         if self.result.links is None:
             self._say(f"no links.vtp in {self.result.folder or 'the solution'} (an importance "
                       "solve writes it)")
@@ -230,6 +294,7 @@ class ViewerState:
 
     def toggle_overlays(self):
         """``i``: the importance-source overlays on or off."""
+        self.leave_gathered()
         from hradviz.plotting import add_overlays
 
         self.overlays = not self.overlays
@@ -317,6 +382,7 @@ def build_viewer(result, off_screen=False, field="radiosity", camera=None, size=
     ResultError
         An unreadable result, a field it does not have, an unknown camera.
     """
+    from hradviz.figures import gathered_image, radiance_view
     from hradviz.plotting import field_values, find_camera, new_plotter
     from hradviz.results import as_result
 
@@ -324,7 +390,9 @@ def build_viewer(result, off_screen=False, field="radiosity", camera=None, size=
     field_values(result, field)  # ResultError for an unknown or missing field
     view = find_camera(result, camera)
     fields = available_fields(result)
-    plotter = new_plotter(size, off_screen=off_screen)
+    margin = min(MARGIN, size[1] // 3)
+    plotter = new_plotter(size, shape=(2, 1), off_screen=off_screen,
+                          row_weights=[size[1] - margin, margin])
     plotter.title = f"hradviz view {result.folder or ''}".strip()
     if screenshot_dir is None:
         screenshot_dir = result.folder if result.folder is not None else Path(".")
@@ -341,6 +409,10 @@ def build_viewer(result, off_screen=False, field="radiosity", camera=None, size=
         # the mesh shows the leaves facing the camera: redraw it once the camera has moved
         plotter.iren.add_observer("EndInteractionEvent",
                                   lambda *_: state.edges and state.draw_edges())
+        plotter.iren.add_observer("StartInteractionEvent", lambda *_: state.leave_gathered())
+    if field == "radiosity" and gathered_image(result, view) is not None:
+        view_size = (size[0], size[1] - margin)
+        state.show_gathered(radiance_view(result, view, view_size, overlays=False)[0])
     state.messages.clear()
     return plotter, state
 

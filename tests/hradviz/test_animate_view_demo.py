@@ -12,7 +12,7 @@ from PIL import Image
 import solver
 from hradviz.cli import main
 from hradviz.cli.demo import DEMOS, data_folder
-from hradviz.cli.view import KEYS, LINKS_TITLE, build_viewer
+from hradviz.cli.view import KEYS, KEYS_TEXT, LINKS_TITLE, VIEW_LINKS, build_viewer
 from hradviz.results import Result
 
 pv.OFF_SCREEN = True
@@ -200,16 +200,23 @@ def test_view_build_viewer_off_screen(passes, tmp_path):
         state.toggle_edges()
         assert not state.edges and len(state.visible_actors()) == drawn
 
-        # l: the links, coloured by error on a log scale, with their own scalar bar
+        # l: the links of largest error, coloured by it on a log scale, with their own bar
         state.toggle_links()
         assert state.links and state.links_actor.GetVisibility()
         assert state.links_actor.mapper.GetArrayName() == "error"
         assert state.links_actor.mapper.GetLookupTable().GetScale() == 1  # VTK_SCALE_LOG10
-        assert state.links_actor.mapper.dataset.n_cells == int(
-            (np.asarray(result.links.cell_data["error"]) > 0).sum())
+        error = np.asarray(result.links.cell_data["error"])
+        shown = state.links_actor.mapper.dataset
+        assert shown.n_cells == min(VIEW_LINKS, int((error > 0).sum()))
+        assert np.min(shown.cell_data["error"]) >= np.sort(error)[::-1][shown.n_cells - 1]
         assert plotter.scalar_bars[LINKS_TITLE].GetVisibility()
+        # the status says so, in the margin under the view, not over it
+        keys = plotter.renderers[1].actors[KEYS_TEXT].input
+        assert f"links the {shown.n_cells} of {result.links.n_cells:,}" in keys
+        assert KEYS_TEXT not in plotter.renderers[0].actors
         state.toggle_links()
         assert not state.links_actor.GetVisibility()
+        assert "links off" in plotter.renderers[1].actors[KEYS_TEXT].input
 
         # i: the camera frustum and the walk are drawn from outside, and hidden
         assert state.overlays and len(state.overlay_actors) >= 2
@@ -233,7 +240,22 @@ def test_view_build_viewer_off_screen(passes, tmp_path):
         state.print_help()
         assert "s  save a screenshot" in state.messages[-1]
         # the key list is drawn
-        assert "f field" in plotter.actors["hradviz-keys"].input
+        assert "f field" in plotter.renderers[1].actors[KEYS_TEXT].input
+    finally:
+        plotter.close()
+
+
+def test_view_opens_on_the_final_gather_then_turns_to_the_leaves(tmp_path):
+    folder = tmp_path / "cornell"
+    solver.solve(solver.load_scene(str(ROOT / "data" / "cornell.toml")), method="importance",
+                 tol=3e-2).save(folder)
+    plotter, state = build_viewer(str(folder), off_screen=True, size=(200, 260))
+    try:
+        assert state.gathered and "final gather" in plotter.renderers[1].actors[KEYS_TEXT].input
+        assert not state.field_actor.GetVisibility()
+        state.toggle_edges()
+        assert not state.gathered and state.field_actor.GetVisibility()
+        assert "radiosity" in plotter.renderers[1].actors[KEYS_TEXT].input
     finally:
         plotter.close()
 
