@@ -248,7 +248,8 @@ def refine_loop(state, min_area, on_pass=None):
     it is refined (for animations of the refinement).
     """
     config = state.config
-    with _bar(config, config.max_passes, "refining") as bar:
+    # no total: refinement ends when no link is over the tolerance, seldom at max_passes
+    with _bar(config, None, "refining") as bar:
         for _ in range(config.max_passes):
             T, B = solve_radiosity(state, _pass_rtol(config))
             error, threshold, element_error = pass_error(state, T, B)
@@ -266,7 +267,10 @@ def refine_loop(state, min_area, on_pass=None):
             state.links_evaluated += report.evaluated
             state.at_min_area = report.at_min_area
             bar.update(1)
-            bar.set_postfix(links=len(state.links), elements=len(state.h))
+            # the worst link against the tolerance, and the leaves the summary will count
+            worst = error.max(initial=0.0) / threshold
+            bar.set_postfix(over_tol=report.refined, worst=f"{worst:.3g}x tol",
+                            leaves=int((state.h.first_child < 0).sum()), links=len(state.links))
             if report.budget_reached:
                 state.budget_reached = True
                 print(f"hradviz: link budget of {link_budget(config)} reached: refinement "
