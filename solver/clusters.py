@@ -1,6 +1,6 @@
 """Clusters of roots above the input faces, and the initial links between them.
 
-Linking every pair of input faces is O(n^2): 190 million pairs for a 13,780
+Linking every pair of input faces is O(n^2): 195 million pairs for the 13,948
 face office. Following Smits, Arvo and Greenberg (1994) and Sillion (1995),
 the roots are grouped into a bounding-volume tree; the solve starts from the
 top cluster's interaction with itself, which is split until every pair with
