@@ -308,14 +308,19 @@ def test_demo_quick_end_to_end(tmp_path, capsys):
     assert {"cornell", "museum", "theater"} <= {d.name for d in present}
     for demo in present:
         folder = out / demo.name
-        for name in ("solution.vtp", "stats.json", "links.vtp", "figure.png", "radiance.png",
-                     "importance.png"):
+        for name in ("solution.vtp", "stats.json", "links.vtp", "figure.png", "figure.pdf",
+                     "radiance.png", "importance.png"):
             assert folder / name in written, f"{demo.name}/{name} not written"
         with Image.open(folder / "figure.png") as image:
             assert image.size[0] == 320
             assert np.asarray(image.convert("RGB")).std() > 10
+        assert (folder / "figure.pdf").read_bytes().startswith(b"%PDF")
         with Image.open(folder / "importance.png") as image:
             assert image.size == (320, round(320 / demo.aspect))
+        with Image.open(folder / "radiance.png") as image:
+            radiance = np.asarray(image.convert("RGB"))
+        # no clipped channel: 255 is the white point, the lamps' few pixels (it was 8-11%)
+        assert (radiance == 255).any(axis=2).mean() < 0.01, demo.name
     assert (out / "cornell" / "image_camera.npy") in written
     assert (out / "museum" / "image_visitor.npy") in written
 
