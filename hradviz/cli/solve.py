@@ -1,7 +1,6 @@
 """``hradviz solve SCENE --out DIR``: solve a scene and write solution.vtp and stats.json."""
 from __future__ import annotations
 
-import argparse
 from dataclasses import replace
 
 import numpy as np
@@ -11,6 +10,10 @@ from solver.errors import SceneError
 from solver.scene_loader import load_scene, make_camera
 from solver.solve import METHODS, solve
 
+from hradviz.errors import UsageError
+
+from .options import positive
+
 #: The camera options' destinations, in the order ``camera_arguments`` writes them.
 #: --clusters: SolverConfig.clusters for each choice
 CLUSTERS = {"auto": None, "on": True, "off": False}
@@ -19,16 +22,6 @@ CAMERA_OPTIONS = ("eye", "target", "up", "fov", "resolution", "near", "camera_na
 #: scenes), 45 degrees of vertical field of view, 16:9 pixels.
 CAMERA_DEFAULTS = {"up": (0.0, 0.0, 1.0), "fov": 45.0, "resolution": (160, 90), "near": 0.0,
                    "camera_name": "cli_camera"}
-
-
-def positive(kind, least):
-    """An argparse type: a number of ``kind`` no smaller than ``least``."""
-    def parse(text):
-        value = kind(text)
-        if not value >= least:
-            raise argparse.ArgumentTypeError(f"must be >= {least}, got {text}")
-        return value
-    return parse
 
 
 def add_parser(subparsers):
@@ -121,8 +114,6 @@ def option_camera(args):
         One line naming the option: only one of --eye and --target, another camera
         option without them, or a value a TOML camera could not have either.
     """
-    from hradviz.cli import UsageError
-
     given = [dest for dest in CAMERA_OPTIONS if getattr(args, dest) is not None]
     if (args.eye is None) != (args.target is None):
         raise UsageError(f"{_option('target' if args.target is None else 'eye')} is missing: "
@@ -146,8 +137,6 @@ def option_camera(args):
 def add_camera(scene, camera):
     """``scene`` with ``camera`` (from ``option_camera``; None: none) as its last importance
     source; UsageError if the scene already has a source of that name."""
-    from hradviz.cli import UsageError
-
     if camera is None:
         return scene
     if camera.name in {source.name for source in scene.importance}:
