@@ -450,6 +450,12 @@ def picture(result, field="radiosity", camera=None, size=(800, 800), edges=False
     Returns
     -------
     matplotlib.figure.Figure
+
+    Examples
+    --------
+    >>> import hradviz
+    >>> fig = hradviz.picture("out/cornell", "importance", size=(600, 500))   # doctest: +SKIP
+    >>> fig.savefig("importance.svg")                                       # doctest: +SKIP
     """
     result = as_result(result)
     view = find_camera(result, camera)
@@ -552,6 +558,16 @@ def write_picture(result, field, out, camera=None, size=(800, 800), edges=False,
     pixels, resampled to fit ``size`` at the camera's aspect); anything else is
     ``picture`` with its margins.
 
+    Parameters
+    ----------
+    result : Result, str, os.PathLike or solver.Solution
+    field : str
+        A key of ``plotting.FIELDS``.
+    out : str or os.PathLike
+        ``RASTER`` or ``VECTOR`` suffix; written under a temporary name, then renamed.
+    camera, size, edges, flat, overlays, exposure
+        As for ``picture``.
+
     Returns
     -------
     pathlib.Path
@@ -561,6 +577,12 @@ def write_picture(result, field, out, camera=None, size=(800, 800), edges=False,
     ------
     ResultError
         A bad format, field, camera or exposure.
+
+    Examples
+    --------
+    >>> import hradviz
+    >>> hradviz.write_picture("out/cornell", "radiosity", "radiance.png")   # doctest: +SKIP
+    PosixPath('radiance.png')
     """
     result = as_result(result)
     out = check_output(out)
