@@ -44,7 +44,7 @@ class Tolerances:
         uniformly in area instead of by solid angle (``spherical``).
     near_field : float
         Links over whose ends the distance varies by more than this factor
-        draw their ray ends by solid angle (``links.near_field``): the area
+        draw their ray ends by solid angle (``sampling.near_field``): the area
         density is then off the kernel's by up to its square.
     max_coordinate : float, m
         Largest coordinate magnitude a scene may have, so that products of up

@@ -33,7 +33,7 @@ from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import ranks
 from .importance_sources import hit_leaves
-from .links import cast_from, near_field
+from .sampling import cast_from, near_field
 
 # (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
 _CHUNK = 65536
@@ -211,7 +211,7 @@ def _visible_factors(h, faces, near, p, l, x, n, occluders, rng, rays, weight, e
     A link whose rays all arrived is taken as clear from the point too, and
     one whose unoccluded factor times the source's ``weight`` (q,) (its mean
     radiosity) is below ``enough`` (q,) keeps its own visible fraction; the
-    others cast ``rays`` from the point (``links.cast_from``, by solid angle
+    others cast ``rays`` from the point (``sampling.cast_from``, by solid angle
     where the link is in the near field: ``near`` (links,) bool).
     """
     source = faces.source[l]

@@ -119,7 +119,7 @@ def points_by_solid_angle(start, poly, shrink, u_pick, u2):
         repeated vertices allowed).
     shrink : (n,) float64
         Fraction by which each fan triangle is shrunk about its centroid
-        (``links.shrink_for_area``): ends keep off the shared edges.
+        (``sampling.shrink_for_area``): ends keep off the shared edges.
     u_pick, u2 : (n, r) float64
         Uniform in [0, 1).
 

@@ -32,7 +32,7 @@ from . import geometry
 from .clusters import orientation_weights
 from .config import TOLERANCES
 from .hierarchy import find, ranks
-from .links import sample_surfaces
+from .sampling import sample_surfaces
 
 # Krylov subspace kept between GMRES restarts: enough for reflectance 0.99
 # furnaces to converge without restarting stalls, small enough to be cheap.
@@ -413,7 +413,7 @@ def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cel
     a desk) a share of the light and takes it from the faces it does see
     (graz: visible faces of receiver clusters gathered half their light).
     A ray from each of a root's ``4**_WEIGHT_LEVEL`` cells to a point drawn
-    on the other end's surfaces (``links.sample_surfaces``) makes the shares
+    on the other end's surfaces (``sampling.sample_surfaces``) makes the shares
     follow the shadows; renormalised, each link's weights keep their
     area-weighted mean of 1, so that F keeps its meaning. Roots holding less
     than ``TOLERANCES.weight_share`` of a link's weight cast no rays (graz:

@@ -8,7 +8,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import spherical
-from solver.links import shrink_for_area
+from solver.sampling import shrink_for_area
 
 # A triangle above a viewpoint at the origin, and the unit square z = 1 padded
 # to the 8 rows of a clip_to_front row (repeated last vertex).

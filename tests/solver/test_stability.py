@@ -308,7 +308,7 @@ def test_light_touching_the_ceiling_stays_finite_and_bounded(variant, method):
 
 _DOUBLE_COUNT = ("the light 1 mm below the ceiling hides part of the ceiling elements a wall "
                  "leaf also gathers, and the rays that must find the hidden part are too few: "
-                 "near-field links now draw their ray ends by solid angle (links.near_field), "
+                 "near-field links now draw their ray ends by solid angle (sampling.near_field), "
                  "which removed the gross double count beside the corner light (1.46 -> 1.05), "
                  "but the visible fraction is still a 32-64 ray Monte Carlo estimate. On a "
                  "link of F0 0.3-0.5 crossed by the light's shadow its standard error is 0.02 "
