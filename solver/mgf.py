@@ -22,7 +22,7 @@ Geometry
     ``ring``, ``torus`` (tessellated, see below) and ``prism`` (exact: its two end faces and
     one quadrilateral per edge). Polygons of more than 4 vertices, non-convex or non-planar
     quadrilaterals are split into triangles that keep their orientation
-    (:func:`solver.scene_loader.polygon_faces`, in its lenient mode: degenerate faces are kept
+    (:func:`solver.polygons.polygon_faces`, in its lenient mode: degenerate faces are kept
     for :func:`solver.prepare.prepare_scene` to remove and report). A transform that mirrors
     (an odd number of ``-m*`` or a negative ``-s``) reverses the vertex order, so that the
     front side of the mirror image is the mirror image of the front side.
@@ -102,8 +102,8 @@ import numpy as np
 
 from .config import TOLERANCES
 from .errors import SceneError
+from .polygons import Polygons, bounding_diagonal, polygon_faces
 from .scene import Scene, Surface
-from .scene_loader import Polygons, bounding_diagonal, polygon_faces
 
 SEGMENTS = 16
 """Facets around every circle of a tessellated ``sph``, ``cyl``, ``cone``, ``ring`` or ``torus``
@@ -275,7 +275,7 @@ def mgf_geometry(path):
     Returns
     -------
     vertices : (m, 3) float64, m
-    polygons : solver.scene_loader.Polygons
+    polygons : solver.polygons.Polygons
         Triangles and planar convex quads, front side as in the MGF file.
     """
     scene = load_mgf(path)

@@ -25,7 +25,8 @@ import pymeshlab
 from .config import TOLERANCES
 from .errors import SceneError
 from .geometry import area_normal
-from .scene_loader import IN_CODE, Polygons, bounding_diagonal, polygon_faces
+from .polygons import Polygons, bounding_diagonal, polygon_faces
+from .scene_loader import IN_CODE
 
 
 @dataclass(frozen=True)

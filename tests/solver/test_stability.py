@@ -27,9 +27,9 @@ from solver import NonFiniteError, SceneError, analytic, load_scene, make_surfac
 from solver.form_factors import clip_to_front, point_factors
 from solver.geometry import area_normal
 from solver.hierarchy import roots_from_scene
+from solver.polygons import bounding_diagonal
 from solver.prepare import prepare_scene
 from solver.scene import Camera, ObjectImportance, Scene
-from solver.scene_loader import bounding_diagonal
 from solver.transport import Transport
 from solver.visibility import Occluders
 
