@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solver.importance_sources import path_cameras
+from solver.cameras import camera_frame, path_cameras
 from solver.scene import Camera, CameraPath, ObjectImportance, ViewVolume
 
 from .results import ResultError, as_result, cell_values
@@ -348,16 +348,6 @@ def conforming_triangulation(mesh, crease_angle=30.0):
 
 # --------------------------------------------------------------------------- overlays
 
-def _camera_frame(camera):
-    """Eye, unit forward, right and up vectors of a Camera (as ``camera_rays``)."""
-    eye = np.asarray(camera.eye, float)
-    forward = np.asarray(camera.target, float) - eye
-    forward /= np.linalg.norm(forward)
-    right = np.cross(forward, np.asarray(camera.up, float))
-    right /= np.linalg.norm(right)
-    return eye, forward, right, np.cross(right, forward)
-
-
 def frustum(camera, distance):
     """A camera's view pyramid as lines: eye to the corners of its image at ``distance``.
 
@@ -380,7 +370,7 @@ def frustum(camera, distance):
     """
     import pyvista as pv
 
-    eye, forward, right, up = _camera_frame(camera)
+    eye, forward, right, up = camera_frame(camera)
     width, height = camera.resolution
     hh = np.tan(np.radians(camera.fov) / 2) * distance
     hw = hh * width / height
@@ -552,7 +542,7 @@ def overview_direction(result):
     cams += [path_cameras(s)[0] for s in result.sources if isinstance(s, CameraPath)]
     if not cams:
         return np.array([1.0, 1.0, 1.0]) / np.sqrt(3), np.array([0.0, 0.0, 1.0])
-    _, forward, _, up = _camera_frame(cams[0])
+    _, forward, _, up = camera_frame(cams[0])
     turned = _rotate(-forward, up, 40.0)
     view = np.cos(np.radians(30)) * turned + np.sin(np.radians(30)) * up
     return view / np.linalg.norm(view), up

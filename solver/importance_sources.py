@@ -13,85 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cameras import camera_rays, path_cameras
 from .errors import SceneError
 from .geometry import inward_edges
 from .scene import Camera, CameraPath, ObjectImportance, ViewVolume
-
-
-def camera_rays(camera):
-    """Primary rays of a pinhole camera through its pixel centres.
-
-    Parameters
-    ----------
-    camera : Camera
-        ``fov`` is the vertical field of view in degrees; aspect = width / height.
-
-    Returns
-    -------
-    origins : (N, 3) float64, m
-        On the near plane (the eye when ``near`` is 0), once per pixel; N = width * height.
-    directions : (N, 3) float64
-        Unit directions in row-major pixel order, pixel (0, 0) top left and
-        rows top to bottom, so that per-pixel values reshape to (height, width).
-    """
-    width, height = camera.resolution
-    eye = np.asarray(camera.eye, float)
-    forward = np.asarray(camera.target, float) - eye
-    forward /= np.linalg.norm(forward)
-    right = np.cross(forward, np.asarray(camera.up, float))
-    right /= np.linalg.norm(right)
-    up = np.cross(right, forward)
-    half = np.tan(np.radians(camera.fov) / 2)
-    x = (2 * (np.arange(width) + 0.5) / width - 1) * half * width / height
-    y = (1 - 2 * (np.arange(height) + 0.5) / height) * half
-    # rows are the slow index: y varies over rows, x within a row
-    d = forward + x[None, :, None] * right + y[:, None, None] * up
-    d = d.reshape(-1, 3)
-    d /= np.linalg.norm(d, axis=1)[:, None]
-    near = camera.near / (d @ forward)
-    return eye + near[:, None] * d, d
-
-
-def _hermite(points, s):
-    """Catmull-Rom spline through ``points`` (k, 3) at keyframe parameters ``s`` (f,).
-
-    Hermite form with np.gradient tangents (central inside, one-sided at the
-    ends, i.e. uniform Catmull-Rom): at integer ``s`` the basis is exactly
-    (1, 0, 0, 0) or (0, 0, 1, 0), so keyframes are reproduced bit for bit.
-    """
-    if len(points) == 1:
-        return np.repeat(points, len(s), axis=0)
-    tangent = np.gradient(points, axis=0)
-    seg = np.minimum(np.floor(s).astype(np.int64), len(points) - 2)
-    t = (s - seg)[:, None]
-    h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
-    h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
-    return (h00 * points[seg] + h10 * tangent[seg]
-            + h01 * points[seg + 1] + h11 * tangent[seg + 1])
-
-
-def path_cameras(path):
-    """The ``frames`` cameras of an animation path.
-
-    Parameters
-    ----------
-    path : CameraPath
-        Keyframe eyes and targets (k, 3) float64, m.
-
-    Returns
-    -------
-    list of Camera
-        Eyes and targets on uniform Catmull-Rom splines through the keyframes,
-        frame 0 at the first keyframe and the last frame at the last, frames
-        spread evenly in keyframe parameter; named ``f"{path.name}[{i}]"``.
-    """
-    eyes, targets = np.asarray(path.eyes, float), np.asarray(path.targets, float)
-    k, frames = len(eyes), path.frames
-    # integer numerator first: frames that fall on a keyframe get an exact integer s
-    s = (np.arange(frames) * (k - 1)) / max(frames - 1, 1)
-    e, t = _hermite(eyes, s), _hermite(targets, s)
-    return [Camera(f"{path.name}[{i}]", e[i], t[i], path.up, path.fov, path.resolution)
-            for i in range(frames)]
 
 
 def _edge_planes(h):

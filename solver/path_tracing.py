@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import geometry
+from .cameras import camera_rays
 from .hierarchy import roots_from_scene
-from .importance_sources import camera_rays
 from .prepare import prepare_scene
 from .solve import materials
 from .visibility import Occluders

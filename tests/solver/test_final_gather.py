@@ -6,10 +6,10 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import analytic, make_surface, solve
+from solver.cameras import camera_rays
 from solver.final_gather import indirect_at, smooth_over_surfaces
 from solver.form_factors import point_to_polygon
 from solver.hierarchy import roots_from_scene
-from solver.importance_sources import camera_rays
 from solver.path_tracing import trace_sensor
 from solver.scene import Camera, Scene
 from solver.visibility import Occluders

@@ -6,12 +6,13 @@ import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
 from solver import visibility
+from solver.cameras import camera_rays, path_cameras
 from solver.errors import SceneError
 from solver.geometry import random_points
 from solver.hierarchy import roots_from_scene
 from solver.importance_sources import (
-    camera_importance, camera_rays, combine_sources, direct_importance, hit_leaves,
-    image_mean, locate, path_cameras, render_radiance)
+    camera_importance, combine_sources, direct_importance, hit_leaves, image_mean, locate,
+    render_radiance)
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 from solver.scene_loader import make_surface
 from solver.visibility import Occluders

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from solver import analytic, make_surface
+from solver.cameras import camera_rays
 from solver.form_factors import point_to_polygon
-from solver.importance_sources import camera_rays
 from solver.path_tracing import trace_sensor
 from solver.scene import Camera, Scene
 
