@@ -284,3 +284,26 @@ def roots_from_scene(scene):
         start += k * len(orders)
     h = Hierarchy.from_roots(np.concatenate(verts), np.concatenate(tris), np.concatenate(surf))
     return h, SceneTriangles(np.concatenate(occluders), np.concatenate(front), np.concatenate(back))
+
+
+def warm_start(h, previous, leaves):
+    """Leaf start values from the last pass: new children take their parent's value.
+
+    A pass splits only elements that existed before it, so one level suffices.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    previous : (n_prev, c) float64 or None
+        A value per element of the last pass (its first ``n_prev`` rows).
+    leaves : (n_l,) int64
+        The leaves now.
+
+    Returns
+    -------
+    (n_l, c) float64 or None
+        None when there is no last pass.
+    """
+    if previous is None:
+        return None
+    return np.concatenate([previous, previous[h.parent[len(previous):]]])[leaves]

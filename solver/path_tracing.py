@@ -27,7 +27,7 @@ from . import geometry
 from .cameras import camera_rays
 from .hierarchy import roots_from_scene
 from .prepare import prepare_scene
-from .solve import materials
+from .scene import materials
 from .visibility import Occluders
 
 # Bounces before Russian roulette starts; after it a path survives with

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from .errors import NonFiniteError
+
 
 @dataclass(frozen=True)
 class Surface:
@@ -146,3 +148,20 @@ def source_from_record(record):
         values[f.name] = (tuple(value) if f.name in ("resolution", "surfaces") else
                           np.asarray(value, float) if isinstance(value, list) else value)
     return cls(**values)
+
+
+def materials(scene, grey_channels=True):
+    """Reflectance and emission per surface: two (s, c) float64 arrays.
+
+    c is 1 when every reflectance and emission is grey (and ``grey_channels``):
+    the three channels would be three copies of one solve.
+    """
+    rho = np.array([s.rho for s in scene.surfaces], dtype=np.float64)
+    E = np.array([s.E for s in scene.surfaces], dtype=np.float64)
+    bad = ~(np.isfinite(rho).all(axis=1) & np.isfinite(E).all(axis=1))
+    if bad.any():
+        # a Surface built in code skips the loader's checks; NaN would spread to every leaf
+        raise NonFiniteError(f"surface {scene.surfaces[int(np.argmax(bad))].name!r} has a "
+                             "non-finite reflectance or emission")
+    grey = np.all(rho == rho[:, :1]) and np.all(E == E[:, :1])
+    return (rho[:, :1], E[:, :1]) if grey and grey_channels else (rho, E)

@@ -11,15 +11,15 @@ from tqdm import tqdm
 from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
 from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
-from .errors import BudgetError, NonFiniteError, SceneError
-from .final_gather import gather_at, indirect_at, smooth_over_surfaces
-from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
-from .importance_sources import combine_sources, object_importance, sensor_hits
-from .scene import Camera, ObjectImportance, Scene
+from .errors import BudgetError, SceneError
+from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene, warm_start
+from .importance_sources import combine_sources
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
-from .solution import Solution, rgb
+from .scene import Scene, materials
+from .sensors import add_sensors, attach_importance, direct_fields, solve_importance
+from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
 from .visibility import Occluders, enclosed
@@ -59,23 +59,6 @@ class SolverState:
     contact: np.ndarray | None = None
 
 
-def materials(scene, grey_channels=True):
-    """Reflectance and emission per surface: two (s, c) float64 arrays.
-
-    c is 1 when every reflectance and emission is grey (and ``grey_channels``):
-    the three channels would be three copies of one solve.
-    """
-    rho = np.array([s.rho for s in scene.surfaces], dtype=np.float64)
-    E = np.array([s.E for s in scene.surfaces], dtype=np.float64)
-    bad = ~(np.isfinite(rho).all(axis=1) & np.isfinite(E).all(axis=1))
-    if bad.any():
-        # a Surface built in code skips the loader's checks; NaN would spread to every leaf
-        raise NonFiniteError(f"surface {scene.surfaces[int(np.argmax(bad))].name!r} has a "
-                             "non-finite reflectance or emission")
-    grey = np.all(rho == rho[:, :1]) and np.all(E == E[:, :1])
-    return (rho[:, :1], E[:, :1]) if grey and grey_channels else (rho, E)
-
-
 def link_budget(config):
     """The largest number of links refinement may create."""
     if config.max_links is not None:
@@ -88,16 +71,6 @@ def all_pairs(ids):
     r, s = np.meshgrid(ids, ids, indexing="ij")
     off = r != s
     return r[off], s[off]
-
-
-def _warm_start(h, previous, leaves):
-    """Leaf start values from the last pass: new children take their parent's value.
-
-    A pass splits only elements that existed before it, so one level suffices.
-    """
-    if previous is None:
-        return None
-    return np.concatenate([previous, previous[h.parent[len(previous):]]])[leaves]
 
 
 def leaf_enclosure(state):
@@ -136,56 +109,12 @@ def solve_radiosity(state, rtol=None):
     E_leaf = state.E[state.h.surface[T.leaves]]
     with state.timer("solve"):
         B, iterations, residual = solve_fixed_point(
-            T.bounce, E_leaf, _warm_start(state.h, state.B_elements, T.leaves),
+            T.bounce, E_leaf, warm_start(state.h, state.B_elements, T.leaves),
             rtol or state.config.solve_rtol, state.config.max_iterations)
     state.iterations += iterations
     state.residual = residual
     state.B_elements = T.pull(B)
     return T, B
-
-
-def direct_fields(state):
-    """Direct importance S of each source on the current leaves: list of (n_l,) float64.
-
-    Sensor rays are traced once (the first call) and their hits re-located
-    in the refined leaves on later calls.
-    """
-    with state.timer("importance"):
-        if state.hits is None:
-            rng = np.random.default_rng(state.config.seed)
-            state.hits = [None if isinstance(src, ObjectImportance) else
-                          sensor_hits(src, state.scene, state.h, state.tris, state.occluders, rng)
-                          for src in state.sources]
-        return [object_importance(src, state.scene, state.h) if hits is None else
-                combine_sources([frame.density(state.h) for frame in hits], state.scene.combine)
-                for src, hits in zip(state.sources, state.hits)]
-
-
-def solve_importance(state, T, S, warm=True, rtol=None):
-    """Solve the adjoint I = S + bounce_adjoint(I) on the same links.
-
-    Parameters
-    ----------
-    state : SolverState
-    T : Transport
-    S : (n_l,) float64
-        Direct importance, 1/(sr m^2).
-    warm : bool
-        Start from the previous pass's combined importance.
-
-    Returns
-    -------
-    (n_l, c) float64
-    """
-    S3 = np.repeat(S[:, None], state.rho.shape[1], axis=1)
-    x0 = _warm_start(state.h, state.I_elements, T.leaves) if warm else None
-    with state.timer("solve"):
-        I, iterations, residual = solve_fixed_point(
-            T.bounce_adjoint, S3, x0, rtol or state.config.solve_rtol,
-            state.config.max_iterations)
-    state.iterations += iterations
-    state.importance_residual = residual
-    return I
 
 
 def initial_links(state):
@@ -400,99 +329,3 @@ def select_sources(scene, config):
     return tuple(by_name[n] for n in config.importance)
 
 
-def add_sensors(solution, state, T, B):
-    """Per source: <S, B>, <I, E>, the link error estimate and, for cameras, the image mean.
-
-    Also the cell fields ``importance`` (combined), ``direct_importance`` and
-    ``error`` (the link error each leaf receives, shared by area among the
-    leaves under a link's receiver).
-    """
-    fields = direct_fields(state)
-    E_leaf = state.E[state.h.surface[T.leaves]]
-    sensors, importance = {}, []
-    for src, S, hits in zip(state.sources, fields, state.hits):
-        I = solve_importance(state, T, S, warm=False)
-        importance.append(I)
-        per_channel = link_error_channels(state, T, I)
-        sensors[src.name] = {
-            "type": type(src).__name__, "direct": rgb((T.leaf_area * S) @ B).tolist(),
-            "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
-            "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
-        if isinstance(src, Camera):
-            # the pixel rays are the camera's importance rays, already traced
-            width, height = src.resolution
-            image = rgb(hits[0].radiance(state.h, T.leaves, B)).reshape(height, width, -1)
-            sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
-            if state.config.final_gather:
-                image = rgb(gathered_image(state, T, B, hits[0], (height, width)))
-                sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
-            solution.images[src.name] = image
-    S_all = combine_sources(fields, state.scene.combine)
-    I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
-    attach_importance(solution, state, T, S_all, I_all)
-    solution.stats["sensors"] = sensors
-    for name, mean in zip(solution.stats["surfaces"],
-                          solution.surface_mean(solution.fields["importance"])):
-        solution.stats["surfaces"][name]["importance"] = mean.tolist()
-
-
-def gathered_image(state, T, B, hits, shape):
-    """(height, width, c) float64, W/(m^2 sr): a camera's radiance by final gather.
-
-    The emitted light comes over the links (``final_gather.gather_at``), the
-    light the leaves reflect by rays into them (``final_gather.indirect_at``,
-    smoothed over each surface), unless ``config.indirect_rays`` is 0.
-    """
-    config, h = state.config, state.h
-    with state.timer("gather"):
-        row = np.searchsorted(T.leaves, hits.node)
-        rng = np.random.default_rng(config.seed)
-        E = state.E[h.surface[T.leaves]]
-        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node,
-                      hits.points, state.occluders, rng, config.gather_rays)
-        if config.indirect_rays:
-            normal = h.normal[hits.node]
-            reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
-                                    hits.points, normal, rng, config.indirect_rays)
-            H += on_pixels(hits, reflected, shape, h.surface[hits.node], normal)
-        image = np.zeros((hits.n_rays, B.shape[1]))
-        image[hits.ray] = (E[row] + T.rho[row] * H) / np.pi
-        return image.reshape(*shape, -1)
-
-
-def on_pixels(hits, H, shape, surface, normal):
-    """``H`` (k, c) at a camera's hit points, smoothed over each surface in its image."""
-    def image(values, empty):
-        out = np.full((hits.n_rays, *values.shape[1:]), empty, values.dtype)
-        out[hits.ray] = values
-        return out.reshape(*shape, *values.shape[1:])
-    smooth = smooth_over_surfaces(image(H, 0.0), image(surface, -1), image(normal, 0.0),
-                                  max(1, round(TOLERANCES.gather_blur * shape[1])))
-    return smooth.reshape(-1, H.shape[1])[hits.ray]
-
-
-def attach_importance(solution, state, T, S, I):
-    """The cell fields ``importance``, ``direct_importance`` and ``error`` of a solution.
-
-    ``error`` is the link error each leaf receives, shared by area among the
-    leaves under a link's receiver; ``solution.link_error`` keeps it per link.
-
-    Parameters
-    ----------
-    solution : Solution
-    state : SolverState
-    T : Transport
-    S : (n_l,) float64, 1/(sr m^2)
-    I : (n_l, c) float64, 1/(sr m^2)
-    """
-    error = link_error_channels(state, T, I).mean(axis=1)
-    density = np.bincount(state.links.receiver, error, minlength=len(state.h)) / state.h.area
-    solution.fields.update(importance=rgb(I), direct_importance=S,
-                           error=T.P @ density * T.leaf_area)
-    solution.link_error = error
-
-
-def link_error_channels(state, T, I):
-    """(L, c) float64: e_ij = A_i I_i rho_i dF_ij B_j per channel, with the config's oracle."""
-    return link_error(state.h, state.links, T, state.B_elements, T.pull(I),
-                      oracle=state.config.oracle)
