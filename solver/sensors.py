@@ -7,6 +7,8 @@ the solution.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .config import TOLERANCES
@@ -19,6 +21,26 @@ from .solution import rgb
 from .transport import solve_fixed_point
 
 
+@dataclass
+class Sensors:
+    """The importance sources of a solve and what their rays found.
+
+    Attributes
+    ----------
+    sources : tuple of Camera, CameraPath, ViewVolume or ObjectImportance
+    hits : list or None
+        Per source, its traced rays (``importance_sources.sensor_hits``; None
+        for an object), once ``direct_fields`` has traced them.
+    pass_importance : tuple or None
+        Direct importance S (n_l,) and importance I (n_l, c), 1/(sr m^2), of the
+        last refinement pass: what ``on_pass`` snapshots show.
+    """
+
+    sources: tuple = ()
+    hits: list | None = None
+    pass_importance: tuple | None = None
+
+
 def direct_fields(state):
     """Direct importance S of each source on the current leaves: list of (n_l,) float64.
 
@@ -26,14 +48,14 @@ def direct_fields(state):
     in the refined leaves on later calls.
     """
     with state.timer("importance"):
-        if state.hits is None:
+        if state.sensors.hits is None:
             rng = np.random.default_rng(state.config.seed)
-            state.hits = [None if isinstance(src, ObjectImportance) else
+            state.sensors.hits = [None if isinstance(src, ObjectImportance) else
                           sensor_hits(src, state.scene, state.h, state.tris, state.occluders, rng)
-                          for src in state.sources]
+                          for src in state.sensors.sources]
         return [object_importance(src, state.scene, state.h) if hits is None else
                 combine_sources([frame.density(state.h) for frame in hits], state.scene.combine)
-                for src, hits in zip(state.sources, state.hits)]
+                for src, hits in zip(state.sensors.sources, state.sensors.hits)]
 
 
 def solve_importance(state, T, S, warm=True, rtol=None):
@@ -58,8 +80,8 @@ def solve_importance(state, T, S, warm=True, rtol=None):
         I, iterations, residual = solve_fixed_point(
             T.bounce_adjoint, S3, x0, rtol or state.config.solve_rtol,
             state.config.max_iterations)
-    state.iterations += iterations
-    state.importance_residual = residual
+    state.progress.iterations += iterations
+    state.progress.importance_residual = residual
     return I
 
 
@@ -73,7 +95,7 @@ def add_sensors(solution, state, T, B):
     fields = direct_fields(state)
     E_leaf = state.E[state.h.surface[T.leaves]]
     sensors, importance = {}, []
-    for src, S, hits in zip(state.sources, fields, state.hits):
+    for src, S, hits in zip(state.sensors.sources, fields, state.sensors.hits):
         I = solve_importance(state, T, S, warm=False)
         importance.append(I)
         per_channel = link_error_channels(state, T, I)

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -18,7 +18,7 @@ from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
 from .scene import Scene, materials
-from .sensors import add_sensors, attach_importance, direct_fields, solve_importance
+from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
 from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
@@ -28,8 +28,25 @@ METHODS = ("uniform", "hr", "importance")
 
 
 @dataclass
+class Progress:
+    """What a solve has done so far: the counts stats.json reports."""
+
+    links_evaluated: int = 0
+    iterations: int = 0
+    residual: float = 0.0
+    importance_residual: float = 0.0
+    passes: int = 0
+    budget_reached: bool = False
+
+
+@dataclass
 class SolverState:
-    """What changes during a solve (the config does not)."""
+    """What changes during a solve (the config does not).
+
+    The scene and its geometry, the links and what each pass keeps for the
+    next (cluster transfers, enclosure, contacts, element values), the
+    sensors (``sensors.Sensors``) and the counts (``Progress``).
+    """
 
     config: SolverConfig
     scene: Scene
@@ -40,21 +57,13 @@ class SolverState:
     rho: np.ndarray
     E: np.ndarray
     timer: PhaseTimer
-    sources: tuple = ()
-    hits: list | None = None
-    pass_importance: tuple | None = None
-    links_evaluated: int = 0
+    sensors: Sensors
+    progress: Progress = field(default_factory=Progress)
     links: Links | None = None
     clusters: ClusterTransfer | None = None
     enclosed_elements: np.ndarray | None = None
     B_elements: np.ndarray | None = None
     I_elements: np.ndarray | None = None
-    iterations: int = 0
-    residual: float = 0.0
-    importance_residual: float = 0.0
-    passes: int = 0
-    budget_reached: bool = False
-    at_min_area: int = 0
     contacts: ContactSegments | None = None
     contact: np.ndarray | None = None
 
@@ -111,8 +120,8 @@ def solve_radiosity(state, rtol=None):
         B, iterations, residual = solve_fixed_point(
             T.bounce, E_leaf, warm_start(state.h, state.B_elements, T.leaves),
             rtol or state.config.solve_rtol, state.config.max_iterations)
-    state.iterations += iterations
-    state.residual = residual
+    state.progress.iterations += iterations
+    state.progress.residual = residual
     state.B_elements = T.pull(B)
     return T, B
 
@@ -136,7 +145,7 @@ def initial_links(state):
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
                           f"of {link_budget(config)} (raise --max-links or lower --level)")
     with state.timer("links"), _bar(config, len(receiver), "linking") as bar:
-        state.links_evaluated += len(receiver)
+        state.progress.links_evaluated += len(receiver)
         state.links = evaluate_batches(h, receiver, source, state.occluders, state.rng,
                                        config, bar)
 
@@ -161,7 +170,7 @@ def pass_error(state, T, B):
         S = combine_sources(direct_fields(state), state.scene.combine)
         I = solve_importance(state, T, S, rtol=_pass_rtol(config))
         state.I_elements = T.pull(I)
-        state.pass_importance = S, I
+        state.sensors.pass_importance = S, I
         importance, oracle = state.I_elements, config.oracle
         threshold = tol * float((T.leaf_area * S) @ B.mean(axis=1))
     error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
@@ -182,21 +191,20 @@ def refine_loop(state, min_area, on_pass=None):
             error, threshold, element_error = pass_error(state, T, B)
             if on_pass is not None:
                 snapshot = Solution.from_state(state.scene, config, state, T, B, peak_memory_mb())
-                if state.pass_importance is not None:
-                    attach_importance(snapshot, state, T, *state.pass_importance)
+                if state.sensors.pass_importance is not None:
+                    attach_importance(snapshot, state, T, *state.sensors.pass_importance)
                 on_pass(snapshot)
             with state.timer("links"):
                 state.links, report = refine(state.h, state.links, error, threshold,
                                              state.occluders, state.rng, config, min_area,
                                              link_budget(config), element_error)
                 state.contact = extend_crossed(state.h, state.contact, state.contacts)
-            state.passes += 1
-            state.links_evaluated += report.evaluated
-            state.at_min_area = report.at_min_area
+            state.progress.passes += 1
+            state.progress.links_evaluated += report.evaluated
             bar.update(1)
             bar.set_postfix(links=len(state.links), elements=len(state.h))
             if report.budget_reached:
-                state.budget_reached = True
+                state.progress.budget_reached = True
                 print(f"hradviz: link budget of {link_budget(config)} reached: refinement "
                       "stopped before the tolerance was met", file=sys.stderr)
                 break
@@ -261,8 +269,8 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
             occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
     state = SolverState(config, prepared, h, triangles, occluders,
                         np.random.default_rng(config.seed), rho, E, timer,
-                        sources=select_sources(prepared, config))
-    if method == "importance" and not state.sources:
+                        Sensors(select_sources(prepared, config)))
+    if method == "importance" and not state.sensors.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
                          field="importance")
     min_area = (config.min_area if config.min_area is not None
@@ -278,13 +286,14 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     # Solution.transport keeps the operator solved with
     T, B = solve_radiosity(state)
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
-    if state.sources:
+    if state.sensors.sources:
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
     solution.stats.update(roots=int(len(state.h.roots)), clusters=int(state.h.is_cluster.sum()),
                           **array_bytes(state, T))
     solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
                           rays=occluders.rays, sensor_rays=occluders.sensor_rays,
-                          rays_per_link=round(occluders.rays / max(state.links_evaluated, 1), 2))
+                          rays_per_link=round(occluders.rays
+                                              / max(state.progress.links_evaluated, 1), 2))
     return solution
 
 
