@@ -60,7 +60,7 @@ class Tolerances:
         a contact line (``solver.contacts``).
     weight_share : float
         Roots holding less than this share of a cluster link's weight cast
-        no visibility rays for it (``transport.visible_weights``).
+        no visibility rays for it (``visibility.visible_weights``).
     gather_share : float
         In the final gather, a partly hidden link whose unoccluded share of
         a point's irradiance is below this keeps the link's visible fraction
@@ -76,6 +76,27 @@ class Tolerances:
         apart than this many times the clusters' radii (``clusters.initial_pairs``):
         the 1/r^2 of its Monte Carlo point pairs then varies by at most
         ((s + 1) / (s - 1))^2, 25 at 1.5.
+    gmres_restart : int
+        Krylov subspace kept between GMRES restarts (``transport.solve_fixed_point``):
+        enough for reflectance 0.99 furnaces to converge without restarting
+        stalls, small enough to be cheap.
+    max_scale : float
+        Most a leaf's row or column may be scaled up by ``Transport.normalise``:
+        a leaf whose links cover less than a quarter of a hemisphere known to be
+        closed is missing links, not sampling them badly, and is left that dark.
+    normalise_sweeps : int
+        Alternating row and column sweeps of ``Transport.normalise`` after the
+        first row scaling: enough to bring the power the leaves send within 1%
+        of what they cover on the closed Cornell box; ``max_scale`` keeps them
+        from running away where a column is nearly empty (graz: 30 free
+        Sinkhorn sweeps took some scalings past 1e13).
+    weight_level : int
+        ``visibility.visible_weights`` casts a ray per cluster link from each of
+        a root's 4**weight_level quadrature cells: one ray from its centroid made
+        a partly hidden root all or nothing, and the renormalised weights then
+        took light from bright faces (classroom: cluster links handed the walls
+        10% too little of the first bounce; the sensor 4.6% low, 3.1% with four
+        rays).
     """
 
     planarity: float = 1e-4
@@ -97,6 +118,10 @@ class Tolerances:
     gather_blur: float = 0.02
     weight_share: float = 1e-3
     contact: float = 1e-6
+    gmres_restart: int = 40
+    max_scale: float = 4.0
+    normalise_sweeps: int = 3
+    weight_level: int = 1
 
 
 TOLERANCES = Tolerances()

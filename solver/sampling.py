@@ -1,7 +1,7 @@
 """Ray ends: random points on link ends and on clipped polygons, and the rays cast to them.
 
 The links (``links``), the final gather (``final_gather``) and the cluster
-weights (``transport.visible_weights``) draw their ray ends here: uniform in
+weights (``visibility.visible_weights``) draw their ray ends here: uniform in
 area or by solid angle on a polygon, or from the defensive mixture over the
 faces of a cluster, kept off the edges by a few ray offsets.
 """

@@ -16,7 +16,7 @@ A link with a cluster at one end does not push or pull uniformly: it is
 weighted by their projected area towards the receiver, and Wr hands the
 irradiance to the receiver's faces in proportion to their cosine towards
 the source (Smits, Arvo and Greenberg 1994), times whether each face sees the
-source (``visible_weights``): a face of a cluster turned away from a light,
+source (``visibility.visible_weights``): a face of a cluster turned away from a light,
 or hidden from it, receives nothing from it.
 """
 from __future__ import annotations
@@ -28,30 +28,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from . import geometry
 from .clusters import orientation_weights
 from .config import TOLERANCES
-from .hierarchy import find, ranks
-from .sampling import sample_surfaces
-
-# Krylov subspace kept between GMRES restarts: enough for reflectance 0.99
-# furnaces to converge without restarting stalls, small enough to be cheap.
-_RESTART = 40
-# Most a leaf's row or column may be scaled up by ``normalise``: a leaf whose
-# links cover less than a quarter of a hemisphere known to be closed is
-# missing links, not sampling them badly, and is left that dark.
-_MAX_SCALE = 4.0
-# ``visible_weights`` casts a ray per cluster link from each of a root's
-# 4**_WEIGHT_LEVEL quadrature cells: one ray from its centroid made a partly
-# hidden root all or nothing, and the renormalised weights then took light
-# from bright faces (classroom: cluster links handed the walls 10% too little
-# of the first bounce; the sensor 4.6% low, 3.1% with four rays).
-_WEIGHT_LEVEL = 1
-# Alternating row and column sweeps after the first row scaling: enough to
-# bring the power the leaves send within 1% of what they cover on the closed
-# Cornell box; the bound above keeps them from running away where a column
-# is nearly empty (graz: 30 free Sinkhorn sweeps took some scalings past 1e13).
-_SWEEPS = 3
+from .hierarchy import find
+from .visibility import root_cells, visible_weights
 
 
 @dataclass
@@ -248,7 +228,7 @@ class Transport:
         balance. Any other leaf is only capped at 1: no leaf sees more than
         its hemisphere (where undersampled visibility lets a leaf gather both
         an occluder and what it hides, the excess goes). Every scaling is
-        bounded by ``_MAX_SCALE``.
+        bounded by ``TOLERANCES.max_scale``.
 
         The links from emitting leaves are left out of the scaling: refinement
         resolves them first (they carry the most power), and a row short of
@@ -281,8 +261,9 @@ class Transport:
         tau_e = _ratio(np.where(other > 0, np.minimum(target, emitted), target), emitted, 0.0, 1.0)
         rest = target - tau_e * emitted
         tau = _ratio(rest, other, 0.0)
-        for _ in range(_SWEEPS):
-            sigma = _ratio(target, self._scatter(tau), 1.0 / _MAX_SCALE, 1.0) * (1.0 - self.emits)
+        for _ in range(TOLERANCES.normalise_sweeps):
+            sigma = (_ratio(target, self._scatter(tau), 1.0 / TOLERANCES.max_scale, 1.0)
+                     * (1.0 - self.emits))
             tau = _ratio(rest, self._gather(sigma), 0.0)
         return tau, sigma, tau_e
 
@@ -324,8 +305,8 @@ class ClusterTransfer:
     Ws : (Lc, n) csr_matrix
         ``Ws[l, q] = A_q w_q / A`` on the source of link l (the weights of the
         projected-area mean of the source's radiosity).
-    cells : (r, 4**_WEIGHT_LEVEL, 3) float32 or None, m
-        The roots' ray starts of ``visible_weights`` (the roots never change
+    cells : (r, 4**TOLERANCES.weight_level, 3) float32 or None, m
+        The roots' ray starts of ``visibility.visible_weights`` (the roots never change
         during a solve: made once, handed on with ``previous``).
     """
 
@@ -357,7 +338,7 @@ class ClusterTransfer:
             on one draw of visibility rays, not on B).
         occluders : Occluders, optional
             With ``rng``, each weight is also multiplied by the share of rays
-            from the root that reach the other end (``visible_weights``).
+            from the root that reach the other end (``visibility.visible_weights``).
         rng : numpy.random.Generator, optional
         """
         n = len(h)
@@ -399,86 +380,10 @@ class ClusterTransfer:
 
 
 def _ratio(target, value, low, empty=0.0):
-    """target / value clipped to [low, _MAX_SCALE]; ``empty`` where value is 0."""
+    """target / value clipped to [low, TOLERANCES.max_scale]; ``empty`` where value is 0."""
     ok = value > 0
-    return np.where(ok, np.clip(target / np.where(ok, value, 1.0), low, _MAX_SCALE), empty)
-
-
-def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cells):
-    """Orientation weights times the share of each root that reaches the other end.
-
-    A cluster link carries one visibility, the share of its point pairs
-    that are clear. Handing its transfer out by orientation alone gives the
-    faces the other end cannot see (the inside of a drawer, the underside of
-    a desk) a share of the light and takes it from the faces it does see
-    (graz: visible faces of receiver clusters gathered half their light).
-    A ray from each of a root's ``4**_WEIGHT_LEVEL`` cells to a point drawn
-    on the other end's surfaces (``sampling.sample_surfaces``) makes the shares
-    follow the shadows; renormalised, each link's weights keep their
-    area-weighted mean of 1, so that F keeps its meaning. Roots holding less
-    than ``TOLERANCES.weight_share`` of a link's weight cast no rays (graz:
-    57% of the entries, 0.6% of the weight). A link none of whose rays is
-    clear keeps its orientation weights.
-
-    Parameters
-    ----------
-    h : Hierarchy
-    weights : tuple of (k,) int64, int64, float64
-        ``orientation_weights`` (q, l, w) of the ends.
-    ends, others : (L,) int64
-        The weighted end of each link and the other end.
-    other_weights : tuple
-        ``orientation_weights`` of the other ends, whose points the rays go to.
-    occluders : Occluders
-    rng : numpy.random.Generator
-    cells : (r, 4**_WEIGHT_LEVEL, 3) float32, m
-        ``root_cells``.
-
-    Returns
-    -------
-    (k,) float64
-    """
-    q, l, w = weights
-    mass = np.where(h.is_cluster[ends][l], h.area[q] * w, 0.0)
-    total = np.bincount(l, mass, minlength=len(ends))
-    tested = np.flatnonzero((mass > 0) & (mass >= TOLERANCES.weight_share * total[l]))
-    if not len(tested):
-        return w
-    # entries come link by link: runs of l, no sort needed
-    lt = l[tested]
-    start = np.concatenate([[True], lt[1:] != lt[:-1]])
-    links_tested, at = lt[start], np.cumsum(start) - 1
-    k = 4 ** _WEIGHT_LEVEL
-    count = min(2 * k, k * int(np.bincount(at).max()))
-    y, n_y, _ = sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
-                                 occluders.offset, _restricted(other_weights, links_tested))
-    y += np.float32(occluders.offset) * n_y.astype(np.float32)
-    # entries come link by link; each takes k consecutive ends of its link's points
-    pick = (k * ranks(np.bincount(at)))[:, None] % count + np.arange(k)
-    roots = q[tested]
-    clear = occluders.clear_between(cells[roots], y[at[:, None], pick]).reshape(len(roots), k)
-    seen = w.copy()
-    seen[tested] *= clear.mean(axis=1)
-    area = h.area[q] * seen
-    total = np.bincount(l, area, minlength=len(ends))
-    ok = (total > 0)[l]
-    return np.where(ok, seen * h.area[ends][l] / np.where(ok, total[l], 1.0), w)
-
-
-def _restricted(weights, links):
-    """``orientation_weights`` entries (q, l, w) of ``links`` only, l renumbered."""
-    q, l, w = weights
-    at = find(links, l)
-    keep = at >= 0
-    return q[keep], at[keep], w[keep]
-
-
-def root_cells(h, offset):
-    """(r, 4**_WEIGHT_LEVEL, 3) float32, m: the roots' cell centroids, moved ``offset`` off
-    their fronts (the roots are the first rows of ``h``)."""
-    n = int(np.count_nonzero(h.level == 0))
-    cells = geometry.quadrature(h.vertices[:n], h.is_tri[:n], _WEIGHT_LEVEL)[0]
-    return (cells + offset * h.normal[:n, None]).astype(np.float32)
+    return np.where(ok, np.clip(target / np.where(ok, value, 1.0), low, TOLERANCES.max_scale),
+                    empty)
 
 
 def solve_fixed_point(bounce, b, x0, rtol, max_iterations):
@@ -517,7 +422,7 @@ def solve_fixed_point(bounce, b, x0, rtol, max_iterations):
     A = spla.LinearOperator((b.size, b.size), matvec=matvec, dtype=np.float64)
     guess = None if x0 is None else x0.ravel()
     # each GMRES cycle spends one bounce on its starting residual and `restart` more
-    restart = max(1, min(_RESTART, max_iterations - 1))
+    restart = max(1, min(TOLERANCES.gmres_restart, max_iterations - 1))
     x, _ = spla.gmres(A, b.ravel(), x0=guess, rtol=rtol, atol=0.0, restart=restart,
                       maxiter=max(1, max_iterations // (restart + 1)))
     x = x.reshape(shape)

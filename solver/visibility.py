@@ -1,4 +1,9 @@
-"""The one owner of the embree scene: float32 conversion, scale-aware offsets, batching."""
+"""The one owner of the embree scene: float32 conversion, scale-aware offsets, batching.
+
+Also the ray queries built on it: whether an element's hemisphere is closed
+(``enclosed``) and which faces of a cluster see the other end of a link
+(``visible_weights``).
+"""
 from __future__ import annotations
 
 import threading
@@ -10,6 +15,8 @@ from embreex.mesh_construction import TriangleMesh
 
 from . import geometry
 from .config import TOLERANCES
+from .hierarchy import find, ranks
+from .sampling import sample_surfaces
 
 # embree releases the GIL: two threads over one batch gave 7.0 M rays/s against
 # 5 M for one call on the 2-core machines this runs on; small batches stay on one.
@@ -218,3 +225,80 @@ def enclosed(h, tris, occluders, elements, rays, rng):
     reflects = prim >= 0
     reflects[reflects] = tris.seen_root(prim[reflects], direction[reflects]) >= 0
     return reflects.reshape(len(elements), rays).all(axis=1)
+
+
+def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cells):
+    """Orientation weights times the share of each root that reaches the other end.
+
+    A cluster link carries one visibility, the share of its point pairs
+    that are clear. Handing its transfer out by orientation alone gives the
+    faces the other end cannot see (the inside of a drawer, the underside of
+    a desk) a share of the light and takes it from the faces it does see
+    (graz: visible faces of receiver clusters gathered half their light).
+    A ray from each of a root's ``4**TOLERANCES.weight_level`` cells to a point drawn
+    on the other end's surfaces (``sampling.sample_surfaces``) makes the shares
+    follow the shadows; renormalised, each link's weights keep their
+    area-weighted mean of 1, so that F keeps its meaning. Roots holding less
+    than ``TOLERANCES.weight_share`` of a link's weight cast no rays (graz:
+    57% of the entries, 0.6% of the weight). A link none of whose rays is
+    clear keeps its orientation weights.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    weights : tuple of (k,) int64, int64, float64
+        ``orientation_weights`` (q, l, w) of the ends.
+    ends, others : (L,) int64
+        The weighted end of each link and the other end.
+    other_weights : tuple
+        ``orientation_weights`` of the other ends, whose points the rays go to.
+    occluders : Occluders
+    rng : numpy.random.Generator
+    cells : (r, 4**TOLERANCES.weight_level, 3) float32, m
+        ``root_cells``.
+
+    Returns
+    -------
+    (k,) float64
+    """
+    q, l, w = weights
+    mass = np.where(h.is_cluster[ends][l], h.area[q] * w, 0.0)
+    total = np.bincount(l, mass, minlength=len(ends))
+    tested = np.flatnonzero((mass > 0) & (mass >= TOLERANCES.weight_share * total[l]))
+    if not len(tested):
+        return w
+    # entries come link by link: runs of l, no sort needed
+    lt = l[tested]
+    start = np.concatenate([[True], lt[1:] != lt[:-1]])
+    links_tested, at = lt[start], np.cumsum(start) - 1
+    k = 4 ** TOLERANCES.weight_level
+    count = min(2 * k, k * int(np.bincount(at).max()))
+    y, n_y, _ = sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
+                                 occluders.offset, _restricted(other_weights, links_tested))
+    y += np.float32(occluders.offset) * n_y.astype(np.float32)
+    # entries come link by link; each takes k consecutive ends of its link's points
+    pick = (k * ranks(np.bincount(at)))[:, None] % count + np.arange(k)
+    roots = q[tested]
+    clear = occluders.clear_between(cells[roots], y[at[:, None], pick]).reshape(len(roots), k)
+    seen = w.copy()
+    seen[tested] *= clear.mean(axis=1)
+    area = h.area[q] * seen
+    total = np.bincount(l, area, minlength=len(ends))
+    ok = (total > 0)[l]
+    return np.where(ok, seen * h.area[ends][l] / np.where(ok, total[l], 1.0), w)
+
+
+def _restricted(weights, links):
+    """``orientation_weights`` entries (q, l, w) of ``links`` only, l renumbered."""
+    q, l, w = weights
+    at = find(links, l)
+    keep = at >= 0
+    return q[keep], at[keep], w[keep]
+
+
+def root_cells(h, offset):
+    """(r, 4**TOLERANCES.weight_level, 3) float32, m: the roots' cell centroids, moved
+    ``offset`` off their fronts (the roots are the first rows of ``h``)."""
+    n = int(np.count_nonzero(h.level == 0))
+    cells = geometry.quadrature(h.vertices[:n], h.is_tri[:n], TOLERANCES.weight_level)[0]
+    return (cells + offset * h.normal[:n, None]).astype(np.float32)
