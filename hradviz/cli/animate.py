@@ -103,7 +103,7 @@ def scene_cameras(scene, camera, path):
     """
     from hradviz.plotting import camera_names, find_camera
     from hradviz.results import Result, ResultError
-    from solver.importance_sources import path_cameras
+    from solver.cameras import path_cameras
     from solver.scene import CameraPath
 
     probe = Result(None, None, sources=list(scene.importance))
