@@ -9,9 +9,9 @@ from solver.errors import BudgetError, NonFiniteError, SceneError
 from hradviz.results import ResultError
 from hradviz.sweep import SweepError
 
-from . import animate, batch, chart, demo, figure, prepare, render, solve, view
+from . import animate, batch, chart, demo, figure, prepare, render, serve, solve, view
 
-SUBCOMMANDS = (solve, prepare, render, figure, animate, view, demo, chart, batch)
+SUBCOMMANDS = (solve, prepare, render, figure, animate, view, serve, demo, chart, batch)
 
 
 class UsageError(Exception):
