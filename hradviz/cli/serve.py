@@ -55,5 +55,7 @@ def run(args):
                      show_connection_info=False, disable_logging=True, timeout=0)
     except KeyboardInterrupt:
         pass
+    except OSError as error:  # the port is taken, or not ours to bind
+        raise UsageError(f"--port {args.port}: {error.strerror or error}") from None
     print("hradviz serve: stopped", file=sys.stderr, flush=True)
     return 0

@@ -48,11 +48,6 @@ BASELINE_TOLERANCE = 2.0
 #: Least mean absolute difference that counts as a different picture.
 CHANGED = 10.0
 
-pytestmark = pytest.mark.skipif(not Path(CHROMIUM).is_file(),
-                                reason=f"no chromium at {CHROMIUM}: apt-get install chromium "
-                                       "(.ci/run installs it)")
-
-
 @pytest.fixture(scope="module")
 def cornell(tmp_path_factory):
     """The Cornell box importance-solved coarsely, without the final gather, and saved."""
@@ -93,6 +88,8 @@ class Server:
 @pytest.fixture
 def browser(tmp_path):
     """A page of Debian's chromium, headless, with a fresh profile in tmp_path."""
+    if not Path(CHROMIUM).is_file():
+        pytest.skip(f"no chromium at {CHROMIUM}: apt-get install chromium (.ci/run does)")
     sync_api = pytest.importorskip("playwright.sync_api")
     with sync_api.sync_playwright() as playwright:
         context = playwright.chromium.launch_persistent_context(
@@ -183,3 +180,80 @@ def test_bad_folder_is_one_line_naming_the_file(tmp_path, capsys):
 def test_three_folders_are_refused(tmp_path, capsys):
     assert main(["serve", *(str(tmp_path),) * 3]) == 2
     assert capsys.readouterr().err == "hradviz serve: error: one or two result folders, not 3\n"
+
+
+def test_port_in_use_is_one_line(cornell, capsys):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["serve", str(cornell), "--port", str(port)]) == 2
+    err = capsys.readouterr().err
+    assert re.fullmatch(rf"hradviz serve: error: --port {port}: .*address already in use\n", err)
+
+
+# --------------------------------------------------------------------------- the library
+
+def _quads_and_links(ends):
+    """A Result of the unit square z = 0 split into 4 quads (cell k: x >= k % 2 / 2, y >= k // 2
+    / 2), with one link per row of ``ends`` ((m, 2, 3) receiver and source ends, m)."""
+    import pyvista as pv
+
+    from hradviz.results import Result
+
+    grid = pv.Plane(center=(0.5, 0.5, 0), i_size=1, j_size=1, i_resolution=2, j_resolution=2)
+    centres = np.asarray(grid.cell_centers().points)
+    order = np.lexsort((centres[:, 0], centres[:, 1]))  # cell k as the docstring says
+    mesh = pv.PolyData(np.asarray(grid.points), faces=np.asarray(grid.faces).reshape(-1, 5)[order])
+    m = len(ends)
+    lines = np.column_stack([np.full(m, 2), 2 * np.arange(m), 2 * np.arange(m) + 1])
+    links = pv.PolyData(np.asarray(ends, float).reshape(-1, 3), lines=lines.ravel())
+    links.cell_data["error"] = np.arange(1.0, m + 1)
+    return Result(None, mesh, links)
+
+
+@pytest.mark.parametrize("cell, expected", [(0, [0, 1, 3]), (1, [1, 2, 3]), (2, [1]), (3, [1])])
+def test_element_links_ends_on_the_leaf(cell, expected):
+    from hradviz.serve import element_links
+
+    up = [0.5, 0.5, 1.0]  # a source above the square, on no leaf
+    ends = [[[0.25, 0.25, 0], up],        # cell 0's own centroid
+            [[0.5, 0.5, 0], up],          # the root's centroid: the corner of every quad
+            [up, [0.75, 0.25, 0]],        # a source end on cell 1
+            [[0.5, 0.1, 0], up],          # on the edge between cells 0 and 1
+            [[0.25, 0.25, 1e-3], up]]     # above cell 0, off its plane by more than rounding
+    assert element_links(_quads_and_links(ends), cell).tolist() == expected
+
+
+def test_explorer_two_panes_share_the_camera(cornell):
+    from hradviz.results import load_result
+    from hradviz.serve import build_app
+
+    result = load_result(cornell)
+    app = build_app([result, cornell])
+    state = app.server.state
+    first, second = (pane.plotter for pane in app.panes)
+    assert second.camera is first.camera
+    camera = next(s for s in result.sources if s.name == state.camera)
+    np.testing.assert_allclose(first.camera.position, camera.eye, rtol=0, atol=1e-12)
+
+    first.camera.Azimuth(20)  # as a drag in the page: kept by a redraw of another field
+    moved = first.camera.position
+    state.field, state.edges = "level", True
+    app.redraw()
+    np.testing.assert_allclose(first.camera.position, moved, rtol=0, atol=1e-12)
+    assert all(len(pane.extra_actors) == 1 for pane in app.panes)  # the edges
+    state.camera = "isometric"
+    app.redraw(moved_camera=True)
+    assert not np.allclose(first.camera.position, moved, rtol=0, atol=1e-3)
+
+    state.links = True
+    width, height = first.window_size
+    picked = app.pick(0, width / 2, height / 2)
+    assert 0 <= picked < result.mesh.n_cells
+    state.picked = picked
+    app.draw_extras()
+    surface = result.surface_names[int(result.mesh.cell_data["surface"][picked])]
+    assert app.describe_pick().startswith(f"leaf {picked} ({surface}): links ending on it: ")
