@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .plotting import (EDGE_COLOR, FIELDS, _log_clim, add_overlays, camera_names, find_camera,
-                       front_edges, new_plotter, plot)
+from .plotting import (EDGE_COLOR, FIELDS, _log_clim, camera_names, find_camera, front_edges,
+                       new_plotter, plot)
 from .results import ResultError, as_result
 
 __all__ = ["Explorer", "build_app", "element_links"]

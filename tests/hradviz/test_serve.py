@@ -157,7 +157,8 @@ def test_page_fields_links_and_ctrl_c(cornell, browser):
         page.wait_for_function("document.querySelector('#message').innerText.includes('click')")
         box = page.locator("#view0").bounding_box()
         page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
-        page.wait_for_function("document.querySelector('#message').innerText.includes('links ending')")
+        page.wait_for_function(
+            "document.querySelector('#message').innerText.includes('links ending')")
         message = page.locator("#message").inner_text()
         count = int(re.search(r"links ending on it: (\d+) in ", message).group(1))
         assert count > 0, message
