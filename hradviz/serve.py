@@ -120,10 +120,13 @@ class Explorer:
     server : trame_server.Server
         ``server.start(...)`` serves the page; ``state`` holds what it shows:
         ``field``, ``camera``, ``edges``, ``sources``, ``links`` (bool),
-        ``picked`` (leaf index or -1) and ``message``.
+        ``picked`` (the clicked leaf's index in each pane, -1 for none) and ``message``.
     panes : list of Pane
     fields, cameras : list of str
         The page's choices.
+    layout : trame layout
+        The page; in a Jupyter notebook ``await explorer.layout.ready`` and then
+        ``explorer.layout`` shows it in the cell.
     """
 
     def __init__(self, results, size=(640, 560), name=None):
@@ -142,9 +145,10 @@ class Explorer:
             type(self.server.cli).parse_known_args, self.server.cli, [])
         state = self.server.state
         state.update(dict(field="radiosity", camera=self.cameras[min(1, len(self.cameras) - 1)],
-                          edges=False, sources=True, links=False, picked=-1, message=""))
+                          edges=False, sources=True, links=False, picked=[-1] * len(self.panes),
+                          message=""))
         self.draw(moved_camera=True)
-        self._build_page()
+        self.layout = self._build_page()
         state.change("field", "edges", "sources", "links")(lambda **_: self.redraw())
         state.change("camera")(lambda **_: self.redraw(moved_camera=True))
 
@@ -173,7 +177,7 @@ class Explorer:
     def draw_extras(self):
         """The edges seen from the camera as it is now, and the picked leaf's links."""
         state = self.server.state
-        for pane in self.panes:
+        for pane, cell in zip(self.panes, state.picked, strict=True):
             for actor in pane.extra_actors:
                 pane.plotter.remove_actor(actor, render=False)
             pane.extra_actors = []
@@ -182,8 +186,8 @@ class Explorer:
                     front_edges(pane.result.mesh, pane.plotter.camera.position),
                     color=EDGE_COLOR, line_width=1, lighting=False, reset_camera=False,
                     pickable=False))
-            if state.links and state.picked >= 0 and pane.result.links is not None:
-                pane.extra_actors += self._draw_links(pane, state.picked)
+            if state.links and cell >= 0 and pane.result.links is not None:
+                pane.extra_actors += self._draw_links(pane, cell)
 
     def _draw_links(self, pane, cell):
         """The links ending on leaf ``cell``, coloured by their error; the actors added."""
@@ -222,23 +226,30 @@ class Explorer:
     # ------------------------------------------------------------------ picking
 
     def pick(self, pane_index, x, y):
-        """The leaf under pixel (x, y) of a pane (VTK display coordinates, y up), or -1."""
-        from vtkmodules.vtkRenderingCore import vtkCellPicker
+        """The leaf under pixel (x, y) of a pane (VTK display coordinates, y up), or -1.
+
+        The picture itself is picked (a hardware selection): a leaf culled from
+        this side, such as the near wall of the outside view, is not hit.
+        """
+        from vtkmodules.vtkRenderingCore import vtkHardwarePicker
 
         pane = self.panes[pane_index]
-        picker = vtkCellPicker()
-        picker.PickFromListOn()
-        picker.AddPickList(pane.field_actor)
+        picker = vtkHardwarePicker()
         picker.Pick(float(x), float(y), 0.0, pane.plotter.renderer)
+        if picker.GetActor() is not pane.field_actor:  # an overlay, or nothing
+            return -1
         return int(picker.GetCellId())
 
     def on_click(self, pane_index, event):
-        """A click on a view: with ``links`` on, pick the leaf under it and draw its links."""
+        """A click on a view: with ``links`` on, pick the leaf under it in every pane (they
+        share the camera) and draw its links."""
         state = self.server.state
         if not state.links:
             return
-        position = event["position"]
-        state.picked = self.pick(pane_index, position["x"], position["y"])
+        x, y = event["position"]["x"], event["position"]["y"]
+        width, height = self.panes[pane_index].plotter.window_size
+        state.picked = [self.pick(k, x * w / width, y * h / height)
+                        for k, (w, h) in enumerate(p.plotter.window_size for p in self.panes)]
         self.draw_extras()
         state.message = self.describe_pick()
         self.update_views()
@@ -248,16 +259,20 @@ class Explorer:
         state = self.server.state
         if not state.links:
             return ""
-        if state.picked < 0:
+        if max(state.picked) < 0:
             return "click a leaf to draw its links"
-        pane = self.panes[0]
-        if pane.result.links is None:
-            return f"no links.vtp in {pane.title}: an importance or hr solve writes it"
-        names = pane.result.surface_names
-        surface = int(pane.result.mesh.cell_data["surface"][state.picked])
-        counts = ", ".join(f"{len(element_links(p.result, state.picked))} in {p.title}"
-                           for p in self.panes if p.result.links is not None)
-        return f"leaf {state.picked} ({names[surface]}): links ending on it: {counts}"
+        words = []
+        for pane, cell in zip(self.panes, state.picked, strict=True):
+            if cell < 0:
+                words.append(f"{pane.title}: no leaf there")
+            elif pane.result.links is None:
+                words.append(f"{pane.title}: no links.vtp (an importance or hr solve writes it)")
+            else:
+                result = pane.result
+                surface = result.surface_names[int(result.mesh.cell_data["surface"][cell])]
+                words.append(f"{pane.title}: leaf {cell} ({surface}), "
+                             f"{len(element_links(pane.result, cell))} links ending on it")
+        return "; ".join(words)
 
     # ------------------------------------------------------------------ page
 

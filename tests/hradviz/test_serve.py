@@ -160,7 +160,7 @@ def test_page_fields_links_and_ctrl_c(cornell, browser):
         page.wait_for_function(
             "document.querySelector('#message').innerText.includes('links ending')")
         message = page.locator("#message").inner_text()
-        count = int(re.search(r"links ending on it: (\d+) in ", message).group(1))
+        count = int(re.search(r"leaf \d+ \(\w+\), (\d+) links ending on it", message).group(1))
         assert count > 0, message
         with_links, src = settled_view(page, src)
         assert difference(with_links, outside) > 0
@@ -230,7 +230,8 @@ def test_element_links_ends_on_the_leaf(cell, expected):
 
 def test_explorer_two_panes_share_the_camera(cornell):
     from hradviz.results import load_result
-    from hradviz.serve import build_app
+    from hradviz.plotting import cell_normals
+    from hradviz.serve import build_app, element_links
 
     result = load_result(cornell)
     app = build_app([result, cornell])
@@ -252,9 +253,17 @@ def test_explorer_two_panes_share_the_camera(cornell):
 
     state.links = True
     width, height = first.window_size
-    picked = app.pick(0, width / 2, height / 2)
+    app.on_click(1, {"position": {"x": width / 2, "y": height / 2}})
+    picked = state.picked[0]
+    assert state.picked == [picked, picked]  # the same solution: the same leaf in both
     assert 0 <= picked < result.mesh.n_cells
-    state.picked = picked
-    app.draw_extras()
+    # the outside view looks through the near walls (culled): the leaf hit faces the eye
+    centre = np.asarray(result.mesh.cell_centers().points)[picked]
+    assert (np.asarray(first.camera.position) - centre) @ cell_normals(result.mesh)[picked] > 0
     surface = result.surface_names[int(result.mesh.cell_data["surface"][picked])]
-    assert app.describe_pick().startswith(f"leaf {picked} ({surface}): links ending on it: ")
+    links = len(element_links(result, picked))
+    assert links > 0
+    title = f"{cornell.name} (importance)"
+    assert app.describe_pick() == "; ".join(
+        [f"{title}: leaf {picked} ({surface}), {links} links ending on it"] * 2)
+    assert all(len(pane.extra_actors) == 2 for pane in app.panes)  # edges and links
