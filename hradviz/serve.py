@@ -172,6 +172,7 @@ class Explorer:
             camera.position, camera.focal_point, camera.up, camera.view_angle = kept
             for pane in self.panes:
                 pane.plotter.renderer.reset_camera_clipping_range()
+        self._last_pose, self._dragged = self._pose(), False
         self.draw_extras()
 
     def draw_extras(self):
@@ -217,8 +218,18 @@ class Explorer:
             if pane.view is not None:
                 pane.view.update()
 
+    def _pose(self):
+        """(6,) float64, m: the shared camera's position and focal point (not its up, which
+        any interaction, even a click, may orthogonalise)."""
+        camera = self.panes[0].plotter.camera
+        return np.concatenate([camera.position, camera.focal_point])
+
     def on_moved(self, *_):
-        """After a drag in one view: the edges from the new viewpoint, both views redrawn."""
+        """After an interaction in one view (a drag, or the press and release of a click):
+        the edges from the new viewpoint, both views redrawn."""
+        pose = self._pose()
+        self._dragged = not np.array_equal(pose, self._last_pose)
+        self._last_pose = pose
         if self.server.state.edges:
             self.draw_extras()
         self.update_views()
@@ -243,8 +254,8 @@ class Explorer:
     def on_click(self, pane_index, event):
         """A click on a view: with ``links`` on, pick the leaf under it in every pane (they
         share the camera) and draw its links."""
-        state = self.server.state
-        if not state.links:
+        state, dragged, self._dragged = self.server.state, self._dragged, False
+        if not state.links or dragged:  # the release of a drag is no click on a leaf
             return
         x, y = event["position"]["x"], event["position"]["y"]
         width, height = self.panes[pane_index].plotter.window_size
@@ -287,7 +298,7 @@ class Explorer:
         with SinglePageWithDrawerLayout(self.server, full_height=True) as layout:
             layout.title.set_text("hradviz serve")
             with layout.drawer as drawer:
-                drawer.width = 360
+                drawer.width = 420
                 with v.VContainer(classes="pa-2"):
                     v.VSelect(label="field", v_model=("field",), items=("fields", self.fields),
                               density="compact", id="field")
@@ -304,7 +315,7 @@ class Explorer:
                     for k, pane in enumerate(self.panes):
                         html.Div(pane.title, classes="text-subtitle-2 mt-2")
                         html.Pre(summary(pane.result.stats), id=f"stats{k}",
-                                 style="font-size: 10px; white-space: pre; overflow-x: auto;")
+                                 style="font-size: 9px; white-space: pre; overflow-x: auto;")
             with layout.content:
                 with html.Div(style="display: flex; height: calc(100vh - 100px);"):
                     for k, pane in enumerate(self.panes):

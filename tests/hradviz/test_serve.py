@@ -253,6 +253,7 @@ def test_explorer_two_panes_share_the_camera(cornell):
 
     state.links = True
     width, height = first.window_size
+    app.on_moved()  # the press and release of a click, the camera unmoved
     app.on_click(1, {"position": {"x": width / 2, "y": height / 2}})
     picked = state.picked[0]
     assert state.picked == [picked, picked]  # the same solution: the same leaf in both
@@ -267,3 +268,7 @@ def test_explorer_two_panes_share_the_camera(cornell):
     assert app.describe_pick() == "; ".join(
         [f"{title}: leaf {picked} ({surface}), {links} links ending on it"] * 2)
     assert all(len(pane.extra_actors) == 2 for pane in app.panes)  # edges and links
+    first.camera.Azimuth(5)
+    app.on_moved()  # a drag: its release is no click on a leaf
+    app.on_click(0, {"position": {"x": 1, "y": 1}})
+    assert state.picked == [picked, picked]
