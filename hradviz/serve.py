@@ -15,8 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .plotting import (EDGE_COLOR, FIELDS, _log_clim, camera_names, find_camera, front_edges,
-                       new_plotter, plot)
+from solver.scene import Camera, CameraPath
+
+from .plotting import EDGE_COLOR, FIELDS, _log_clim, find_camera, front_edges, new_plotter, plot
 from .results import ResultError, as_result
 
 __all__ = ["Explorer", "build_app", "element_links"]
@@ -52,6 +53,12 @@ def element_links(result, cell):
     -------
     (k,) int64
         Indices of the lines of ``result.links``, in their order.
+
+    Examples
+    --------
+    >>> from hradviz import load_result
+    >>> result = load_result("out/cornell")                        # doctest: +SKIP
+    >>> result.links.extract_cells(element_links(result, 0))       # doctest: +SKIP
     """
     corners = np.asarray(result.mesh.get_cell(int(cell)).points, np.float64)    # (c, 3) m
     ends = np.asarray(result.links.points, np.float64)                           # (2 m, 3) m
@@ -68,14 +75,14 @@ def element_links(result, cell):
 
 
 def _camera_choices(result):
-    """The camera names of the page's list: the outside view, cameras, each frame of a path."""
+    """The camera names of the page's list, as ``find_camera`` reads them: the outside view,
+    each Camera source, each frame ``NAME[i]`` of a camera path."""
     choices = [OUTSIDE]
-    for name in camera_names(result):
-        if name.endswith("]") and "[0.." in name:
-            base, last = name[:-1].split("[0..")
-            choices += [f"{base}[{i}]" for i in range(int(last) + 1)]
-        else:
-            choices.append(name)
+    for source in result.sources:
+        if isinstance(source, Camera):
+            choices.append(source.name)
+        elif isinstance(source, CameraPath):
+            choices += [f"{source.name}[{i}]" for i in range(source.frames)]
     return choices
 
 
@@ -97,6 +104,8 @@ class Pane:
         Its picture on the page, once the page is built.
     field_actor : pyvista.Actor or None
         The leaves, coloured by the field (their cell ids are the mesh's).
+    extra_actors : list of pyvista.Actor
+        What is drawn over them from the current viewpoint: edges, the picked leaf's links.
     """
 
     result: object

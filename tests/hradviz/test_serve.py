@@ -272,3 +272,21 @@ def test_explorer_two_panes_share_the_camera(cornell):
     app.on_moved()  # a drag: its release is no click on a leaf
     app.on_click(0, {"position": {"x": 1, "y": 1}})
     assert state.picked == [picked, picked]
+
+
+def test_every_camera_and_path_frame_is_a_choice_find_camera_reads(cornell):
+    from hradviz.plotting import find_camera
+    from hradviz.results import load_result
+    from hradviz.serve import _camera_choices
+    from solver.scene import CameraPath
+
+    result = load_result(cornell)
+    walk = CameraPath("walk", np.array([(0.1, 0.2, -0.5), (0.4, 0.3, -0.6)]),
+                      np.array([(0.28, 0.27, 0.3)] * 2), np.array([0.0, 1.0, 0.0]), 40.0,
+                      (32, 24), 3)
+    result.sources.append(walk)
+    choices = _camera_choices(result)
+    assert choices == ["isometric", "camera", "walk[0]", "walk[1]", "walk[2]"]
+    assert find_camera(result, "isometric") is None
+    eyes = [find_camera(result, name).eye for name in choices[2:]]
+    np.testing.assert_allclose([eyes[0], eyes[2]], walk.eyes, rtol=0, atol=1e-12)  # keyframes
