@@ -23,13 +23,15 @@ def add_parser(subparsers):
     """Register the ``serve`` subcommand on ``subparsers`` (from add_subparsers)."""
     parser = subparsers.add_parser(
         "serve", help="explore a solution (or two side by side) in a browser",
+        usage="hradviz serve [-h] [--port PORT] DIR [DIR2]",
         description="Serve a page on http://127.0.0.1:PORT/ showing the solution in DIR "
                     "(written by 'hradviz solve'), and DIR2 beside it: pick the field and "
                     "the camera, toggle the mesh edges, the importance sources and the links "
                     "of a clicked leaf, read each solve's stats. The pictures are rendered "
                     "here, off screen; the browser needs no WebGL. Ctrl-C stops it.")
     parser.add_argument("dirs", nargs="+", metavar="DIR",
-                        help="one or two result folders: solution.vtp and stats.json")
+                        help="one or two result folders (DIR, DIR2): solution.vtp and "
+                             "stats.json")
     parser.add_argument("--port", type=int, default=8080,
                         help="port to listen on (0: a free one; default 8080)")
     parser.set_defaults(run=run)
