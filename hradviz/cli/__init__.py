@@ -8,9 +8,9 @@ from solver.errors import BudgetError, NonFiniteError, SceneError
 
 from hradviz.errors import ResultError, SweepError, UsageError
 
-from . import animate, batch, chart, demo, figure, prepare, render, solve, view
+from . import animate, batch, chart, demo, figure, prepare, render, serve, solve, view
 
-SUBCOMMANDS = (solve, prepare, render, figure, animate, view, demo, chart, batch)
+SUBCOMMANDS = (solve, prepare, render, figure, animate, view, serve, demo, chart, batch)
 
 
 def build_parser():
