@@ -7,7 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from solver.scene import source_from_record
+from solver.errors import SceneError
+from solver.scene_loader import source_from_record
+from solver.solution import MANIFEST, names_from_field
+from solver.solve import METHODS
 
 #: Cell arrays every solution.vtp carries (``solver.Solution.cell_arrays``).
 REQUIRED_ARRAYS = ("radiosity", "emission", "area", "level", "surface")
@@ -72,9 +75,8 @@ class Result:
     @property
     def surface_names(self):
         """list of str: the scene's surface names, indexed by the ``surface`` cell array."""
-        if "surface_names" in self.mesh.field_data:
-            return [str(s) for s in self.mesh.field_data["surface_names"]]
-        return list(self.stats.get("surfaces", {}))
+        names = names_from_field(self.mesh.field_data)
+        return list(self.stats.get("surfaces", {})) if names is None else names
 
     @property
     def has_importance(self):
@@ -140,6 +142,7 @@ def load_result(folder):
     if not folder.is_dir():
         raise ResultError(f"{folder}: no such result folder" if not folder.exists()
                           else f"{folder}: not a folder")
+    _check_manifest(folder)
     solution, stats_path = folder / "solution.vtp", folder / "stats.json"
     for path in (solution, stats_path):
         if not path.is_file():
@@ -148,20 +151,70 @@ def load_result(folder):
     for name in REQUIRED_ARRAYS:
         if name not in mesh.cell_data or len(mesh.cell_data[name]) != mesh.n_cells:
             raise ResultError(f"{solution}: no cell array {name!r} of one value per cell")
+    stats = _read_json(stats_path)
+    _check_stats(stats_path, stats, mesh.n_cells)
     try:
-        stats = json.loads(stats_path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ResultError(f"{stats_path}: unreadable: {error}") from None
-    if not isinstance(stats, dict):
-        raise ResultError(f"{stats_path}: not a JSON object")
-    try:
-        sources = [source_from_record(r) for r in stats.get("importance_sources", [])]
-    except (KeyError, TypeError, ValueError) as error:
-        raise ResultError(f"{stats_path}: an importance source record cannot be read "
-                          f"({type(error).__name__}: {error})") from None
+        sources = [source_from_record(stats_path, i, r)
+                   for i, r in enumerate(stats["importance_sources"])]
+    except SceneError as error:
+        raise ResultError(str(error)) from None
     links_path = folder / "links.vtp"
     links = _read_polydata(links_path) if links_path.is_file() else None
     return Result(folder, mesh, links, stats, sources)
+
+
+def _read_json(path):
+    """The JSON object in ``path``; ResultError if it is unreadable, not an object, or holds
+    NaN or Infinity (which JSON does not have, though Python's reader takes them)."""
+    def refuse(constant):
+        raise ValueError(f"{constant} is not JSON")
+    try:
+        value = json.loads(path.read_text(encoding="utf-8"), parse_constant=refuse)
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise ResultError(f"{path}: unreadable: {error}") from None
+    if not isinstance(value, dict):
+        raise ResultError(f"{path}: not a JSON object")
+    return value
+
+
+#: stats.json's fields the front end reads, and the type of each.
+STATS_FIELDS = {"scene": str, "method": str, "leaves": int, "surfaces": dict,
+                "importance_sources": list}
+
+
+def _check_stats(path, stats, cells):
+    """ResultError naming the first field of stats.json the front end cannot use."""
+    for key, kind in STATS_FIELDS.items():
+        if key not in stats:
+            raise ResultError(f"{path}: field {key!r} missing")
+        if not isinstance(stats[key], kind) or isinstance(stats[key], bool):
+            raise ResultError(f"{path}: field {key!r} must be a JSON {kind.__name__}, not "
+                              f"{type(stats[key]).__name__}")
+    if stats["method"] not in METHODS:
+        raise ResultError(f"{path}: field 'method' must be one of {', '.join(METHODS)}, "
+                          f"not {stats['method']!r}")
+    if stats["leaves"] != cells:
+        raise ResultError(f"{path}: field 'leaves' is {stats['leaves']}, but solution.vtp has "
+                          f"{cells} cells (files of two different solves?)")
+
+
+def _check_manifest(folder):
+    """ResultError unless the manifest.json of a solve (if any) is complete and its files
+    have the sizes it lists (``solver.solution.write_solution_folder``)."""
+    path = folder / MANIFEST
+    if not path.is_file():
+        return  # written by hand, or before manifests: nothing to check against
+    manifest = _read_json(path)
+    files = manifest.get("files")
+    if manifest.get("complete") is not True or not isinstance(files, dict):
+        raise ResultError(f"{folder}: a solve into it did not finish ({MANIFEST} is "
+                          "incomplete); solve again")
+    for name, entry in files.items():
+        file = folder / name
+        size = file.stat().st_size if file.is_file() else None
+        if not isinstance(entry, dict) or size != entry.get("bytes"):
+            raise ResultError(f"{file}: not the file {MANIFEST} lists (missing or of "
+                              "another size: changed after the solve); solve again")
 
 
 def as_result(thing):

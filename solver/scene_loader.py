@@ -47,6 +47,7 @@ from .config import TOLERANCES
 from .errors import SceneError
 from .geometry import area_normal
 from .scene import Camera, CameraPath, ObjectImportance, Scene, Surface, ViewVolume
+from .scene import source_from_record as scene_source_from_record
 
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
 """Metres per scene unit."""
@@ -832,6 +833,61 @@ def _importance(path, index, data, unit, surfaces):
     read, keys = _SOURCES[kind]
     table.only("type", "name", *keys)
     return read(table, name, unit, surfaces)
+
+
+#: Per importance source type: the parser of each field of its ``source_record``, with a
+#: default where the record may lack it (absent, or JSON null where the field may be None).
+_RECORD_FIELDS = {
+    "camera": {"eye": _vector, "target": _vector, "up": _direction, "fov": _fov,
+               "resolution": _resolution, "near": (_distance, 0.0)},
+    "path": {"eyes": _items(_vector, "keyframe", least=2),
+             "targets": _items(_vector, "keyframe", least=2), "up": _direction, "fov": _fov,
+             "resolution": _resolution, "frames": _frames},
+    "volume": {"lo": _vector, "hi": _vector, "direction": (_direction, None),
+               "half_angle": (_half_angle, None), "samples": _samples},
+    "object": {"surfaces": _items(_text, "item", least=1)},
+}
+
+
+def source_from_record(path, index, record):
+    """The importance source of a ``scene.source_record`` read back (from stats.json),
+    each field checked by the parser its TOML field has.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file the record is from, for errors.
+    index : int
+        Its position there.
+    record : object
+        The record as JSON gave it.
+
+    Returns
+    -------
+    Camera, CameraPath, ViewVolume or ObjectImportance
+
+    Raises
+    ------
+    SceneError
+        Naming ``path``, the source and the field.
+    """
+    if not isinstance(record, dict):
+        raise SceneError(path, f"must be a table, not {_kind(record)}",
+                         f"importance_sources[{index}]")
+    table = _Table(path, f"importance_sources[{index}]", record)
+    kind = table.get("type", _choice(*_RECORD_FIELDS))
+    name = table.get("name", _text)
+    table = replace(table, where=f"importance {name!r}")
+    values = {}
+    for key, parse in _RECORD_FIELDS[kind].items():
+        parse, default = parse if isinstance(parse, tuple) else (parse, _REQUIRED)
+        nullable = default is not _REQUIRED and record.get(key, 0) is None
+        values[key] = default if nullable else table.get(key, parse, default)
+    if kind == "camera":
+        _check_view(table, table, values["eye"], values["target"], values["up"])
+    if kind == "path" and len(values["eyes"]) != len(values["targets"]):
+        raise table.error("targets", "must have as many items as 'eyes'")
+    return scene_source_from_record({**record, **values})
 
 
 def _check_unique(path, names, kind, included=None):

@@ -1,8 +1,12 @@
 """A solved scene: leaf fields, links, statistics, and the files they are saved as."""
 from __future__ import annotations
 
+import errno
+import io
 import json
+import math
 import os
+import shutil
 import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -151,7 +155,8 @@ class Solution:
         Returns
         -------
         pyvista.PolyData
-            Cell arrays from ``cell_arrays``; field data ``surface_names``.
+            Cell arrays from ``cell_arrays``; field data ``surface_name_bytes`` and
+            ``surface_name_offsets`` (``names_field``).
         """
         import pyvista as pv
 
@@ -164,7 +169,7 @@ class Solution:
         mesh = pv.PolyData(poly.reshape(-1, 3), faces=cells[mask])
         for name, values in self.cell_arrays().items():
             mesh.cell_data[name] = values
-        mesh.field_data["surface_names"] = np.array([s.name for s in self.scene.surfaces])
+        mesh.field_data.update(names_field([s.name for s in self.scene.surfaces]))
         return mesh
 
     def links_polydata(self, links_max=None):
@@ -196,13 +201,16 @@ class Solution:
         return mesh
 
     def save(self, folder, links_max=None):
-        """Write solution.vtp and stats.json into ``folder``.
+        """Write solution.vtp, stats.json and manifest.json into ``folder``.
 
         With importance sources also links.vtp, and image_NAME.npy, the
         (h, w, 3) radiance image of each camera, W/(m^2 sr).
 
-        Every file is written under a temporary name first and renamed once all
-        are complete, so a failure leaves earlier output untouched.
+        The files are made in memory, written into a temporary folder beside
+        ``folder`` and moved in by ``write_solution_folder``: a reader never
+        takes half a solution for a whole one, a failure (a full disk) leaves
+        the earlier solution readable, and the earlier solution's files the
+        new one does not have (links.vtp, images) are removed.
 
         Parameters
         ----------
@@ -214,17 +222,23 @@ class Solution:
         Returns
         -------
         dict of str to pathlib.Path
-            The files written.
+            The files written, manifest.json last.
+
+        Raises
+        ------
+        NonFiniteError
+            A NaN or infinity in the statistics (JSON has neither).
+        OSError
+            The folder cannot be written, or has too little free space; the
+            message names the file.
         """
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        writers = {"solution.vtp": lambda p: self.to_polydata().save(p),
-                   "stats.json": lambda p: p.write_text(json.dumps(self.stats, indent=2))}
+        contents = {"solution.vtp": vtk_bytes(self.to_polydata()),
+                    "stats.json": json_bytes(self.stats)}
         if self.link_error is not None:
-            writers["links.vtp"] = lambda p: self.links_polydata(links_max).save(p)
+            contents["links.vtp"] = vtk_bytes(self.links_polydata(links_max))
         for name, image in self.images.items():
-            writers[f"image_{name}.npy"] = lambda p, image=image: np.save(p, image)
-        return write_atomically(folder, writers)
+            contents[f"image_{name}.npy"] = npy_bytes(image)
+        return write_solution_folder(Path(folder), contents)
 
 
 def rgb(x):
@@ -263,6 +277,181 @@ def write_atomically(folder, writers):
     for name, tmp in staged.items():
         os.replace(tmp, folder / name)
     return {name: folder / name for name in writers}
+
+
+#: The files a solve writes into its folder (``write_solution_folder``); any other file
+#: there is the user's and is left alone.
+MANIFEST = "manifest.json"
+SOLUTION_FILES = ("solution.vtp", "stats.json", "links.vtp", "image_*.npy", MANIFEST)
+
+#: Free space kept on the disk beyond the files' own size (file-system blocks and inodes).
+_SPACE_MARGIN = 1 << 20
+
+
+def names_field(names):
+    """Names as field data VTK can hold whatever their script: UTF-8 bytes and offsets.
+
+    VTK's string arrays take ASCII only; name ``i`` is the bytes
+    ``surface_name_bytes[offsets[i]:offsets[i + 1]]``.
+
+    Parameters
+    ----------
+    names : sequence of str
+
+    Returns
+    -------
+    dict
+        ``surface_name_bytes`` (b,) uint8 and ``surface_name_offsets`` (s + 1,) int64.
+
+    Examples
+    --------
+    >>> field = names_field(["床", "a"])
+    >>> names_from_field(field)
+    ['床', 'a']
+    """
+    encoded = [name.encode("utf-8", "surrogatepass") for name in names]
+    offsets = np.concatenate([[0], np.cumsum([len(e) for e in encoded], dtype=np.int64)])
+    return {"surface_name_bytes": np.frombuffer(b"".join(encoded), np.uint8).copy(),
+            "surface_name_offsets": offsets.astype(np.int64)}
+
+
+def names_from_field(field_data):
+    """The names ``names_field`` stored in ``field_data`` (a mapping), or None without them."""
+    if "surface_name_bytes" not in field_data or "surface_name_offsets" not in field_data:
+        return None
+    raw = np.asarray(field_data["surface_name_bytes"], np.uint8).tobytes()
+    offsets = np.asarray(field_data["surface_name_offsets"], np.int64)
+    return [raw[a:b].decode("utf-8", "surrogatepass") for a, b in zip(offsets[:-1], offsets[1:])]
+
+
+def vtk_bytes(mesh):
+    """A PolyData as the bytes of a .vtp file, made in memory.
+
+    VTK's file writer crashes the process on a full disk (SIGSEGV inside
+    the writer); written to a string, the disk is Python's to write.
+    """
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
+
+    writer = vtkXMLPolyDataWriter()
+    writer.SetInputData(mesh)
+    writer.SetWriteToOutputString(True)
+    if not writer.Write():
+        raise OSError("VTK could not encode the solution as a .vtp file")
+    return writer.GetOutputString().encode("ascii")  # appended data is base64
+
+
+def npy_bytes(array):
+    """An array as the bytes of a .npy file."""
+    buffer = io.BytesIO()
+    np.save(buffer, array)
+    return buffer.getvalue()
+
+
+def json_bytes(stats):
+    """stats as JSON text (UTF-8); NonFiniteError naming the first NaN or infinity.
+
+    JSON has neither: ``json.dumps`` would write ``NaN`` and ``Infinity``,
+    which other readers refuse.
+    """
+    bad = _non_finite(stats, "")
+    if bad is not None:
+        raise NonFiniteError(f"stats.json: {bad} is not finite")
+    return json.dumps(stats, indent=2, allow_nan=False).encode("utf-8")
+
+
+def _non_finite(value, where):
+    """The key path of the first non-finite float in nested dicts and lists, else None."""
+    if isinstance(value, dict):
+        items = ((f"{where}.{k}" if where else str(k), v) for k, v in value.items())
+    elif isinstance(value, (list, tuple)):
+        items = ((f"{where}[{i}]", v) for i, v in enumerate(value))
+    else:
+        return where if isinstance(value, float) and not math.isfinite(value) else None
+    return next((bad for key, v in items if (bad := _non_finite(v, key)) is not None), None)
+
+
+def write_solution_folder(folder, contents):
+    """Replace a solve's files in ``folder`` by ``contents``, as one step for readers.
+
+    The files go into a temporary folder beside ``folder`` (after a check that
+    the disk has room for them), then ``manifest.json`` in ``folder`` is marked
+    incomplete, the files are renamed in, the old solution's files that
+    ``contents`` lacks are removed, and the manifest is renamed in last, naming
+    the files and their sizes. A reader (``hradviz.results.load_result``) that
+    finds the manifest incomplete, or a file of another size, knows the folder
+    holds no whole solution; one killed at any point leaves either the old
+    solution, untouched, or that mark.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        Created if missing; files other than ``SOLUTION_FILES`` are left alone.
+    contents : dict of str to bytes
+        File name -> content.
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        The files written, the manifest last.
+
+    Raises
+    ------
+    OSError
+        The message names the folder or file at fault; nothing in ``folder``
+        has changed.
+    """
+    folder.mkdir(parents=True, exist_ok=True)
+    sizes = {name: len(data) for name, data in contents.items()}
+    manifest = {MANIFEST: _manifest(sizes), f".{MANIFEST}.writing": _manifest(None)}
+    staged = _stage(folder, {**contents, **manifest})
+    try:
+        os.replace(staged / f".{MANIFEST}.writing", folder / MANIFEST)
+        for name in contents:
+            os.replace(staged / name, folder / name)
+        for old in _solution_files(folder):
+            if old.name not in contents and old.name != MANIFEST:
+                old.unlink(missing_ok=True)
+        os.replace(staged / MANIFEST, folder / MANIFEST)
+    finally:
+        shutil.rmtree(staged, ignore_errors=True)
+    return {name: folder / name for name in [*contents, MANIFEST]}
+
+
+def _manifest(sizes):
+    """manifest.json's bytes: complete with each file's size, or (None) the mark of a
+    folder being written."""
+    files = {} if sizes is None else {name: {"bytes": n} for name, n in sizes.items()}
+    return json.dumps({"complete": sizes is not None, "files": files}, indent=2).encode()
+
+
+def _solution_files(folder):
+    """The files in ``folder`` named as a solve's files are (``SOLUTION_FILES``)."""
+    return [path for pattern in SOLUTION_FILES for path in folder.glob(pattern)
+            if path.is_file()]
+
+
+def _stage(folder, contents):
+    """A temporary folder beside ``folder`` holding ``contents``; OSError naming the file
+    of ``folder`` that could not be written (it is removed again)."""
+    need = sum(len(data) for data in contents.values()) + _SPACE_MARGIN
+    free = shutil.disk_usage(folder.parent).free
+    if free < need:
+        raise OSError(errno.ENOSPC, f"{folder}: the solution needs {need / 2**20:.1f} MiB "
+                                    f"but its disk has {free / 2**20:.1f} MiB free")
+    staged = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", suffix=".tmp", dir=folder.parent))
+    try:
+        for name, data in contents.items():
+            try:
+                with open(staged / name, "wb") as file:
+                    file.write(data)
+            except OSError as error:
+                raise OSError(error.errno, f"{folder / name}: cannot be written: "
+                                           f"{error.strerror}") from None
+            os.chmod(staged / name, 0o666 & ~_umask())
+    except BaseException:
+        shutil.rmtree(staged, ignore_errors=True)
+        raise
+    return staged
 
 
 def _umask():
