@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import geometry
+from .errors import BudgetError
 from .hierarchy import Hierarchy, SceneTriangles, ranks
 
 
@@ -141,7 +142,7 @@ def _append_clusters(h, lo, hi, parent, split):
                      grow("span", np.stack([lo, hi], axis=1)))
 
 
-def initial_pairs(h, separation, small):
+def initial_pairs(h, separation, small, max_pairs=None):
     """Receiver and source of the initial links, from the top clusters down.
 
     The top clusters' interactions with themselves and with each other come
@@ -163,16 +164,25 @@ def initial_pairs(h, separation, small):
         With clusters (``cluster_roots``).
     separation : float
     small : float, m
+    max_pairs : int, optional
+        Most links (kept and still to split) the pairs may come to.
 
     Returns
     -------
     receiver, source : (L,) int64
         Every kept pair in both directions, and each kept self-interaction once.
+
+    Raises
+    ------
+    BudgetError
+        As soon as the pairs would come to more than ``max_pairs``: faces
+        packed closer than their clusters can separate (a stack of copies of
+        one face) split down to all their pairs.
     """
     tops = np.flatnonzero((h.parent < 0) & h.is_cluster)
     a, b = np.triu_indices(len(tops))
     a, b = tops[a], tops[b]
-    keep, own = [], []
+    keep, own, kept = [], [], 0
     while len(a):
         same, ca, cb = a == b, h.is_cluster[a], h.is_cluster[b]
         tiny = ((h.radius[a] <= small) | ~ca) & ((h.radius[b] <= small) | ~cb)
@@ -184,6 +194,13 @@ def initial_pairs(h, separation, small):
         x, y = a[inward], b[inward]
         big, other = np.where(split_a, x, y), np.where(split_a, y, x)
         kids, owner = h.children(big)
+        kept += 2 * keep[-1].shape[1] + len(own[-1])
+        pending = _child_pair_count(h, a[same & ca & ~tiny]) + len(kids)
+        if max_pairs is not None and kept + 2 * pending > max_pairs:
+            raise BudgetError(f"the initial cluster links come to more than {max_pairs} "
+                              "(faces closer together than their clusters can separate): "
+                              "raise --max-links or --memory-budget, or remove the "
+                              "overlapping faces")
         a, b = np.concatenate([_child_pairs(h, a[same & ca & ~tiny]),
                                np.stack([kids, other[owner]])], axis=1)
     pairs, own = np.concatenate(keep, axis=1), np.concatenate(own)
@@ -214,6 +231,12 @@ def _separated(h, a, b, separation):
     gap[one] = geometry.distance_to_polygon(h.centroid[cluster], h.vertices[face])
     reach = np.where(both, h.radius[a] + h.radius[b], np.where(ca, h.radius[a], h.radius[b]))
     return (ca | cb) & (gap > separation * reach)
+
+
+def _child_pair_count(h, clusters):
+    """The number of pairs ``_child_pairs`` makes: n (n + 1) / 2 per cluster of n children."""
+    n = h.n_children[clusters].astype(np.float64)
+    return int((n * (n + 1) / 2).sum())
 
 
 def _child_pairs(h, clusters):

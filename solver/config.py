@@ -1,7 +1,10 @@
 """User settings (a frozen dataclass) and every numerical tolerance, in one place."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, fields
+
+from .errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -47,8 +50,13 @@ class Tolerances:
         draw their ray ends by solid angle (``links.near_field``): the area
         density is then off the kernel's by up to its square.
     max_coordinate : float, m
-        Largest coordinate magnitude a scene may have, so that products of up
-        to four coordinates (squared areas) stay finite in float64.
+        Largest coordinate magnitude a scene may have: embree and pymeshlab's
+        polygons work in float32 (largest 3.4e38), whose ray-triangle tests
+        multiply three coordinates (1e12 cubed is 1e36).
+    max_emission : float, W/m^2
+        Largest emission a surface may have: radiosity times areas (up to
+        4e24 m^2 within ``max_coordinate``) and their squares in the solver's
+        norms stay finite in float64.
     parallel : float
         Smallest sine of the angle between a camera's up vector and its view
         direction.
@@ -89,7 +97,8 @@ class Tolerances:
     shaft_test_size: int = 20_000_000
     min_solid_angle: float = 1e-10
     near_field: float = 4.0
-    max_coordinate: float = 1e50
+    max_coordinate: float = 1e12
+    max_emission: float = 1e100
     parallel: float = 1e-9
     cluster_size: int = 8
     cluster_separation: float = 1.5
@@ -133,8 +142,10 @@ class SolverConfig:
     max_links : int or None
         Refinement stops, with a message, before the links exceed this; None
         derives it from ``memory_budget_mb``.
-    memory_budget_mb : float
-        Default budget for the link and element arrays and their temporaries.
+    memory_budget_mb : float or None, MiB
+        Budget for the link and element arrays and the temporaries
+        (``solver.budget``); None takes ``budget.DEFAULT_SHARE`` of the memory
+        the machine has available when the solve starts.
     seed : int
         Seed of the visibility jitter: the same seed gives the same numbers.
     max_iterations : int
@@ -193,7 +204,7 @@ class SolverConfig:
     min_area: float | None = None
     min_area_fraction: float = 1e-5
     max_links: int | None = None
-    memory_budget_mb: float = 4096.0
+    memory_budget_mb: float | None = None
     seed: int = 0
     max_iterations: int = 2000
     solve_rtol: float = TOLERANCES.solve_rtol
@@ -222,3 +233,74 @@ DEFAULT_TOL = {"hr": 1e-4, "importance": 1e-3, "uniform": None}
 # transport matrix entry (float64 + int32 index), with a margin for the
 # per-pass copies made while links are replaced.
 BYTES_PER_LINK = 160
+
+
+METHODS = ("uniform", "hr", "importance")
+ORACLES = ("spread", "bound")
+
+
+def _whole(least, most=None):
+    """A test of an integer (not a bool) in [least, most]."""
+    def test(v):
+        return (isinstance(v, int) and not isinstance(v, bool) and v >= least
+                and (most is None or v <= most))
+    return test, f"must be an integer >= {least}" + ("" if most is None else f" and <= {most}")
+
+
+def _real(least, strict, optional=False):
+    """A test of a finite real number above ``least`` (or at least it), or None if ``optional``."""
+    def test(v):
+        if v is None:
+            return optional
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            return False
+        return v > least if strict else v >= least
+    return test, f"must be a finite number {'>' if strict else '>='} {least:g}" + (
+        " or None" if optional else "")
+
+
+def _one_of(options, optional=False):
+    return (lambda v: (optional and v is None) or v in options,
+            f"must be one of {', '.join(map(repr, options))}")
+
+
+# Largest quadrature level: 4**8 receiver points per link already costs more than
+# any link is worth, and the arrays of a batch grow with it.
+_MAX_QUADRATURE = 8
+
+_CHECKS = {
+    "method": _one_of(METHODS), "tol": _real(0, True, optional=True), "level": _whole(0),
+    "rays_per_link": _whole(1), "partial_rays": _whole(1), "shaft_test": _one_of((True, False)),
+    "quadrature_level": _whole(0, _MAX_QUADRATURE), "min_area": _real(0, False, optional=True),
+    "min_area_fraction": _real(0, False), "memory_budget_mb": _real(0, True, optional=True),
+    "seed": _whole(0), "max_iterations": _whole(1), "solve_rtol": _real(0, True),
+    "max_passes": _whole(0), "link_chunk": _whole(1), "threads": _whole(1),
+    "progress": _one_of((True, False)), "oracle": _one_of(ORACLES),
+    "grey_channels": _one_of((True, False)), "clusters": _one_of((True, False), optional=True),
+    "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
+    "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
+}
+
+
+def check_config(config):
+    """Raise ConfigError naming the first setting of ``config`` out of its range.
+
+    Examples
+    --------
+    >>> check_config(SolverConfig(tol=float("nan")))
+    Traceback (most recent call last):
+    ...
+    solver.errors.ConfigError: setting 'tol' must be a finite number > 0 or None, not nan
+    """
+    for f in fields(config):
+        value = getattr(config, f.name)
+        test, message = _CHECKS.get(f.name, (None, ""))
+        if test is not None and not test(value):
+            raise ConfigError(f.name, f"{message}, not {value!r}")
+    if config.max_links is not None and not _whole(1)[0](config.max_links):
+        raise ConfigError("max_links", f"must be an integer >= 1 or None, not "
+                                       f"{config.max_links!r}")
+    names = config.importance
+    if names is not None and not (isinstance(names, tuple)
+                                  and all(isinstance(n, str) for n in names)):
+        raise ConfigError("importance", f"must be a tuple of names or None, not {names!r}")

@@ -50,4 +50,26 @@ class NonFiniteError(FloatingPointError):
 
 
 class BudgetError(MemoryError):
-    """A solve that would exceed its link budget before it could start."""
+    """A solve that would exceed its link or memory budget; the message says which
+    setting to change, and it is raised before the memory is spent."""
+
+
+class ConfigError(ValueError):
+    """A solver setting out of its range (``config.check_config``).
+
+    Parameters
+    ----------
+    setting : str
+        The ``SolverConfig`` field at fault, e.g. ``"tol"``.
+    message : str
+        What is wrong, e.g. ``"must be a finite number > 0, not nan"``.
+
+    Examples
+    --------
+    >>> str(ConfigError("tol", "must be a finite number > 0, not nan"))
+    "setting 'tol' must be a finite number > 0, not nan"
+    """
+
+    def __init__(self, setting, message):
+        self.setting, self.message = setting, message
+        super().__init__(f"setting {setting!r} {message}")

@@ -34,8 +34,9 @@ Materials
     the specification forbids, is reported once as an :class:`MGFWarning`: ``cube.mgf`` has
     one) but not transported.
 
-Anything else (``ir``, ``ies``, ``fh``, unknown keywords) is reported once per keyword, with
-the file and line of its first use, as an :class:`MGFWarning`, and is otherwise ignored.
+Anything else (``ir``, ``ies``, ``fh``, unknown keywords) is ignored and reported in one
+:class:`MGFWarning` at the end: the first such keyword with its file and line, and how many
+other keywords and uses there were.
 A malformed line is a :class:`~solver.errors.SceneError` naming the file, ``where="line
 N"`` and the entity as ``field``.
 
@@ -100,6 +101,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .budget import BYTES_PER_MGF_FACE, budget_mb
 from .config import TOLERANCES
 from .errors import SceneError
 from .scene import Scene, Surface
@@ -117,6 +119,13 @@ MAX_REFLECTANCE = 0.999
 
 RGB_PRIMARIES = ((0.64, 0.33), (0.30, 0.60), (0.15, 0.06))
 """CIE xy of the red, green and blue primaries (those of sRGB)."""
+
+MAX_INCLUDE_DEPTH = 64
+"""Most files open at once through ``i`` (each included by the one before)."""
+
+MAX_INCLUDES = 4096
+"""Most files read through ``i`` in all: files that include the next one twice, 20 deep,
+would be read 2^20 times."""
 
 WHITE = (1.0 / 3.0, 1.0 / 3.0)
 """CIE xy of RGB (1, 1, 1): the equal-energy white (MGF's neutral grey), not D65."""
@@ -194,7 +203,7 @@ def xyz_to_rgb(xyz):
 
 
 class MGFWarning(UserWarning):
-    """An MGF entity this reader does not support (reported once per keyword), a material
+    """MGF entities this reader does not support (one warning for them all), a material
     that reflects and transmits more than it receives (once per material), or a context
     left open at the end of a file."""
 
@@ -225,7 +234,7 @@ class MGFResult:
         return self.faces + self.facets
 
 
-def load_mgf(path, *, default_sides=1, segments=SEGMENTS):
+def load_mgf(path, *, default_sides=1, segments=SEGMENTS, memory_budget_mb=None):
     """Read an MGF file (and the files it includes) into a Scene.
 
     Parameters
@@ -235,6 +244,9 @@ def load_mgf(path, *, default_sides=1, segments=SEGMENTS):
         Sides of a material that has no ``sides`` entity (see the module docstring).
     segments : int
         Facets around every circle of a tessellated primitive (>= 3).
+    memory_budget_mb : float, optional
+        MiB the reader may hold (``solver.budget``; None: a share of the available
+        memory): its faces, counted once per array instance, are limited to it.
 
     Returns
     -------
@@ -245,17 +257,21 @@ def load_mgf(path, *, default_sides=1, segments=SEGMENTS):
     Raises
     ------
     SceneError
-        A malformed line: the file, ``line N`` and the entity.
+        A malformed line: the file, ``line N`` and the entity; includes nested deeper
+        than ``MAX_INCLUDE_DEPTH`` or more than ``MAX_INCLUDES`` in all; transforms or faces
+        of more instances than the memory budget holds.
 
     Warns
     -----
     MGFWarning
-        Once per unsupported entity keyword, with its first file and line.
+        One for all unsupported entity keywords: the first, with its file and line, and
+        how many others there are.
     """
-    return read_mgf(path, default_sides=default_sides, segments=segments).scene
+    return read_mgf(path, default_sides=default_sides, segments=segments,
+                    memory_budget_mb=memory_budget_mb).scene
 
 
-def read_mgf(path, *, default_sides=1, segments=SEGMENTS):
+def read_mgf(path, *, default_sides=1, segments=SEGMENTS, memory_budget_mb=None):
     """:func:`load_mgf` with the counts of what was read: an :class:`MGFResult`."""
     if default_sides not in (1, 2):
         raise ValueError(f"default_sides must be 1 or 2, not {default_sides!r}")
@@ -264,12 +280,14 @@ def read_mgf(path, *, default_sides=1, segments=SEGMENTS):
     path = Path(path)
     if not path.is_file():
         raise SceneError(path, "no such file")
-    reader = _Reader(default_sides, int(segments))
+    reader = _Reader(default_sides, int(segments),
+                     int(budget_mb(memory_budget_mb) * 2**20 // BYTES_PER_MGF_FACE))
     reader.read_file(path, [])
+    reader.report_unsupported()
     return reader.result(path)
 
 
-def mgf_geometry(path):
+def mgf_geometry(path, memory_budget_mb=None):
     """All the faces of an MGF file as one mesh, for a TOML surface's ``mesh = "x.mgf"``.
 
     Returns
@@ -278,7 +296,7 @@ def mgf_geometry(path):
     polygons : solver.scene_loader.Polygons
         Triangles and planar convex quads, front side as in the MGF file.
     """
-    scene = load_mgf(path)
+    scene = load_mgf(path, memory_budget_mb=memory_budget_mb)
     vertices, lists, base = [], [], 0
     for surface in scene.surfaces:
         vertices.append(surface.vertices)
@@ -351,8 +369,8 @@ class _Group:
 class _Reader:
     """The state of the MGF interpreter while files are read."""
 
-    def __init__(self, default_sides, segments):
-        self.default_sides, self.segments = default_sides, segments
+    def __init__(self, default_sides, segments, max_faces):
+        self.default_sides, self.segments, self.max_faces = default_sides, segments, max_faces
         self.stamps = 0
         self.vertices = {}
         self.vertex = self._new_vertex()
@@ -366,7 +384,9 @@ class _Reader:
         self.transforms = [[0]]  # stack of instance lists
         self.groups = {}
         self.names = set()
-        self.warned = set()  # unsupported keywords reported
+        self.unsupported = Counter()  # uses of each unsupported keyword
+        self.first_unsupported = None  # (file, line, keyword) of the first
+        self.reads = 0  # files read, includes and all
         self.excessive = set()  # materials reported for rd + rs + td + ts > 1
         self.faces = 0
         self.primitives = Counter()
@@ -393,6 +413,12 @@ class _Reader:
         resolved = path.resolve()
         if resolved in chain:
             raise self.error(f"{path.name!r} includes itself")
+        if len(chain) >= MAX_INCLUDE_DEPTH:
+            raise self.error(f"includes nest deeper than {MAX_INCLUDE_DEPTH} files")
+        self.reads += 1
+        if self.reads > MAX_INCLUDES:
+            raise self.error(f"more than {MAX_INCLUDES} files read through includes (a file "
+                             "included several times is read each time)")
         try:
             text = path.read_text(encoding="utf-8", errors="replace")
         except OSError as error:
@@ -423,12 +449,30 @@ class _Reader:
                 self.current = None
 
     def _unsupported(self, entity):
-        if entity not in self.warned:
-            self.warned.add(entity)
-            warnings.warn(MGFWarning(
-                f"{self.file}: line {self.line}: entity {entity!r} is not supported and is "
-                f"ignored (here and, without more warnings, wherever else it occurs)"),
-                stacklevel=4)
+        if not self.unsupported:
+            self.first_unsupported = (self.file, self.line, entity)
+        self.unsupported[entity] += 1
+
+    def report_unsupported(self):
+        """One MGFWarning for all the unsupported keywords read (random bytes read as MGF
+        would give thousands of them)."""
+        if not self.unsupported:
+            return
+        file, line, entity = self.first_unsupported
+        others = len(self.unsupported) - 1
+        uses = sum(self.unsupported.values()) - self.unsupported[entity]
+        more = (f"; {_plural(others, 'other unsupported keyword')} ({_plural(uses, 'use')}) too"
+                if others else "")
+        warnings.warn(MGFWarning(
+            f"{file}: line {line}: entity {entity!r} is not supported and is ignored (here and "
+            f"in its {_plural(self.unsupported[entity] - 1, 'other use')}){more}"), stacklevel=4)
+
+    def _count(self, faces):
+        """Count ``faces`` more faces (all instances), refusing more than the budget holds."""
+        total = self.faces + self.facets + faces
+        if total > self.max_faces:
+            raise self.error(f"the faces come to more than {self.max_faces} with their array "
+                             "instances, more than the memory budget holds (--memory-budget)")
 
     # --- argument parsing ---
 
@@ -654,7 +698,8 @@ class _Reader:
 
     def _push_transform(self, args):
         """Push the instances of the transform ``args`` composed with the enclosing ones."""
-        inner = _instances(args, self.error)
+        most = max(1, self.max_faces // len(self.transforms[-1]))
+        inner = _instances(args, self.error, most)
         instances = []
         for outer in self.transforms[-1]:
             for matrix in inner:
@@ -685,6 +730,7 @@ class _Reader:
         if len(words) < 4:
             raise self.error(f"a face needs at least 3 vertices, got {len(words) - 1}")
         vertices = [self.named_vertex(name) for name in words[1:]]
+        self._count(len(self.transforms[-1]))
         group = self.group()
         origin = (self.file, self.line, "f")
         for instance in self.transforms[-1]:
@@ -695,6 +741,7 @@ class _Reader:
 
     def _add(self, points, faces):
         """Add a primitive's faces (index lists into ``points`` (q, 3)) to every instance."""
+        self._count(len(self.transforms[-1]) * len(faces))
         group = self.group()
         rows = [tuple(p) for p in points.tolist()]
         origin = (self.file, self.line, self.entity)
@@ -898,6 +945,11 @@ def _entities(text):
             yield first, words
 
 
+def _plural(count, noun):
+    """``count`` and ``noun``, with an s unless count is 1: '2 uses'."""
+    return f"{count} {noun}{'s' * (count != 1)}"
+
+
 def _distinct(face):
     """The indices of a face without consecutive repeats (cyclically)."""
     out = [k for i, k in enumerate(face) if k != face[i - 1]]
@@ -933,12 +985,13 @@ _MIRRORS = {"-mx": 0, "-my": 1, "-mz": 2}
 _ROTATIONS = {"-rx": 0, "-ry": 1, "-rz": 2}
 
 
-def _instances(args, error):
+def _instances(args, error, most):
     """The (4, 4) matrices, one per array instance, of the transform arguments ``args``.
 
     Each argument acts on the geometry after the ones before it; ``-a N`` starts a
     segment whose transform is applied 0, 1, ..., N-1 times (one instance each), ``-i N``
-    one applied N times; a segment lasts until the next ``-a`` or ``-i``."""
+    one applied N times; a segment lasts until the next ``-a`` or ``-i``. More than
+    ``most`` instances in all is an error, raised before any is made."""
     segments = [[1, False, np.eye(4)]]  # count, array, matrix
     k = 0
 
@@ -981,6 +1034,10 @@ def _instances(args, error):
             raise error(f"unknown transform argument {flag!r}; expected -t, -rx, -ry, -rz, "
                         "-s, -mx, -my, -mz, -i or -a")
         segments[-1][2] = matrix @ segments[-1][2]
+    total = math.prod(count for count, array, _ in segments if array)
+    if total > most:
+        raise error(f"the -a arrays make {total:g} instances, more than the {most} the memory "
+                    "budget holds with the enclosing transforms (--memory-budget)")
     instances = [np.eye(4)]
     for count, array, matrix in segments:
         if array:

@@ -33,6 +33,7 @@ keep the polygon's orientation.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
 from dataclasses import dataclass, replace
 from itertools import combinations
@@ -445,7 +446,8 @@ def _triple(value):
 
 
 _reflectance = _checked(_triple, lambda c: (c >= 0) & (c < 1), "each component must be in [0, 1)")
-_emission = _checked(_triple, lambda c: c >= 0, "each component must be >= 0 (W/m^2)")
+_emission = _checked(_triple, lambda c: (c >= 0) & (c <= TOLERANCES.max_emission),
+                     f"each component must be in [0, {TOLERANCES.max_emission:g}] (W/m^2)")
 _scale = _checked(_triple, lambda s: s != 0, "each component must be nonzero")
 _positive = _checked(_real, lambda x: x > 0, "must be > 0")
 _direction = _checked(_vector, lambda v: np.any(v != 0), "must be nonzero")
@@ -546,7 +548,7 @@ def _build(drafts, others=()):
     return tuple(draft.build(TOLERANCES.min_face_area * diagonal ** 2) for draft in drafts)
 
 
-def _surface_draft(table, unit):
+def _surface_draft(table, unit, memory_budget_mb=None):
     """Read one ``[[surface]]`` table; geometry is converted to metres by ``unit``."""
     name = table.get("name", _text)
     table = replace(table, where=f"surface {name!r}")
@@ -558,7 +560,7 @@ def _surface_draft(table, unit):
     if field == "polygons":
         vertices, polygons = _inline(table.get("polygons", _polygon_list))
     else:
-        vertices, polygons = _mesh_file(table)
+        vertices, polygons = _mesh_file(table, memory_budget_mb)
     linear, shift, mirrored = _placement(table.table("transform"))
     with np.errstate(over="ignore", invalid="ignore"):
         vertices = (vertices @ linear.T + shift) * unit
@@ -612,13 +614,13 @@ def _rotation(axis, angle):
     return rotation
 
 
-def _mesh_file(table):
+def _mesh_file(table, memory_budget_mb):
     """Vertices (m, 3) float64 (scene units) and Polygons of the file named by ``mesh``."""
     name = table.get("mesh", _text)
     file = _beside(table, "mesh", name, MESH_FORMATS)
     if file.suffix.lower() == ".mgf":  # all its faces; its materials are not used
         from .mgf import mgf_geometry  # solver.mgf imports this module
-        return mgf_geometry(file)
+        return mgf_geometry(file, memory_budget_mb)
     data = _read_polydata(file)
     if data is None or data.GetNumberOfPolys() == 0:
         raise table.error("mesh", f"{name!r} cannot be read as a mesh, or has no faces")
@@ -908,12 +910,15 @@ def _check_unique(path, names, kind, included=None):
 # --- Scene files ----------------------------------------------------------------------------
 
 
-def load_scene(path):
+def load_scene(path, memory_budget_mb=None):
     """Read and validate a scene file (``.toml``, ``.obj`` with its MTL, or ``.mgf``).
 
     Parameters
     ----------
     path : str or os.PathLike
+    memory_budget_mb : float, optional
+        MiB an MGF file (or one a TOML scene includes) may take as it is read
+        (``solver.mgf.load_mgf``); None: a share of the available memory.
 
     Returns
     -------
@@ -926,34 +931,38 @@ def load_scene(path):
     SceneError
         One line naming the file, the surface or importance source, and the field.
     """
-    path = Path(path)
-    readers = {".toml": _toml_scene, ".obj": _obj_scene, ".mgf": _mgf_scene}
-    reader = readers.get(path.suffix.lower())
-    if reader is None:
+    if not isinstance(path, (str, bytes)) and not hasattr(path, "__fspath__"):
+        raise SceneError(IN_CODE, f"the scene file must be a path (str or os.PathLike), "
+                                  f"not {type(path).__name__}")
+    path = Path(os.fsdecode(path))
+    readers = {".toml": _toml_scene, ".mgf": _mgf_scene, ".obj": None}
+    if path.suffix.lower() not in readers:
         raise SceneError(path, f"unknown scene format {path.suffix!r}; "
                                "expected .toml, .obj or .mgf")
     if not _is_file(path):
         raise SceneError(path, "no such file")
-    return reader(path)
+    reader = readers[path.suffix.lower()]
+    # an OBJ's faces are one line each: its size bounds what it holds
+    return _obj_scene(path) if reader is None else reader(path, memory_budget_mb)
 
 
-def _mgf_scene(path):
+def _mgf_scene(path, memory_budget_mb):
     from .mgf import load_mgf  # solver.mgf imports this module
 
-    return load_mgf(path)
+    return load_mgf(path, memory_budget_mb=memory_budget_mb)
 
 
-def _toml_scene(path):
+def _toml_scene(path, memory_budget_mb):
     top = _toml_document(path)
     top.only("scene", "include", "surface", "importance")
     header = top.table("scene", where="[scene]")
     header.only("name", "unit", "combine", "mgf_sides")
     name = header.get("name", _text)
     unit = UNITS[header.get("unit", _choice(*UNITS), "m")]
-    included, origin = _included(top, header.get("mgf_sides", _sides, 1))
+    included, origin = _included(top, header.get("mgf_sides", _sides, 1), memory_budget_mb)
     surfaces = top.get("surface", _items(_table, "surface", least=1),
                        [] if included else _REQUIRED)
-    drafts = [_surface_draft(_Table(path, f"surface #{i}", data), unit)
+    drafts = [_surface_draft(_Table(path, f"surface #{i}", data), unit, memory_budget_mb)
               for i, data in enumerate(surfaces)]
     _check_unique(path, [draft.name for draft in drafts], "surface", origin)
     names = set(origin) | {draft.name for draft in drafts}
@@ -975,7 +984,7 @@ def _toml_document(path):
         raise SceneError(path, f"not UTF-8 text: {error}") from None
 
 
-def _included(top, mgf_sides):
+def _included(top, mgf_sides, memory_budget_mb):
     """The surfaces of the scene files ``include`` names, in order, and the name -> file
     (as ``include`` gives it) of each of them; MGF files take ``mgf_sides`` where a
     material says nothing (RenderPark drew the Graz office two-sided)."""
@@ -984,8 +993,8 @@ def _included(top, mgf_sides):
     surfaces, origin = [], {}
     for name in top.get("include", _file_names, []):
         file = _beside(top, "include", name, INCLUDE_FORMATS)
-        scene = (load_mgf(file, default_sides=mgf_sides) if file.suffix.lower() == ".mgf"
-                 else load_scene(file))
+        scene = (load_mgf(file, default_sides=mgf_sides, memory_budget_mb=memory_budget_mb)
+                 if file.suffix.lower() == ".mgf" else load_scene(file))
         for surface in scene.surfaces:
             if surface.name in origin:
                 raise top.error("include", f"{name!r} and {origin[surface.name]!r} both have a "

@@ -10,12 +10,14 @@ from tqdm import tqdm
 
 from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
-from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
-from .errors import BudgetError, NonFiniteError, SceneError
+from . import budget as memory
+from .config import (BYTES_PER_LINK, DEFAULT_TOL, METHODS, TOLERANCES, SolverConfig,
+                     check_config)
+from .errors import BudgetError, ConfigError, NonFiniteError, SceneError
 from .final_gather import gather_at, indirect_at, smooth_over_surfaces
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, sensor_hits
-from .scene import Camera, ObjectImportance, Scene
+from .scene import Camera, ObjectImportance, Scene, ViewVolume
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
@@ -23,9 +25,6 @@ from .solution import Solution, rgb
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
 from .visibility import Occluders, enclosed
-
-METHODS = ("uniform", "hr", "importance")
-
 
 @dataclass
 class SolverState:
@@ -40,6 +39,7 @@ class SolverState:
     rho: np.ndarray
     E: np.ndarray
     timer: PhaseTimer
+    memory: memory.MemoryBudget
     sources: tuple = ()
     hits: list | None = None
     pass_importance: tuple | None = None
@@ -72,15 +72,27 @@ def materials(scene, grey_channels=True):
         # a Surface built in code skips the loader's checks; NaN would spread to every leaf
         raise NonFiniteError(f"surface {scene.surfaces[int(np.argmax(bad))].name!r} has a "
                              "non-finite reflectance or emission")
+    # the MGF reader's emission is ed / 683 of any ed, and code skips the loader's checks
+    for values, field, out, within in (
+            (rho, "reflectance", (rho < 0) | (rho >= 1), "[0, 1)"),
+            (E, "emission", (E < 0) | (E > TOLERANCES.max_emission),
+             f"[0, {TOLERANCES.max_emission:g}] W/m^2")):
+        out = out.any(axis=1)
+        if out.any():
+            raise SceneError(scene.path or "<code>", f"must be in {within}, not "
+                             f"{values[np.argmax(out)].tolist()}",
+                             f"surface {scene.surfaces[int(np.argmax(out))].name!r}", field)
     grey = np.all(rho == rho[:, :1]) and np.all(E == E[:, :1])
     return (rho[:, :1], E[:, :1]) if grey and grey_channels else (rho, E)
 
 
-def link_budget(config):
-    """The largest number of links refinement may create."""
+def link_budget(config, budget=None):
+    """The largest number of links refinement may create: ``config.max_links``, else
+    what the memory budget (a MemoryBudget; None: the config's) holds at BYTES_PER_LINK."""
     if config.max_links is not None:
         return int(config.max_links)
-    return int(config.memory_budget_mb * 2**20 / BYTES_PER_LINK)
+    budget = budget or memory.MemoryBudget(config.memory_budget_mb)
+    return int(budget.limit / BYTES_PER_LINK)
 
 
 def all_pairs(ids):
@@ -185,6 +197,7 @@ def solve_importance(state, T, S, warm=True, rtol=None):
             state.config.max_iterations)
     state.iterations += iterations
     state.importance_residual = residual
+    check_residual(residual, "importance")
     return I
 
 
@@ -195,21 +208,77 @@ def initial_links(state):
     split until well separated (``clusters.initial_pairs``); else root pairs.
     """
     h, config = state.h, state.config
+    budget = link_budget(config, state.memory)
     if config.method == "uniform":
+        check_uniform(state, budget)
         for _ in range(config.level):
             h.split(h.leaves)
     if h.is_cluster.any():
         receiver, source = initial_pairs(h, TOLERANCES.cluster_separation,
-                                         config.cluster_small * state.occluders.diagonal)
+                                         config.cluster_small * state.occluders.diagonal,
+                                         min(budget, state.memory.limit // memory.BYTES_PER_PAIR))
     else:
+        check_pairs(state, len(h.leaves), budget)
         receiver, source = all_pairs(h.leaves)
-    if len(receiver) > link_budget(config):
+    if len(receiver) > budget:
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
-                          f"of {link_budget(config)} (raise --max-links or lower --level)")
+                          f"of {budget} (raise --max-links or lower --level)")
     with state.timer("links"), _bar(config, len(receiver), "linking") as bar:
         state.links_evaluated += len(receiver)
         state.links = evaluate_batches(h, receiver, source, state.occluders, state.rng,
                                        config, bar)
+
+
+def check_uniform(state, budget):
+    """BudgetError before ``uniform`` splits every root ``level`` times, if the leaves or
+    their pairs would not fit (every split makes four children)."""
+    level, roots = state.config.level, len(state.h)
+    # in floats: 4**30 leaves of 4**30 pairs each overflow int64
+    leaves = float(roots) * 4.0 ** level
+    state.memory.check(f"--level {level}'s {leaves:.3g} elements", leaves * 4 / 3 *
+                       memory.BYTES_PER_ELEMENT, "lower --level")
+    check_pairs(state, leaves, budget)
+
+
+def check_pairs(state, leaves, budget):
+    """BudgetError before every pair of ``leaves`` elements is listed and linked, if the
+    pairs exceed the link budget or their lists the memory budget."""
+    pairs = float(leaves) * (leaves - 1)
+    change = ("lower --level" if state.config.method == "uniform" else
+              "use --clusters on (or auto)")
+    if pairs > budget:
+        raise BudgetError(f"{pairs:.4g} initial links (every pair of {leaves:.0f} elements) "
+                          f"exceed the link budget of {budget}: {change}, or raise "
+                          "--max-links or --memory-budget")
+    state.memory.check(f"the {pairs:.4g} initial link candidates", pairs *
+                       (memory.BYTES_PER_PAIR + BYTES_PER_LINK), change)
+
+
+def check_sources(budget, sources):
+    """BudgetError before a camera's, a path's or a volume's rays are traced, if they would
+    not fit the budget (a MemoryBudget)."""
+    for src in sources:
+        if isinstance(src, ObjectImportance):
+            continue
+        if isinstance(src, ViewVolume):
+            budget.check(f"volume {src.name!r}'s {src.samples} viewers",
+                         src.samples * memory.BYTES_PER_PIXEL, "lower its samples")
+            continue
+        pixels = float(src.resolution[0]) * src.resolution[1]
+        frames = getattr(src, "frames", 1)
+        budget.check(f"{type(src).__name__.lower()} {src.name!r}'s {pixels:.4g} pixels"
+                     + (f" x {frames} frames" if frames > 1 else ""),
+                     pixels * (memory.BYTES_PER_PIXEL + frames * memory.BYTES_PER_FRAME_PIXEL),
+                     "lower its resolution" + (" or frames" if frames > 1 else ""))
+
+
+def batch_config(config, budget):
+    """``config`` with ``link_chunk`` no larger than the budget (a MemoryBudget) allows:
+    each link of a batch casts up to ``rays_per_link * partial_rays`` rays and has
+    ``4**quadrature_level`` receiver points."""
+    rays = config.rays_per_link * config.partial_rays + 4 ** config.quadrature_level
+    return replace(config, link_chunk=min(config.link_chunk,
+                                          budget.batch(rays * memory.BYTES_PER_RAY)))
 
 
 def pass_error(state, T, B):
@@ -315,9 +384,12 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     >>> solution = solve(load_scene("data/cornell.toml"), method="hr")  # doctest: +SKIP
     >>> solution.save("out/cornell")  # doctest: +SKIP
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
-    config = replace(config or SolverConfig(), method=method, tol=tol, **settings)
+    config = configure(config, method=method, tol=tol, **settings)
+    budget = memory.MemoryBudget(config.memory_budget_mb)
+    config = batch_config(config, budget)
+    if not isinstance(scene, Scene):
+        raise SceneError("<code>", f"solve needs a solver.Scene, not {type(scene).__name__}")
+    check_sources(budget, select_sources(scene, config))
     timer = PhaseTimer()
     with timer("prepare"):
         prepared, _ = prepare_scene(scene)
@@ -327,11 +399,12 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
             # emitters in a tree of their own (clusters.cluster_roots says why)
             h, triangles = cluster_roots(h, triangles, TOLERANCES.cluster_size,
                                          group=(E[h.surface] > 0).any(axis=1))
-        occluders = Occluders(triangles.triangles, threads=config.threads)
+        occluders = Occluders(triangles.triangles, threads=config.threads,
+                              max_rays=budget.batch(memory.BYTES_PER_RAY))
         if config.shaft_test:
             occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
     state = SolverState(config, prepared, h, triangles, occluders,
-                        np.random.default_rng(config.seed), rho, E, timer,
+                        np.random.default_rng(config.seed), rho, E, timer, budget,
                         sources=select_sources(prepared, config))
     if method == "importance" and not state.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
@@ -348,15 +421,43 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
         refine_loop(state, min_area, on_pass)
     # Solution.transport keeps the operator solved with
     T, B = solve_radiosity(state)
+    check_residual(state.residual, "radiosity")
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
     if state.sources:
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
     solution.stats.update(roots=int(len(state.h.roots)), clusters=int(state.h.is_cluster.sum()),
-                          **array_bytes(state, T))
+                          memory_budget_mb=round(budget.limit / 2**20, 1),
+                          peak_temporaries_mb=round(budget.peak_mb, 1), **array_bytes(state, T))
     solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
                           rays=occluders.rays, sensor_rays=occluders.sensor_rays,
                           rays_per_link=round(occluders.rays / max(state.links_evaluated, 1), 2))
     return solution
+
+
+def configure(config=None, **settings):
+    """``config`` (None: the defaults) with ``settings`` replaced, checked.
+
+    Raises
+    ------
+    ConfigError
+        An unknown setting, or one out of its range (``config.check_config``).
+    """
+    known = {f.name for f in fields(SolverConfig)}
+    unknown = sorted(set(settings) - known)
+    if unknown:
+        raise ConfigError(unknown[0], "is not a solver setting (see SolverConfig)")
+    if config is not None and not isinstance(config, SolverConfig):
+        raise ConfigError("config", f"must be a SolverConfig, not {type(config).__name__}")
+    config = replace(config or SolverConfig(), **settings)
+    check_config(config)
+    return config
+
+
+def check_residual(residual, what):
+    """NonFiniteError if a solve's residual is NaN or infinite: its solution is not one."""
+    if not np.isfinite(residual):
+        raise NonFiniteError(f"the {what} solve diverged (residual {residual}): the emission "
+                             "or reflectance is out of the range the solve stays finite in")
 
 
 def array_bytes(state, T):

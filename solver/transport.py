@@ -447,22 +447,39 @@ def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cel
     # entries come link by link: runs of l, no sort needed
     lt = l[tested]
     start = np.concatenate([[True], lt[1:] != lt[:-1]])
-    links_tested, at = lt[start], np.cumsum(start) - 1
+    links_tested = lt[start]
     k = 4 ** _WEIGHT_LEVEL
-    count = min(2 * k, k * int(np.bincount(at).max()))
-    y, n_y, _ = sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
-                                 occluders.offset, _restricted(other_weights, links_tested))
-    y += np.float32(occluders.offset) * n_y.astype(np.float32)
-    # entries come link by link; each takes k consecutive ends of its link's points
-    pick = (k * ranks(np.bincount(at)))[:, None] % count + np.arange(k)
-    roots = q[tested]
-    clear = occluders.clear_between(cells[roots], y[at[:, None], pick]).reshape(len(roots), k)
+    # in batches of whole links, as many rays each as the budget allows (Occluders.max_rays)
+    first = np.flatnonzero(start)
+    rays = k * np.arange(len(tested))[first]
+    batch = occluders.max_rays or k * len(tested)
+    cuts = np.unique(np.searchsorted(rays, np.arange(0, k * len(tested), batch), "right") - 1)
+    bounds = np.append(cuts, len(links_tested))
     seen = w.copy()
-    seen[tested] *= clear.mean(axis=1)
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        entries = slice(first[lo], first[hi] if hi < len(first) else len(tested))
+        seen[tested[entries]] *= _clear_share(h, q[tested[entries]], lt[entries],
+                                              links_tested[lo:hi], ends, others, other_weights,
+                                              occluders, rng, cells)
     area = h.area[q] * seen
     total = np.bincount(l, area, minlength=len(ends))
     ok = (total > 0)[l]
     return np.where(ok, seen * h.area[ends][l] / np.where(ok, total[l], 1.0), w)
+
+
+def _clear_share(h, roots, lt, links, ends, others, other_weights, occluders, rng, cells):
+    """(e,) float64: the share of the rays from each entry's root cells (``roots`` (e,) int64,
+    of the links ``lt`` (e,), in runs of ``links`` (u,)) to the other end that arrive."""
+    at = np.searchsorted(links, lt)
+    k = cells.shape[1]
+    count = min(2 * k, k * int(np.bincount(at).max()))
+    y, n_y, _ = sample_surfaces(h, others[links], ends[links], count, rng, occluders.offset,
+                                _restricted(other_weights, links))
+    y += np.float32(occluders.offset) * n_y.astype(np.float32)
+    # entries come link by link; each takes k consecutive ends of its link's points
+    pick = (k * ranks(np.bincount(at)))[:, None] % count + np.arange(k)
+    clear = occluders.clear_between(cells[roots], y[at[:, None], pick])
+    return clear.reshape(len(roots), k).mean(axis=1)
 
 
 def _restricted(weights, links):

@@ -26,6 +26,9 @@ class Occluders:
         so these are the occluders at every level of the hierarchy).
     threads : int
         Threads a large batch is split over.
+    max_rays : int or None
+        Most rays a caller should build in one batch (from the memory budget,
+        ``solver.budget``); None: no bound.
 
     Attributes
     ----------
@@ -49,7 +52,7 @@ class Occluders:
     array([False])
     """
 
-    def __init__(self, triangles, threads=2):
+    def __init__(self, triangles, threads=2, max_rays=None):
         lo, hi = triangles.reshape(-1, 3).min(axis=0), triangles.reshape(-1, 3).max(axis=0)
         self.diagonal = float(np.linalg.norm(hi - lo))
         extent = float(np.abs(np.concatenate([lo, hi])).max())
@@ -60,6 +63,7 @@ class Occluders:
         faces = np.arange(len(vertices), dtype=np.int32).reshape(-1, 3)
         self._mesh = TriangleMesh(self.scene, vertices, faces)
         self.threads = threads
+        self.max_rays = max_rays
         self.rays = 0
         self.sensor_rays = 0
         self.clear_roots = None

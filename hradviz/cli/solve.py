@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 import argparse
+import math
 from dataclasses import replace
 
 import numpy as np
 
+from solver import budget
 from solver.config import SolverConfig
 from solver.errors import SceneError
 from solver.scene_loader import load_scene, make_camera
@@ -22,11 +24,15 @@ CAMERA_DEFAULTS = {"up": (0.0, 0.0, 1.0), "fov": 45.0, "resolution": (160, 90), 
 
 
 def positive(kind, least):
-    """An argparse type: a number of ``kind`` no smaller than ``least``."""
+    """An argparse type: a finite number of ``kind`` no smaller than ``least``."""
     def parse(text):
-        value = kind(text)
-        if not value >= least:
-            raise argparse.ArgumentTypeError(f"must be >= {least}, got {text}")
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be >= {least}, got {text!r}") \
+                from None
+        if not (value >= least and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"must be >= {least} and finite, got {text}")
         return value
     return parse
 
@@ -51,7 +57,12 @@ def add_parser(subparsers):
                         help="smallest element area split, m^2")
     parser.add_argument("--rays-per-link", type=positive(int, 1),
                         default=SolverConfig.rays_per_link)
-    parser.add_argument("--seed", type=int, default=SolverConfig.seed)
+    parser.add_argument("--seed", type=positive(int, 0), default=SolverConfig.seed)
+    parser.add_argument("--memory-budget", type=positive(float, 1.0), default=None,
+                        metavar="MB",
+                        help="MiB the solve may use for its arrays and temporaries; a scene "
+                             "that needs more fails before it starts, saying what to change "
+                             f"(default: {budget.DEFAULT_SHARE:.0%} of the available memory)")
     parser.add_argument("--importance", nargs="+", metavar="NAME", default=None,
                         help="importance sources to use (default: all in the scene, and the "
                              "camera of --eye and --target)")
@@ -172,13 +183,13 @@ def camera_arguments(args):
 def run(args):
     """Solve, save, print a summary; returns the exit status."""
     camera = option_camera(args)
-    scene = add_camera(load_scene(args.scene), camera)
+    scene = add_camera(load_scene(args.scene, memory_budget_mb=args.memory_budget), camera)
     solution = solve(scene, method=args.method, tol=args.tol, level=args.level,
                      max_links=args.max_links, min_area=args.min_area,
                      rays_per_link=args.rays_per_link, seed=args.seed,
                      progress=not args.quiet, clusters=CLUSTERS[args.clusters],
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
-                     indirect_rays=args.indirect_rays,
+                     indirect_rays=args.indirect_rays, memory_budget_mb=args.memory_budget,
                      importance=None if args.importance is None else tuple(args.importance))
     files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))

@@ -13,13 +13,14 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from hradviz.cli import build_parser, main
 from hradviz.cli.solve import camera_arguments, option_camera
+from solver.solution import names_from_field
 
 ROOT = Path(__file__).resolve().parents[2]
 TWO_SQUARES = str(ROOT / "data" / "two_squares.toml")
 FURNACE = str(ROOT / "data" / "furnace.toml")
 CORNELL = str(ROOT / "data" / "cornell.toml")
 F_C11 = 0.19982  # Howell C-11: directly opposed unit squares at distance 1
-FILES = ("solution.vtp", "stats.json")
+FILES = ("solution.vtp", "stats.json", "manifest.json")
 
 
 def solve(scene, out, *options):
@@ -56,7 +57,7 @@ def test_two_squares_writes_the_solution_and_its_stats(tmp_path, capsys):
                         ("area", (n,)), ("level", (n,)), ("surface", (n,))]:
         assert name in mesh.cell_data, name
         assert mesh.cell_data[name].shape == shape, name
-    assert list(mesh.field_data["surface_names"]) == ["emitter", "receiver"]
+    assert names_from_field(mesh.field_data) == ["emitter", "receiver"]
     surface = mesh.cell_data["surface"]
     assert set(np.unique(surface)) == {0, 1}
     area = mesh.cell_data["area"]

@@ -315,14 +315,13 @@ def test_primitives_under_transforms(tmp_path):
 # --- Warnings and errors ------------------------------------------------------------------------
 
 
-def test_unsupported_entities_warn_once_each(tmp_path):
+def test_unsupported_entities_warn_once_for_all(tmp_path):
     text = GREY + "\tir 1.5 0\n\tir 1.6 0\n" + SQUARE + "fh a b c d\nfh a b c d\nf a b c d\n"
     with pytest.warns(MGFWarning) as record:
         scene = load(tmp_path, text)
-    messages = [str(w.message) for w in record]
-    assert len(messages) == 2
-    assert "line 5: entity 'ir' is not supported" in messages[0]
-    assert "line 15: entity 'fh' is not supported" in messages[1]
+    (message,) = [str(w.message) for w in record]
+    assert "line 5: entity 'ir' is not supported" in message
+    assert "its 1 other use)" in message and "1 other unsupported keyword (2 uses)" in message
     assert len(scene.surfaces[0].faces) == 1
 
 

@@ -1,0 +1,113 @@
+"""The memory budget: the large arrays of a solve estimated, and checked, before they are made.
+
+Links are bounded by ``SolverConfig.max_links`` (or the budget over
+``BYTES_PER_LINK``); the temporaries are bounded here. Each estimate is checked
+before the memory is spent, so that a scene too big for its settings fails in
+seconds with the setting to change, and batches of rays are sized from the
+budget instead of from a fixed count.
+"""
+from __future__ import annotations
+
+import os
+
+from .errors import BudgetError
+
+#: Share of the machine's available memory a solve may use when no budget is given.
+DEFAULT_SHARE = 0.5
+
+#: Share of the budget one batch of rays may take: the link and element arrays, the
+#: transport operators and the threads' other batches hold the rest.
+BATCH_SHARE = 0.125
+
+#: Bytes per visibility ray of a batch: both ends and the direction in float32 (36),
+#: the ends' float64 sources and embree's copies and results (measured on the clusters
+#: of a 2,000-face scene, 90-110 bytes per ray at the peak of ``transport.visible_weights``).
+BYTES_PER_RAY = 128
+
+#: Bytes per pixel of a camera (per viewer of a volume): its traced rays and hit points,
+#: the located leaves, and the radiance, gathered and smoothed images (about 0.6 kB per
+#: pixel over the process at 640 x 360 and 1280 x 720 on the Cornell box).
+BYTES_PER_PIXEL = 1024
+
+#: Bytes a path keeps per pixel of each frame between passes (``Hits``: leaf, point, ray).
+BYTES_PER_FRAME_PIXEL = 40
+
+#: Bytes per candidate pair while the initial links are chosen or listed: the two
+#: element ids, the masks and copies of ``all_pairs`` and ``clusters.initial_pairs``.
+BYTES_PER_PAIR = 64
+
+#: Bytes an element costs: the hierarchy's rows (vertices, centroid, normal, ids, ...).
+BYTES_PER_ELEMENT = 320
+
+#: Bytes per face of an MGF file as the reader holds it (Python lists and dicts of the
+#: face's vertices and indices per array instance), before its arrays are made, measured
+#: at 1.0-1.3 kB on ``xf -a`` arrays of quadrilaterals.
+BYTES_PER_MGF_FACE = 1536
+
+
+def available_mb():
+    """The memory the machine has available (MemAvailable), MiB; 4096 where unknown."""
+    try:
+        with open("/proc/meminfo") as info:
+            for line in info:
+                if line.startswith("MemAvailable:"):
+                    return float(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (ValueError, OSError, AttributeError):
+        return 4096.0
+
+
+def budget_mb(given=None):
+    """The budget in MiB: ``given``, else ``DEFAULT_SHARE`` of the available memory."""
+    return float(given) if given is not None else DEFAULT_SHARE * available_mb()
+
+
+class MemoryBudget:
+    """The budget of one solve, and the largest temporary estimated against it.
+
+    Parameters
+    ----------
+    limit_mb : float or None
+        MiB; None for ``DEFAULT_SHARE`` of the available memory.
+
+    Attributes
+    ----------
+    limit : float, bytes
+    peak : float, bytes
+        The largest estimate checked so far (``peak_temporaries_mb`` in stats.json).
+
+    Examples
+    --------
+    >>> budget = MemoryBudget(100)
+    >>> budget.check("a camera's rays", 10 * 2**20, "lower its resolution")
+    >>> budget.peak / 2**20
+    10.0
+    >>> budget.check("a camera's rays", 200 * 2**20, "lower its resolution")
+    Traceback (most recent call last):
+    ...
+    solver.errors.BudgetError: a camera's rays would need about 200 MiB, more than the memory budget of 100 MiB: lower its resolution, or raise --memory-budget
+    """
+
+    def __init__(self, limit_mb=None):
+        self.limit = budget_mb(limit_mb) * 2**20
+        self.peak = 0.0
+
+    def check(self, what, nbytes, change):
+        """Raise BudgetError, saying what to ``change``, if ``nbytes`` exceed the budget."""
+        if nbytes > self.limit:
+            raise BudgetError(f"{what} would need about {nbytes / 2**20:,.0f} MiB, more than "
+                              f"the memory budget of {self.limit / 2**20:,.0f} MiB: {change}, "
+                              "or raise --memory-budget")
+        self.peak = max(self.peak, float(nbytes))
+
+    def batch(self, bytes_each):
+        """How many items of ``bytes_each`` bytes one batch may hold (at least 1)."""
+        return max(1, int(BATCH_SHARE * self.limit // bytes_each))
+
+    @property
+    def peak_mb(self):
+        """float, MiB: ``peak``."""
+        return self.peak / 2**20
