@@ -36,13 +36,20 @@ BYTES_PER_FRAME_PIXEL = 40
 #: element ids, the masks and copies of ``all_pairs`` and ``clusters.initial_pairs``.
 BYTES_PER_PAIR = 64
 
+#: Bytes per entry of a cluster link's weights, one entry per root of a cluster end, at
+#: the peak of ``transport.ClusterTransfer.build``: the orientation weights' ids, vectors
+#: and factors (about 100 bytes), visibility's masks and the sparse matrices made of them.
+BYTES_PER_WEIGHT = 160
+
 #: Bytes an element costs: the hierarchy's rows (vertices, centroid, normal, ids, ...).
 BYTES_PER_ELEMENT = 320
 
-#: Bytes per face of an MGF file as the reader holds it (Python lists and dicts of the
-#: face's vertices and indices per array instance), before its arrays are made, measured
-#: at 1.0-1.3 kB on ``xf -a`` arrays of quadrilaterals.
-BYTES_PER_MGF_FACE = 1536
+#: Least bytes a face of a scene costs through a solve: its element rows and embree
+#: triangles, its links, and its share of the cluster links' weights (the 50,000 small
+#: triangles of a room: 120 kB per face in its initial cluster links alone). The MGF
+#: reader refuses files whose faces, with their array instances, would exceed the budget
+#: at this rate, before it holds them (its own lists take 1.0-1.3 kB per face).
+BYTES_PER_FACE = 16384
 
 
 def available_mb():

@@ -101,7 +101,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .budget import BYTES_PER_MGF_FACE, budget_mb
+from .budget import BYTES_PER_FACE, budget_mb
 from .config import TOLERANCES
 from .errors import SceneError
 from .scene import Scene, Surface
@@ -281,7 +281,7 @@ def read_mgf(path, *, default_sides=1, segments=SEGMENTS, memory_budget_mb=None)
     if not path.is_file():
         raise SceneError(path, "no such file")
     reader = _Reader(default_sides, int(segments),
-                     int(budget_mb(memory_budget_mb) * 2**20 // BYTES_PER_MGF_FACE))
+                     int(budget_mb(memory_budget_mb) * 2**20 // BYTES_PER_FACE))
     reader.read_file(path, [])
     reader.report_unsupported()
     return reader.result(path)
@@ -472,7 +472,8 @@ class _Reader:
         total = self.faces + self.facets + faces
         if total > self.max_faces:
             raise self.error(f"the faces come to more than {self.max_faces} with their array "
-                             "instances, more than the memory budget holds (--memory-budget)")
+                             "instances, more than the memory budget can solve "
+                             "(--memory-budget)")
 
     # --- argument parsing ---
 

@@ -32,6 +32,7 @@ keep the polygon's orientation.
 """
 from __future__ import annotations
 
+import datetime
 import math
 import os
 import tomllib
@@ -345,8 +346,14 @@ _KINDS = ((bool, "a boolean"), (int, "an integer"), (float, "a float"), (str, "a
 
 
 def _kind(value):
-    """The TOML name of a value's type, for messages."""
-    return next((name for kind, name in _KINDS if isinstance(value, kind)), "a date or time")
+    """The TOML name of a value's type, for messages (the Python one for values built in
+    code that TOML has no name for)."""
+    if value is None:
+        return "None"
+    if isinstance(value, (datetime.date, datetime.time)):
+        return "a date or time"
+    return next((name for kind, name in _KINDS if isinstance(value, kind)),
+                f"a {type(value).__name__}")
 
 
 def _real(value):
@@ -704,13 +711,24 @@ def make_surface(name, polygons, rho, E=0.0, two_sided=False, remesh=None):
     >>> floor.faces.tolist(), floor.rho.tolist()
     ([[0, 2, 3, 1]], [0.5, 0.5, 0.5])
     """
-    data = {"name": name, "polygons": [np.asarray(p, dtype=float).tolist() for p in polygons],
-            "reflectance": np.asarray(rho, dtype=float).tolist(),
-            "emission": np.asarray(E, dtype=float).tolist(), "two_sided": two_sided}
+    data = {"name": name, "polygons": _as_toml(polygons), "reflectance": _as_toml(rho),
+            "emission": _as_toml(E), "two_sided": two_sided}
     if remesh is not None:
         data["remesh"] = remesh
     draft = _surface_draft(_Table(IN_CODE, "surface", data), unit=1.0)
     return _build([draft])[0]
+
+
+def _as_toml(value):
+    """Values given in code as TOML would give them (arrays and tuples as lists, numpy
+    scalars as Python ones), for the TOML parsers to check and word their errors."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_as_toml(v) for v in value]
+    return value
 
 
 # --- Importance sources -------------------------------------------------------------------
@@ -773,10 +791,8 @@ def make_camera(name, eye, target, up, fov, resolution, near=0.0):
     >>> make_camera("c", (0, 0, 1), (0, 0, 0), (0, 1, 0), 45, (16, 9)).resolution
     (16, 9)
     """
-    data = {"name": name, "eye": np.asarray(eye, float).tolist(),
-            "target": np.asarray(target, float).tolist(), "up": np.asarray(up, float).tolist(),
-            "fov": np.asarray(fov).item(), "resolution": np.asarray(resolution).tolist(),
-            "near": np.asarray(near).item()}
+    data = {"name": name, "eye": _as_toml(eye), "target": _as_toml(target), "up": _as_toml(up),
+            "fov": _as_toml(fov), "resolution": _as_toml(resolution), "near": _as_toml(near)}
     table = _Table(IN_CODE, "importance", data)
     name = table.get("name", _text)
     return _camera(replace(table, where=f"importance {name!r}"), name, 1.0, ())

@@ -223,6 +223,7 @@ def initial_links(state):
     if len(receiver) > budget:
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
                           f"of {budget} (raise --max-links or lower --level)")
+    check_cluster_weights(state, receiver, source)
     with state.timer("links"), _bar(config, len(receiver), "linking") as bar:
         state.links_evaluated += len(receiver)
         state.links = evaluate_batches(h, receiver, source, state.occluders, state.rng,
@@ -252,6 +253,18 @@ def check_pairs(state, leaves, budget):
                           "--max-links or --memory-budget")
     state.memory.check(f"the {pairs:.4g} initial link candidates", pairs *
                        (memory.BYTES_PER_PAIR + BYTES_PER_LINK), change)
+
+
+def check_cluster_weights(state, receiver, source):
+    """BudgetError before the weights of the links with a cluster at one end are made
+    (``transport.ClusterTransfer``), if their entries, one per root of each cluster end,
+    would not fit."""
+    h = state.h
+    size = np.where(h.is_cluster, h.span[:, 1] - h.span[:, 0], 0)
+    entries = float(size[receiver].sum() + size[source].sum())
+    state.memory.check(f"the initial cluster links' {entries:.3g} face weights",
+                       entries * memory.BYTES_PER_WEIGHT,
+                       f"simplify the scene (its {len(h.roots):,} faces are many small ones)")
 
 
 def check_sources(budget, sources):
@@ -427,7 +440,7 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
     solution.stats.update(roots=int(len(state.h.roots)), clusters=int(state.h.is_cluster.sum()),
                           memory_budget_mb=round(budget.limit / 2**20, 1),
-                          peak_temporaries_mb=round(budget.peak_mb, 1), **array_bytes(state, T))
+                          peak_temporaries_mb=round(budget.peak_mb, 3), **array_bytes(state, T))
     solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
                           rays=occluders.rays, sensor_rays=occluders.sensor_rays,
                           rays_per_link=round(occluders.rays / max(state.links_evaluated, 1), 2))
