@@ -123,7 +123,7 @@ RGB_PRIMARIES = ((0.64, 0.33), (0.30, 0.60), (0.15, 0.06))
 MAX_INCLUDE_DEPTH = 64
 """Most files open at once through ``i`` (each included by the one before)."""
 
-MAX_INCLUDES = 4096
+MAX_INCLUDES = 1024
 """Most files read through ``i`` in all: files that include the next one twice, 20 deep,
 would be read 2^20 times."""
 

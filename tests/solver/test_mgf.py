@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -11,8 +12,8 @@ from numpy.testing import assert_allclose
 
 from solver.errors import SceneError
 from solver.geometry import area_normal
-from solver.mgf import (LUMINOUS_EFFICACY, MAX_REFLECTANCE, RGB_LUMINANCE, SEGMENTS,
-                        MGFWarning, load_mgf, mgf_geometry, read_mgf)
+from solver.mgf import (LUMINOUS_EFFICACY, MAX_INCLUDE_DEPTH, MAX_INCLUDES, MAX_REFLECTANCE,
+                        RGB_LUMINANCE, SEGMENTS, MGFWarning, load_mgf, mgf_geometry, read_mgf)
 from solver.scene_loader import load_scene
 
 GREY = "m grey =\n\tc\n\t\tcxy 0.3333 0.3333\n\trd 0.6\n"
@@ -444,3 +445,68 @@ def test_real_scenes(name):
     for s in scene.surfaces:
         assert (s.rho >= 0).all() and (s.rho < 1).all() and (s.E >= 0).all()
         assert 0 <= s.faces.min() and s.faces.max() < len(s.vertices)
+
+
+# --- Limits: includes, arrays, the memory budget ------------------------------------------------
+
+
+def test_includes_that_double_twenty_deep_stop_at_the_include_limit(tmp_path):
+    # each of 20 files includes the next twice: 2^20 reads without a limit
+    for k in range(20):
+        write(tmp_path, f"i f{k + 1}.mgf\ni f{k + 1}.mgf\n", f"f{k}.mgf")
+    write(tmp_path, GREY + SQUARE + "f a b c d\n", "f20.mgf")
+    with pytest.raises(SceneError, match=rf"more than {MAX_INCLUDES} files read"):
+        load_mgf(tmp_path / "f0.mgf")
+
+
+def test_includes_nested_too_deep_are_an_error(tmp_path):
+    for k in range(MAX_INCLUDE_DEPTH + 1):
+        write(tmp_path, f"i f{k + 1}.mgf\n", f"f{k}.mgf")
+    write(tmp_path, GREY + SQUARE + "f a b c d\n", f"f{MAX_INCLUDE_DEPTH + 1}.mgf")
+    with pytest.raises(SceneError, match=f"nest deeper than {MAX_INCLUDE_DEPTH}"):
+        load_mgf(tmp_path / "f0.mgf")
+
+
+def test_a_cycle_of_includes_is_an_error(tmp_path):
+    write(tmp_path, "i b.mgf\n", "a.mgf")
+    write(tmp_path, "i a.mgf\n", "b.mgf")
+    with pytest.raises(SceneError, match="'a.mgf' includes itself"):
+        load_mgf(tmp_path / "a.mgf")
+
+
+@pytest.mark.parametrize("arrays, budget", [
+    ("xf -a 1e15 -t 1 0 0\n", None),
+    ("xf -a 1000000 -t 1 0 0\n", None),
+    ("xf -a 1000 -t 1 0 0\nxf -a 1000 -t 0 1 0\nxf -a 1000 -t 0 0 1\n", None),
+    ("xf -a 100 -t 1 0 0\n", 1.0),  # 1 MiB solves at most 64 faces
+])
+def test_arrays_beyond_the_budget_are_refused_before_they_are_made(tmp_path, arrays, budget):
+    text = GREY + SQUARE + arrays + "f a b c d\n"
+    with pytest.raises(SceneError, match=r"instances.*(--memory-budget)") as raised:
+        load(tmp_path, text, memory_budget_mb=budget)
+    assert "line " in str(raised.value)
+
+
+def test_faces_beyond_the_budget_are_refused_where_they_pass_it(tmp_path):
+    # 1 MiB at BYTES_PER_FACE: 64 faces; the 65th face is refused, naming its line
+    text = GREY + SQUARE + "xf -a 8 -t 1 0 0\n" + "f a b c d\n" * 9 + "xf\n"
+    with pytest.raises(SceneError, match=r"line 22: field 'f': the faces come to more than 64"):
+        load(tmp_path, text, memory_budget_mb=1.0)
+    assert len(load(tmp_path, text, memory_budget_mb=2.0).surfaces[0].faces) == 72
+
+
+def test_unicode_object_names_are_kept(tmp_path):
+    scene = load(tmp_path, "o café\n" + GREY + SQUARE + "f a b c d\no\n")
+    assert [s.name for s in scene.surfaces] == ["café/grey"]
+
+
+def test_random_bytes_give_at_most_one_warning(tmp_path):
+    path = tmp_path / "noise.mgf"
+    path.write_bytes(np.random.default_rng(1).bytes(200_000))
+    with warnings.catch_warnings(record=True) as record:
+        warnings.simplefilter("always")
+        try:
+            load_mgf(path)
+        except SceneError as error:
+            assert "\n" not in str(error)
+    assert len(record) <= 1
