@@ -699,16 +699,12 @@ class _Reader:
 
     def _push_transform(self, args):
         """Push the instances of the transform ``args`` composed with the enclosing ones."""
-        most = max(1, self.max_faces // len(self.transforms[-1]))
-        inner = _instances(args, self.error, most)
-        instances = []
-        for outer in self.transforms[-1]:
-            for matrix in inner:
-                total = self.matrices[outer] @ matrix
-                instances.append(len(self.matrices))
-                self.matrices.append(total)
-                self.mirrors.append(np.linalg.det(total[:3, :3]) < 0)
-        self.transforms.append(instances)
+        outer = self.transforms[-1]
+        inner = _instances(args, self.error, max(1, self.max_faces // len(outer)))
+        total = (np.array([self.matrices[k] for k in outer])[:, None] @ inner).reshape(-1, 4, 4)
+        self.transforms.append(list(range(len(self.matrices), len(self.matrices) + len(total))))
+        self.matrices.extend(total)
+        self.mirrors.extend((np.linalg.det(total[:, :3, :3]) < 0).tolist())
 
     def _i(self, words):
         if len(words) < 2:
@@ -882,11 +878,10 @@ class _Reader:
             raise SceneError(path, "has no faces", field="f")
         for group in groups:
             points = np.array(group.points, dtype=np.float64).reshape(-1, 3)
-            instances = np.array(group.instances)
-            for instance in np.unique(instances):
-                if instance:
-                    matrix, rows = self.matrices[instance], instances == instance
-                    points[rows] = points[rows] @ matrix[:3, :3].T + matrix[:3, 3]
+            used, at = np.unique(np.array(group.instances, dtype=np.int64), return_inverse=True)
+            matrix = np.array([self.matrices[k] for k in used])[at.reshape(-1)]
+            with np.errstate(over="ignore", invalid="ignore"):  # checked just below
+                points = np.einsum("pij,pj->pi", matrix[:, :3, :3], points) + matrix[:, :3, 3]
             if not (np.abs(points) <= TOLERANCES.max_coordinate).all():
                 file, line, entity = group.origins[0]
                 raise SceneError(file, "coordinates must be finite and within "
@@ -987,7 +982,7 @@ _ROTATIONS = {"-rx": 0, "-ry": 1, "-rz": 2}
 
 
 def _instances(args, error, most):
-    """The (4, 4) matrices, one per array instance, of the transform arguments ``args``.
+    """The (k, 4, 4) matrices, one per array instance, of the transform arguments ``args``.
 
     Each argument acts on the geometry after the ones before it; ``-a N`` starts a
     segment whose transform is applied 0, 1, ..., N-1 times (one instance each), ``-i N``
@@ -1039,12 +1034,16 @@ def _instances(args, error, most):
     if total > most:
         raise error(f"the -a arrays make {total:g} instances, more than the {most} the memory "
                     "budget holds with the enclosing transforms (--memory-budget)")
-    instances = [np.eye(4)]
+    instances = np.eye(4)[None]
     for count, array, matrix in segments:
-        if array:
-            powers = [np.linalg.matrix_power(matrix, p) for p in range(count)]
-            instances = [power @ x for power in powers for x in instances]
-        else:
-            power = np.linalg.matrix_power(matrix, count)
-            instances = [power @ x for x in instances]
+        powers = _powers(matrix, count) if array else np.linalg.matrix_power(matrix, count)[None]
+        instances = (powers[:, None] @ instances[None]).reshape(-1, 4, 4)
     return instances
+
+
+def _powers(matrix, count):
+    """(count, 4, 4) float64: ``matrix`` to the powers 0, 1, ..., count - 1, by doubling."""
+    powers = np.eye(4)[None]
+    while len(powers) < count:
+        powers = np.concatenate([powers, np.linalg.matrix_power(matrix, len(powers)) @ powers])
+    return powers[:count]

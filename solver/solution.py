@@ -285,7 +285,7 @@ MANIFEST = "manifest.json"
 SOLUTION_FILES = ("solution.vtp", "stats.json", "links.vtp", "image_*.npy", MANIFEST)
 
 #: Free space kept on the disk beyond the files' own size (file-system blocks and inodes).
-_SPACE_MARGIN = 1 << 20
+_SPACE_MARGIN = 1 << 16
 
 
 def names_field(names):

@@ -274,13 +274,14 @@ def check_sources(budget, sources):
         if isinstance(src, ObjectImportance):
             continue
         if isinstance(src, ViewVolume):
-            budget.check(f"volume {src.name!r}'s {src.samples} viewers",
+            budget.check(f"the {src.samples} viewers of volume {src.name!r}",
                          src.samples * memory.BYTES_PER_PIXEL, "lower its samples")
             continue
         pixels = float(src.resolution[0]) * src.resolution[1]
         frames = getattr(src, "frames", 1)
-        budget.check(f"{type(src).__name__.lower()} {src.name!r}'s {pixels:.4g} pixels"
-                     + (f" x {frames} frames" if frames > 1 else ""),
+        kind = "camera" if isinstance(src, Camera) else "path"
+        budget.check(f"the {pixels:.4g} pixels" + (f" x {frames} frames" if frames > 1 else "")
+                     + f" of {kind} {src.name!r}",
                      pixels * (memory.BYTES_PER_PIXEL + frames * memory.BYTES_PER_FRAME_PIXEL),
                      "lower its resolution" + (" or frames" if frames > 1 else ""))
 

@@ -91,6 +91,8 @@ def main(argv=None):
         print(f"hradviz {args.command}: error: {one_line(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"hradviz {args.command}: interrupted; nothing more was written",
+        # a progress bar may hold the line: the message starts one of its own
+        start = "" if getattr(args, "quiet", False) else "\n"
+        print(f"{start}hradviz {args.command}: interrupted; nothing more was written",
               file=sys.stderr)
         return INTERRUPTED

@@ -45,7 +45,7 @@ def test_default_budget_is_a_share_of_the_available_memory(monkeypatch):
 def test_a_camera_of_ten_billion_pixels_is_refused_before_any_ray():
     camera = Camera("big", np.array([0.5, 0.5, 0.5]), np.array([0.5, 0.5, 0.0]),
                     np.array([0.0, 1.0, 0.0]), 45.0, (100_000, 100_000))
-    with pytest.raises(BudgetError, match=r"camera 'big'.* pixels.*lower its resolution"):
+    with pytest.raises(BudgetError, match=r"pixels of camera 'big'.*lower its resolution"):
         solve(two_squares(importance=(camera,)), method="importance")
 
 
