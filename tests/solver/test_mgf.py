@@ -418,7 +418,7 @@ REAL = {
     "cube": (66, 0, 2, ["material 'geel' has rd + rs + td + ts = 1.1"]),
     "office2": (422, 0, 1, []),
     "classroom": (5250, 0, 24, []),
-    "graz": (13780, SEGMENTS, 8, ["entity 'ir'", "entity '/usr/people27/lechner/rad/room_l_"]),
+    "graz": (13780, SEGMENTS, 8, ["entity 'ir'", "3 other unsupported keywords (3 uses)"]),
 }
 
 
