@@ -10,7 +10,7 @@ import numpy as np
 from solver.errors import SceneError
 from solver.scene_loader import source_from_record
 from solver.solution import MANIFEST, names_from_field
-from solver.solve import METHODS
+from solver.config import METHODS
 
 #: Cell arrays every solution.vtp carries (``solver.Solution.cell_arrays``).
 REQUIRED_ARRAYS = ("radiosity", "emission", "area", "level", "surface")

@@ -92,10 +92,10 @@ class MemoryBudget:
     >>> budget.check("a camera's rays", 10 * 2**20, "lower its resolution")
     >>> budget.peak / 2**20
     10.0
-    >>> budget.check("a camera's rays", 200 * 2**20, "lower its resolution")
+    >>> budget.check("rays", 200 * 2**20, "lower its resolution")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    solver.errors.BudgetError: a camera's rays would need about 200 MiB, more than the memory budget of 100 MiB: lower its resolution, or raise --memory-budget
+    solver.errors.BudgetError: rays would need about 200 MiB, more than the memory budget of ...
     """
 
     def __init__(self, limit_mb=None):

@@ -11,7 +11,7 @@ from tqdm import tqdm
 from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
 from . import budget as memory
-from .config import (BYTES_PER_LINK, DEFAULT_TOL, METHODS, TOLERANCES, SolverConfig,
+from .config import (BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig,
                      check_config)
 from .errors import BudgetError, ConfigError, NonFiniteError, SceneError
 from .final_gather import gather_at, indirect_at, smooth_over_surfaces

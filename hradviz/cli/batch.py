@@ -155,7 +155,7 @@ def default_label(scene, method, kind, value, seed, selection, show_seed, show_s
 
 def expand_job(where, k, table, base):
     """The Jobs one ``[[job]]`` table stands for (the cartesian product of its lists)."""
-    from solver.solve import METHODS
+    from solver.config import METHODS
 
     from hradviz.sweep import Job
 

@@ -519,7 +519,7 @@ def run(args):
     """Sweep, compare with the reference, print the table, write the CSV and the chart."""
     from solver.config import DEFAULT_TOL
     from solver.scene_loader import load_scene
-    from solver.solve import METHODS
+    from solver.config import METHODS
 
     from hradviz.cli import UsageError
     from hradviz.sweep import Job, SweepError, run_jobs

@@ -8,10 +8,10 @@ from dataclasses import replace
 import numpy as np
 
 from solver import budget
-from solver.config import SolverConfig
+from solver.config import METHODS, SolverConfig
 from solver.errors import SceneError
 from solver.scene_loader import load_scene, make_camera
-from solver.solve import METHODS, solve
+from solver.solve import solve
 
 #: The camera options' destinations, in the order ``camera_arguments`` writes them.
 #: --clusters: SolverConfig.clusters for each choice
