@@ -8,9 +8,8 @@ budget instead of from a fixed count.
 """
 from __future__ import annotations
 
-import os
-
 from .errors import BudgetError
+from .timing import proc_mib
 
 #: Share of the machine's available memory a solve may use when no budget is given.
 DEFAULT_SHARE = 0.5
@@ -54,17 +53,8 @@ BYTES_PER_FACE = 16384
 
 def available_mb():
     """The memory the machine has available (MemAvailable), MiB; 4096 where unknown."""
-    try:
-        with open("/proc/meminfo") as info:
-            for line in info:
-                if line.startswith("MemAvailable:"):
-                    return float(line.split()[1]) / 1024.0
-    except OSError:
-        pass
-    try:
-        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**20
-    except (ValueError, OSError, AttributeError):
-        return 4096.0
+    available = proc_mib("/proc/meminfo", "MemAvailable")
+    return 4096.0 if available is None else available
 
 
 def budget_mb(given=None):

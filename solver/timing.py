@@ -43,11 +43,17 @@ def peak_memory_mb():
     VmHWM from /proc where there is one: a child made by fork inherits its
     parent's ru_maxrss, so that would report the parent's peak.
     """
+    peak = proc_mib("/proc/self/status", "VmHWM")
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0 if peak is None else peak
+
+
+def proc_mib(path, key):
+    """The ``key: N kB`` line of a /proc file (status, meminfo) in MiB; None without it."""
     try:
-        with open("/proc/self/status") as status:
-            for line in status:
-                if line.startswith("VmHWM:"):
+        with open(path) as lines:
+            for line in lines:
+                if line.startswith(f"{key}:"):
                     return float(line.split()[1]) / 1024.0
     except OSError:
         pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return None
