@@ -8,6 +8,8 @@ budget instead of from a fixed count.
 """
 from __future__ import annotations
 
+import numpy as np
+
 from .errors import BudgetError
 from .timing import proc_mib
 
@@ -108,3 +110,36 @@ class MemoryBudget:
     def peak_mb(self):
         """float, MiB: ``peak``."""
         return self.peak / 2**20
+
+
+def batches(sizes, most):
+    """Bounds of consecutive batches of items whose sizes sum to about ``most`` at most.
+
+    Parameters
+    ----------
+    sizes : (n,) int64
+        The size (rays, pairs) of each item; an item is never split.
+    most : int or None
+        None: one batch.
+
+    Returns
+    -------
+    (b + 1,) int64
+        Batch i is items ``bounds[i]:bounds[i + 1]``. A batch holds less than
+        ``2 * most`` (or one item larger than that): it starts at the item that
+        reaches a multiple of ``most``.
+
+    Examples
+    --------
+    >>> batches(np.array([3, 3, 3, 3]), 6).tolist()
+    [0, 2, 4]
+    >>> batches(np.array([3, 3, 3, 3]), None).tolist()
+    [0, 4]
+    """
+    sizes = np.asarray(sizes, np.int64)
+    starts = np.cumsum(sizes) - sizes
+    if most is None or len(sizes) == 0:
+        return np.array([0, len(sizes)])
+    marks = np.arange(0, starts[-1] + 1, max(int(most), 1))
+    cuts = np.unique(np.searchsorted(starts, marks, "right") - 1)
+    return np.append(cuts, len(sizes))

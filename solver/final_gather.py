@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import geometry, spherical
+from .budget import batches
 from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import ranks
@@ -77,18 +78,26 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
     # links from sources that send nothing (all but the lights, gathering E) are skipped
     sends = np.logical_or.reduce([(R != 0).any(axis=1) for _, R in pulled])
     faces = links.take(~links.clustered(h) & sends[links.source])
-    point, link = _point_links(h, faces, leaf)
-    near = np.zeros(len(faces), bool)
-    partial = np.unique(link[faces.V[link] < 1])
-    near[partial] = near_field(h, faces.receiver[partial], faces.source[partial])
+    near, known = np.zeros(len(faces), bool), np.zeros(len(faces), bool)
     H = np.zeros((len(leaf), B.shape[1]))
-    for lo in range(0, len(point), _CHUNK):
-        p, l = point[lo:lo + _CHUNK], link[lo:lo + _CHUNK]
-        sent = sum(scale[row[p], None] * R[faces.source[l]] for scale, R in pulled)
-        F = _visible_factors(h, faces, near, p, l, x, h.normal[leaf], occluders, rng, rays,
-                             sent.mean(axis=1), enough[p])
-        for c in range(B.shape[1]):
-            H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
+    count = np.bincount(faces.receiver, minlength=len(h))
+    p, e = _point_faces(h, leaf)
+    # the (point, link) pairs of points in batches the budget holds (Occluders.max_rays)
+    bounds = batches(np.bincount(p, count[e], minlength=len(leaf)), occluders.max_rays)
+    for first, end in zip(bounds[:-1], bounds[1:]):
+        point, link = _point_links(h, faces, leaf[first:end], count)
+        point += first
+        partial = np.unique(link[faces.V[link] < 1])
+        partial = partial[~known[partial]]
+        near[partial] = near_field(h, faces.receiver[partial], faces.source[partial])
+        known[partial] = True
+        for lo in range(0, len(point), _CHUNK):
+            p, l = point[lo:lo + _CHUNK], link[lo:lo + _CHUNK]
+            sent = sum(scale[row[p], None] * R[faces.source[l]] for scale, R in pulled)
+            F = _visible_factors(h, faces, near, p, l, x, h.normal[leaf], occluders, rng, rays,
+                                 sent.mean(axis=1), enough[p])
+            for c in range(B.shape[1]):
+                H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
     return H + clustered[row]
 
 
@@ -181,16 +190,8 @@ def _smooth_along(H, key, normal, radius, axis):
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)
 
 
-def _point_links(h, faces, leaf):
-    """Every (point, link) pair whose receiver is a point's leaf or a face above it.
-
-    Returns
-    -------
-    point, link : (q,) int64
-    """
-    order = np.argsort(faces.receiver, kind="stable")
-    count = np.bincount(faces.receiver, minlength=len(h))
-    start = np.concatenate([[0], np.cumsum(count)])
+def _point_faces(h, leaf):
+    """Every (point, element) pair of a point's leaf and the faces above it: (q,) int64 each."""
     points, elements = [], []
     p, e = np.arange(len(leaf)), np.asarray(leaf)
     while len(p):
@@ -200,7 +201,21 @@ def _point_links(h, faces, leaf):
         keep = up >= 0
         keep[keep] = ~h.is_cluster[up[keep]]
         p, e = p[keep], up[keep]
-    p, e = np.concatenate(points), np.concatenate(elements)
+    return np.concatenate(points), np.concatenate(elements)
+
+
+def _point_links(h, faces, leaf, count):
+    """Every (point, link) pair whose receiver is a point's leaf or a face above it.
+
+    ``count`` (n,) int64 is the number of ``faces`` links each element receives.
+
+    Returns
+    -------
+    point, link : (q,) int64
+    """
+    order = np.argsort(faces.receiver, kind="stable")
+    start = np.concatenate([[0], np.cumsum(count)])
+    p, e = _point_faces(h, leaf)
     n = count[e]
     return np.repeat(p, n), order[np.repeat(start[e], n) + ranks(n)]
 

@@ -29,6 +29,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import geometry
+from .budget import batches
 from .clusters import orientation_weights
 from .config import TOLERANCES
 from .hierarchy import find, ranks
@@ -451,10 +452,7 @@ def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cel
     k = 4 ** _WEIGHT_LEVEL
     # in batches of whole links, as many rays each as the budget allows (Occluders.max_rays)
     first = np.flatnonzero(start)
-    rays = k * np.arange(len(tested))[first]
-    batch = occluders.max_rays or k * len(tested)
-    cuts = np.unique(np.searchsorted(rays, np.arange(0, k * len(tested), batch), "right") - 1)
-    bounds = np.append(cuts, len(links_tested))
+    bounds = batches(k * np.diff(np.append(first, len(tested))), occluders.max_rays)
     seen = w.copy()
     for lo, hi in zip(bounds[:-1], bounds[1:]):
         entries = slice(first[lo], first[hi] if hi < len(first) else len(tested))

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -130,7 +131,6 @@ def test_emission_beyond_the_finite_range_is_refused(E):
     with pytest.raises(SceneError, match=r"surface 'emitter': field 'emission'"):
         solver.make_surface("emitter", FACING, 0.0, E)
     surface = solver.make_surface("emitter", FACING, 0.0, 1.0)
-    from dataclasses import replace
     scene = Scene("two", (replace(surface, E=np.full(3, E)),
                           solver.make_surface("receiver", SQUARE, 0.5)))
     with pytest.raises(SceneError, match=r"surface 'emitter': field 'emission': must be in"):
@@ -168,3 +168,23 @@ def test_a_non_finite_residual_is_an_error(monkeypatch):
 def test_api_misuse_raises_scene_errors(call, match):
     with pytest.raises(SceneError, match=match):
         call()
+
+
+def test_the_final_gather_in_batches_from_the_budget():
+    # rays 0: no random draws, so batches of points give the same sums in another order
+    from solver.final_gather import gather_at
+    from solver.hierarchy import roots_from_scene
+    from solver.visibility import Occluders
+
+    solution = solve(two_squares(), method="hr")
+    h, T, leaves = solution.hierarchy, solution.transport, solution.leaves
+    B = solution.B[:, :T.rho.shape[1]]
+    x = h.centroid[leaves]
+    _, triangles = roots_from_scene(solution.scene)
+    one = Occluders(triangles.triangles)
+    small = Occluders(triangles.triangles, max_rays=200)  # a few points a batch
+    H = [gather_at(h, solution.links, T, B, leaves, x, occ, np.random.default_rng(0), 0)
+         for occ in (one, small)]
+    assert_allclose(H[1], H[0], rtol=1e-12, atol=1e-15)
+    # and the points' irradiance is the leaves' (centroids: one quadrature cell's worth)
+    assert_allclose(H[0].sum(), T.irradiance(B).sum(), rtol=0.05)
