@@ -26,7 +26,8 @@ Three formats, chosen by the file's extension:
 Every problem is one :class:`~solver.errors.SceneError` naming the file, the table and
 the field. Inline polygons are validated strictly (finite, planar, of non-zero area, not
 crossing themselves). Faces read from mesh files may be degenerate: they are kept, for
-:func:`solver.prepare.prepare_scene` to remove and report. No face is ever dropped here;
+:func:`solver.prepare.prepare_scene` to remove and report; but a face that crosses itself
+(a bow-tie, whose loops' areas cancel) is an error from any file. No face is ever dropped here;
 faces that are not triangles or planar convex quads are ear-clipped into triangles that
 keep the polygon's orientation.
 """
@@ -222,11 +223,25 @@ def _faces_of_size(vertices, polygons, n, min_area, strict, error):
     kept = (n == 3) | ((n == 4) & shape.convex & flat)
     fan = tiny & ~kept
     blocks = [_fan(rows[fan], index[fan])]
+    _check_cancelling(vertices, *blocks[0], min_area, error)
     if n <= 4:
         blocks.append((rows[kept], _as_faces(index[kept])))
     blocks += [_clip(rows[j], index[j], shape.centred[j], shape.normal[j], error)
                for j in np.flatnonzero(~kept & ~fan)]
     return np.concatenate([b[0] for b in blocks]), np.concatenate([b[1] for b in blocks])
+
+
+def _check_cancelling(vertices, rows, faces, min_area, error):
+    """Raise for a polygon of zero area whose fan triangles (``_fan``) have area: a bow-tie,
+    its two loops' areas cancelling, not a degenerate polygon (which is kept, for
+    ``prepare_scene`` to remove); as a fan it would count both loops."""
+    parts = area_normal(vertices[faces])[0]
+    owners, at = np.unique(rows, return_inverse=True)
+    total = np.bincount(at.reshape(-1), parts, minlength=len(owners))
+    if (total > min_area).any():
+        j = np.argmax(total > min_area)
+        raise error(owners[j], f"crosses itself: its loops' areas cancel ({total[j]:.3g} m^2 "
+                               "in all, none net)")
 
 
 def _as_faces(index):
