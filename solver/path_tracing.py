@@ -24,10 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import geometry
+from .cameras import camera_rays
 from .hierarchy import roots_from_scene
-from .importance_sources import camera_rays
 from .prepare import prepare_scene
-from .solve import materials
+from .scene import materials
 from .visibility import Occluders
 
 # Bounces before Russian roulette starts; after it a path survives with

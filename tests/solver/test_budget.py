@@ -145,16 +145,13 @@ def test_the_largest_emission_solves_to_finite_radiosity():
     assert math.isfinite(solution.stats["residual"])
 
 
-def test_a_non_finite_residual_is_an_error(monkeypatch):
-    import sys
+def test_a_non_finite_residual_is_an_error():
+    from solver.transport import solve_fixed_point
 
-    module = sys.modules["solver.solve"]
-
-    def diverged(bounce, b, x0, rtol, max_iterations):
-        return np.zeros_like(b), 1, float("nan")
-    monkeypatch.setattr(module, "solve_fixed_point", diverged)
+    def overflows(x):  # a bounce past float64: the iterate's residual is NaN
+        return x * 1e308 * 1e308
     with pytest.raises(NonFiniteError, match="diverged"):
-        solve(two_squares())
+        solve_fixed_point(overflows, np.ones((3, 1)), None, 1e-6, 10)
 
 
 @pytest.mark.parametrize("call, match", [
