@@ -148,10 +148,10 @@ def test_the_largest_emission_solves_to_finite_radiosity():
 def test_a_non_finite_residual_is_an_error():
     from solver.transport import solve_fixed_point
 
-    def overflows(x):  # a bounce past float64: the iterate's residual is NaN
-        return x * 1e308 * 1e308
+    def diverges(x):  # what a bounce past float64 gives back
+        return np.full_like(x, np.nan)
     with pytest.raises(NonFiniteError, match="diverged"):
-        solve_fixed_point(overflows, np.ones((3, 1)), None, 1e-6, 10)
+        solve_fixed_point(diverges, np.ones((3, 1)), None, 1e-6, 10)
 
 
 @pytest.mark.parametrize("call, match", [
