@@ -97,7 +97,8 @@ class MemoryBudget:
     def check(self, what, nbytes, change):
         """Raise BudgetError, saying what to ``change``, if ``nbytes`` exceed the budget."""
         if nbytes > self.limit:
-            raise BudgetError(f"{what} would need about {nbytes / 2**20:,.0f} MiB, more than "
+            need = f"{nbytes / 2**20:,.0f}" if nbytes < 2**50 else f"{nbytes / 2**20:.3g}"
+            raise BudgetError(f"{what} would need about {need} MiB, more than "
                               f"the memory budget of {self.limit / 2**20:,.0f} MiB: {change}, "
                               "or raise --memory-budget")
         self.peak = max(self.peak, float(nbytes))

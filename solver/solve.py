@@ -160,9 +160,11 @@ def check_uniform(state, budget):
     """BudgetError before ``uniform`` splits every root ``level`` times, if the leaves or
     their pairs would not fit (every split makes four children)."""
     level, roots = state.config.level, len(state.h)
-    # in floats: 4**30 leaves of 4**30 pairs each overflow int64
-    leaves = float(roots) * 4.0 ** level
-    state.memory.check(f"--level {level}'s {leaves:.3g} elements", leaves * 4 / 3 *
+    # in floats: 4**30 leaves of 4**30 pairs each overflow int64; and 4.0**600 a float,
+    # where 4**64 leaves are past any budget already
+    leaves = float(roots) * 4.0 ** min(level, 64)
+    more = "more than " if level > 64 else ""
+    state.memory.check(f"--level {level}'s {more}{leaves:.3g} elements", leaves * 4 / 3 *
                        memory.BYTES_PER_ELEMENT, "lower --level")
     check_pairs(state, leaves, budget)
 
@@ -215,8 +217,15 @@ def check_sources(budget, sources):
 def batch_config(config, budget):
     """``config`` with ``link_chunk`` no larger than the budget (a MemoryBudget) allows:
     each link of a batch casts up to ``rays_per_link * partial_rays`` rays and has
-    ``4**quadrature_level`` receiver points."""
+    ``4**quadrature_level`` receiver points. BudgetError if one link's rays, or one
+    pixel's in the final gather, would not fit a batch of their own."""
     rays = config.rays_per_link * config.partial_rays + 4 ** config.quadrature_level
+    for what, count, change in (
+            ("one link's rays", max(rays, config.cluster_points), "lower --rays-per-link"),
+            ("one pixel's final-gather rays", config.indirect_rays + config.gather_rays,
+             "lower --indirect-rays and --gather-rays")):
+        budget.check(f"{what} ({count:,})", count * memory.BYTES_PER_RAY / memory.BATCH_SHARE,
+                     change)
     return replace(config, link_chunk=min(config.link_chunk,
                                           budget.batch(rays * memory.BYTES_PER_RAY)))
 

@@ -52,10 +52,13 @@ def test_a_camera_of_ten_billion_pixels_is_refused_before_any_ray():
 
 @pytest.mark.parametrize("settings, match", [
     ({"method": "uniform", "level": 30}, r"--level 30.*lower --level"),
+    ({"method": "uniform", "level": 5000}, r"--level 5000's more than 6.81e\+38 elements"),
+    ({"rays_per_link": 10**9}, r"one link's rays \(2,000,000,004\).*lower --rays-per-link"),
+    ({"indirect_rays": 10**10}, r"one pixel's final-gather rays.*lower --indirect-rays"),
     # 2 roots at level 12: 3.4e7 leaves, 1.1e15 pairs, past the link budget
     ({"method": "uniform", "level": 12, "memory_budget_mb": 1e9}, r"initial links.*lower --level"),
 ])
-def test_uniform_levels_beyond_the_budget_are_refused_before_splitting(settings, match):
+def test_settings_beyond_the_budget_are_refused_before_any_work(settings, match):
     with pytest.raises(BudgetError, match=match):
         solve(two_squares(), **settings)
 
