@@ -397,4 +397,10 @@ def evaluate_batches(h, receiver, source, occluders, rng, config, progress=None)
         return Links.concat([Links.empty()] + [run(c, rng) for c in chunks])
     occluders.commit()
     with ThreadPoolExecutor(config.threads) as pool:
-        return Links.concat([Links.empty()] + list(pool.map(run, chunks, rng.spawn(len(chunks)))))
+        try:
+            return Links.concat([Links.empty()]
+                                + list(pool.map(run, chunks, rng.spawn(len(chunks)))))
+        except KeyboardInterrupt:
+            # Ctrl-C: drop the chunks not begun, or leaving the pool waits for them all
+            pool.shutdown(cancel_futures=True)
+            raise
