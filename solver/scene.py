@@ -9,7 +9,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from .errors import NonFiniteError
+from .config import TOLERANCES
+from .errors import NonFiniteError, SceneError
 
 
 @dataclass(frozen=True)
@@ -163,5 +164,15 @@ def materials(scene, grey_channels=True):
         # a Surface built in code skips the loader's checks; NaN would spread to every leaf
         raise NonFiniteError(f"surface {scene.surfaces[int(np.argmax(bad))].name!r} has a "
                              "non-finite reflectance or emission")
+    # the MGF reader's emission is ed / 683 of any ed, and code skips the loader's checks
+    for values, field_name, out, within in (
+            (rho, "reflectance", (rho < 0) | (rho >= 1), "[0, 1)"),
+            (E, "emission", (E < 0) | (E > TOLERANCES.max_emission),
+             f"[0, {TOLERANCES.max_emission:g}] W/m^2")):
+        out = out.any(axis=1)
+        if out.any():
+            raise SceneError(scene.path or "<code>", f"must be in {within}, not "
+                             f"{values[np.argmax(out)].tolist()}",
+                             f"surface {scene.surfaces[int(np.argmax(out))].name!r}", field_name)
     grey = np.all(rho == rho[:, :1]) and np.all(E == E[:, :1])
     return (rho[:, :1], E[:, :1]) if grey and grey_channels else (rho, E)

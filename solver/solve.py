@@ -10,22 +10,20 @@ from tqdm import tqdm
 
 from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
-from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
-from .errors import BudgetError, SceneError
+from . import budget as memory
+from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig, check_config
+from .errors import BudgetError, ConfigError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene, warm_start
 from .importance_sources import combine_sources
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
-from .scene import Scene, materials
+from .scene import Camera, ObjectImportance, Scene, ViewVolume, materials
 from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
 from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
 from .visibility import Occluders, enclosed
-
-METHODS = ("uniform", "hr", "importance")
-
 
 @dataclass
 class Progress:
@@ -57,6 +55,7 @@ class SolverState:
     rho: np.ndarray
     E: np.ndarray
     timer: PhaseTimer
+    memory: memory.MemoryBudget
     sensors: Sensors
     progress: Progress = field(default_factory=Progress)
     links: Links | None = None
@@ -68,11 +67,13 @@ class SolverState:
     contact: np.ndarray | None = None
 
 
-def link_budget(config):
-    """The largest number of links refinement may create."""
+def link_budget(config, budget=None):
+    """The largest number of links refinement may create: ``config.max_links``, else
+    what the memory budget (a MemoryBudget; None: the config's) holds at BYTES_PER_LINK."""
     if config.max_links is not None:
         return int(config.max_links)
-    return int(config.memory_budget_mb * 2**20 / BYTES_PER_LINK)
+    budget = budget or memory.MemoryBudget(config.memory_budget_mb)
+    return int(budget.limit / BYTES_PER_LINK)
 
 
 def all_pairs(ids):
@@ -133,21 +134,100 @@ def initial_links(state):
     split until well separated (``clusters.initial_pairs``); else root pairs.
     """
     h, config = state.h, state.config
+    budget = link_budget(config, state.memory)
     if config.method == "uniform":
+        check_uniform(state, budget)
         for _ in range(config.level):
             h.split(h.leaves)
     if h.is_cluster.any():
         receiver, source = initial_pairs(h, TOLERANCES.cluster_separation,
-                                         config.cluster_small * state.occluders.diagonal)
+                                         config.cluster_small * state.occluders.diagonal,
+                                         min(budget, state.memory.limit // memory.BYTES_PER_PAIR))
     else:
+        check_pairs(state, len(h.leaves), budget)
         receiver, source = all_pairs(h.leaves)
-    if len(receiver) > link_budget(config):
+    if len(receiver) > budget:
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
-                          f"of {link_budget(config)} (raise --max-links or lower --level)")
+                          f"of {budget} (raise --max-links or lower --level)")
+    check_cluster_weights(state, receiver, source)
     with state.timer("links"), _bar(config, len(receiver), "linking") as bar:
         state.progress.links_evaluated += len(receiver)
         state.links = evaluate_batches(h, receiver, source, state.occluders, state.rng,
                                        config, bar)
+
+
+def check_uniform(state, budget):
+    """BudgetError before ``uniform`` splits every root ``level`` times, if the leaves or
+    their pairs would not fit (every split makes four children)."""
+    level, roots = state.config.level, len(state.h)
+    # in floats: 4**30 leaves of 4**30 pairs each overflow int64; and 4.0**600 a float,
+    # where 4**64 leaves are past any budget already
+    leaves = float(roots) * 4.0 ** min(level, 64)
+    more = "more than " if level > 64 else ""
+    state.memory.check(f"--level {level}'s {more}{leaves:.3g} elements", leaves * 4 / 3 *
+                       memory.BYTES_PER_ELEMENT, "lower --level")
+    check_pairs(state, leaves, budget)
+
+
+def check_pairs(state, leaves, budget):
+    """BudgetError before every pair of ``leaves`` elements is listed and linked, if the
+    pairs exceed the link budget or their lists the memory budget."""
+    pairs = float(leaves) * (leaves - 1)
+    change = ("lower --level" if state.config.method == "uniform" else
+              "use --clusters on (or auto)")
+    if pairs > budget:
+        raise BudgetError(f"{pairs:.4g} initial links (every pair of {leaves:.0f} elements) "
+                          f"exceed the link budget of {budget}: {change}, or raise "
+                          "--max-links or --memory-budget")
+    state.memory.check(f"the {pairs:.4g} initial link candidates", pairs *
+                       (memory.BYTES_PER_PAIR + BYTES_PER_LINK), change)
+
+
+def check_cluster_weights(state, receiver, source):
+    """BudgetError before the weights of the links with a cluster at one end are made
+    (``transport.ClusterTransfer``), if their entries, one per root of each cluster end,
+    would not fit."""
+    h = state.h
+    size = np.where(h.is_cluster, h.span[:, 1] - h.span[:, 0], 0)
+    entries = float(size[receiver].sum() + size[source].sum())
+    state.memory.check(f"the initial cluster links' {entries:.3g} face weights",
+                       entries * memory.BYTES_PER_WEIGHT,
+                       f"simplify the scene (its {len(h.roots):,} faces are many small ones)")
+
+
+def check_sources(budget, sources):
+    """BudgetError before a camera's, a path's or a volume's rays are traced, if they would
+    not fit the budget (a MemoryBudget)."""
+    for src in sources:
+        if isinstance(src, ObjectImportance):
+            continue
+        if isinstance(src, ViewVolume):
+            budget.check(f"the {src.samples} viewers of volume {src.name!r}",
+                         src.samples * memory.BYTES_PER_PIXEL, "lower its samples")
+            continue
+        pixels = float(src.resolution[0]) * src.resolution[1]
+        frames = getattr(src, "frames", 1)
+        kind = "camera" if isinstance(src, Camera) else "path"
+        budget.check(f"the {pixels:.4g} pixels" + (f" x {frames} frames" if frames > 1 else "")
+                     + f" of {kind} {src.name!r}",
+                     pixels * (memory.BYTES_PER_PIXEL + frames * memory.BYTES_PER_FRAME_PIXEL),
+                     "lower its resolution" + (" or frames" if frames > 1 else ""))
+
+
+def batch_config(config, budget):
+    """``config`` with ``link_chunk`` no larger than the budget (a MemoryBudget) allows:
+    each link of a batch casts up to ``rays_per_link * partial_rays`` rays and has
+    ``4**quadrature_level`` receiver points. BudgetError if one link's rays, or one
+    pixel's in the final gather, would not fit a batch of their own."""
+    rays = config.rays_per_link * config.partial_rays + 4 ** config.quadrature_level
+    for what, count, change in (
+            ("one link's rays", max(rays, config.cluster_points), "lower --rays-per-link"),
+            ("one pixel's final-gather rays", config.indirect_rays + config.gather_rays,
+             "lower --indirect-rays and --gather-rays")):
+        budget.check(f"{what} ({count:,})", count * memory.BYTES_PER_RAY / memory.BATCH_SHARE,
+                     change)
+    return replace(config, link_chunk=min(config.link_chunk,
+                                          budget.batch(rays * memory.BYTES_PER_RAY)))
 
 
 def pass_error(state, T, B):
@@ -257,9 +337,12 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     >>> solution = solve(load_scene("data/cornell.toml"), method="hr")  # doctest: +SKIP
     >>> solution.save("out/cornell")  # doctest: +SKIP
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
-    config = replace(config or SolverConfig(), method=method, tol=tol, **settings)
+    config = configure(config, method=method, tol=tol, **settings)
+    budget = memory.MemoryBudget(config.memory_budget_mb)
+    config = batch_config(config, budget)
+    if not isinstance(scene, Scene):
+        raise SceneError("<code>", f"solve needs a solver.Scene, not {type(scene).__name__}")
+    check_sources(budget, select_sources(scene, config))
     timer = PhaseTimer()
     with timer("prepare"):
         prepared, _ = prepare_scene(scene)
@@ -269,11 +352,12 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
             # emitters in a tree of their own (clusters.cluster_roots says why)
             h, triangles = cluster_roots(h, triangles, TOLERANCES.cluster_size,
                                          group=(E[h.surface] > 0).any(axis=1))
-        occluders = Occluders(triangles.triangles, threads=config.threads)
+        occluders = Occluders(triangles.triangles, threads=config.threads,
+                              max_rays=budget.batch(memory.BYTES_PER_RAY))
         if config.shaft_test:
             occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
     state = SolverState(config, prepared, h, triangles, occluders,
-                        np.random.default_rng(config.seed), rho, E, timer,
+                        np.random.default_rng(config.seed), rho, E, timer, budget,
                         Sensors(select_sources(prepared, config)))
     if method == "importance" and not state.sensors.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
@@ -294,12 +378,32 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     if state.sensors.sources:
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
     solution.stats.update(roots=int(len(state.h.roots)), clusters=int(state.h.is_cluster.sum()),
-                          **array_bytes(state, T))
+                          memory_budget_mb=round(budget.limit / 2**20, 1),
+                          peak_temporaries_mb=round(budget.peak_mb, 3), **array_bytes(state, T))
     solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
                           rays=occluders.rays, sensor_rays=occluders.sensor_rays,
                           rays_per_link=round(occluders.rays
                                               / max(state.progress.links_evaluated, 1), 2))
     return solution
+
+
+def configure(config=None, **settings):
+    """``config`` (None: the defaults) with ``settings`` replaced, checked.
+
+    Raises
+    ------
+    ConfigError
+        An unknown setting, or one out of its range (``config.check_config``).
+    """
+    known = {f.name for f in fields(SolverConfig)}
+    unknown = sorted(set(settings) - known)
+    if unknown:
+        raise ConfigError(unknown[0], "is not a solver setting (see SolverConfig)")
+    if config is not None and not isinstance(config, SolverConfig):
+        raise ConfigError("config", f"must be a SolverConfig, not {type(config).__name__}")
+    config = replace(config or SolverConfig(), **settings)
+    check_config(config)
+    return config
 
 
 def array_bytes(state, T):

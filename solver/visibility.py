@@ -14,6 +14,7 @@ from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
 from . import geometry
+from .budget import batches
 from .config import TOLERANCES
 from .hierarchy import find, ranks
 from .sampling import sample_surfaces
@@ -33,6 +34,9 @@ class Occluders:
         so these are the occluders at every level of the hierarchy).
     threads : int
         Threads a large batch is split over.
+    max_rays : int or None
+        Most rays a caller should build in one batch (from the memory budget,
+        ``solver.budget``); None: no bound.
 
     Attributes
     ----------
@@ -56,7 +60,7 @@ class Occluders:
     array([False])
     """
 
-    def __init__(self, triangles, threads=2):
+    def __init__(self, triangles, threads=2, max_rays=None):
         lo, hi = triangles.reshape(-1, 3).min(axis=0), triangles.reshape(-1, 3).max(axis=0)
         self.diagonal = float(np.linalg.norm(hi - lo))
         extent = float(np.abs(np.concatenate([lo, hi])).max())
@@ -67,6 +71,7 @@ class Occluders:
         faces = np.arange(len(vertices), dtype=np.int32).reshape(-1, 3)
         self._mesh = TriangleMesh(self.scene, vertices, faces)
         self.threads = threads
+        self.max_rays = max_rays
         self.rays = 0
         self.sensor_rays = 0
         self.clear_roots = None
@@ -270,22 +275,36 @@ def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cel
     # entries come link by link: runs of l, no sort needed
     lt = l[tested]
     start = np.concatenate([[True], lt[1:] != lt[:-1]])
-    links_tested, at = lt[start], np.cumsum(start) - 1
+    links_tested = lt[start]
     k = 4 ** TOLERANCES.weight_level
-    count = min(2 * k, k * int(np.bincount(at).max()))
-    y, n_y, _ = sample_surfaces(h, others[links_tested], ends[links_tested], count, rng,
-                                 occluders.offset, _restricted(other_weights, links_tested))
-    y += np.float32(occluders.offset) * n_y.astype(np.float32)
-    # entries come link by link; each takes k consecutive ends of its link's points
-    pick = (k * ranks(np.bincount(at)))[:, None] % count + np.arange(k)
-    roots = q[tested]
-    clear = occluders.clear_between(cells[roots], y[at[:, None], pick]).reshape(len(roots), k)
+    # in batches of whole links, as many rays each as the budget allows (max_rays)
+    first = np.flatnonzero(start)
+    bounds = batches(k * np.diff(np.append(first, len(tested))), occluders.max_rays)
     seen = w.copy()
-    seen[tested] *= clear.mean(axis=1)
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        entries = slice(first[lo], first[hi] if hi < len(first) else len(tested))
+        seen[tested[entries]] *= _clear_share(h, q[tested[entries]], lt[entries],
+                                              links_tested[lo:hi], ends, others, other_weights,
+                                              occluders, rng, cells)
     area = h.area[q] * seen
     total = np.bincount(l, area, minlength=len(ends))
     ok = (total > 0)[l]
     return np.where(ok, seen * h.area[ends][l] / np.where(ok, total[l], 1.0), w)
+
+
+def _clear_share(h, roots, lt, links, ends, others, other_weights, occluders, rng, cells):
+    """(e,) float64: the share of the rays from each entry's root cells (``roots`` (e,) int64,
+    of the links ``lt`` (e,), in runs of ``links`` (u,)) to the other end that arrive."""
+    at = np.searchsorted(links, lt)
+    k = cells.shape[1]
+    count = min(2 * k, k * int(np.bincount(at).max()))
+    y, n_y, _ = sample_surfaces(h, others[links], ends[links], count, rng, occluders.offset,
+                                _restricted(other_weights, links))
+    y += np.float32(occluders.offset) * n_y.astype(np.float32)
+    # entries come link by link; each takes k consecutive ends of its link's points
+    pick = (k * ranks(np.bincount(at)))[:, None] % count + np.arange(k)
+    clear = occluders.clear_between(cells[roots], y[at[:, None], pick])
+    return clear.reshape(len(roots), k).mean(axis=1)
 
 
 def _restricted(weights, links):

@@ -8,11 +8,15 @@ from hradviz.errors import UsageError
 
 
 def positive(kind, least):
-    """An argparse type: a number of ``kind`` no smaller than ``least``."""
+    """An argparse type: a finite number of ``kind`` no smaller than ``least``."""
     def parse(text):
-        value = kind(text)
-        if not value >= least:
-            raise argparse.ArgumentTypeError(f"must be >= {least}, got {text}")
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be >= {least}, got {text!r}") \
+                from None
+        if not (value >= least and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"must be >= {least} and finite, got {text}")
         return value
     return parse
 

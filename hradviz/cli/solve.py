@@ -5,10 +5,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from solver.config import SolverConfig
+from solver import budget
+from solver.config import METHODS, SolverConfig
 from solver.errors import SceneError
 from solver.scene_loader import load_scene, make_camera
-from solver.solve import METHODS, solve
+from solver.solve import solve
 
 from hradviz.errors import UsageError
 
@@ -44,7 +45,12 @@ def add_parser(subparsers):
                         help="smallest element area split, m^2")
     parser.add_argument("--rays-per-link", type=positive(int, 1),
                         default=SolverConfig.rays_per_link)
-    parser.add_argument("--seed", type=int, default=SolverConfig.seed)
+    parser.add_argument("--seed", type=positive(int, 0), default=SolverConfig.seed)
+    parser.add_argument("--memory-budget", type=positive(float, 1.0), default=None,
+                        metavar="MB",
+                        help="MiB the solve may use for its arrays and temporaries; a scene "
+                             "that needs more fails before it starts, saying what to change "
+                             f"(default: {budget.DEFAULT_SHARE:.0%} of the available memory)")
     parser.add_argument("--importance", nargs="+", metavar="NAME", default=None,
                         help="importance sources to use (default: all in the scene, and the "
                              "camera of --eye and --target)")
@@ -161,13 +167,13 @@ def camera_arguments(args):
 def run(args):
     """Solve, save, print a summary; returns the exit status."""
     camera = option_camera(args)
-    scene = add_camera(load_scene(args.scene), camera)
+    scene = add_camera(load_scene(args.scene, memory_budget_mb=args.memory_budget), camera)
     solution = solve(scene, method=args.method, tol=args.tol, level=args.level,
                      max_links=args.max_links, min_area=args.min_area,
                      rays_per_link=args.rays_per_link, seed=args.seed,
                      progress=not args.quiet, clusters=CLUSTERS[args.clusters],
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
-                     indirect_rays=args.indirect_rays,
+                     indirect_rays=args.indirect_rays, memory_budget_mb=args.memory_budget,
                      importance=None if args.importance is None else tuple(args.importance))
     files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))
