@@ -32,7 +32,7 @@ class Tolerances:
         Cosine rays per leaf that decide whether its hemisphere is closed
         (``visibility.enclosed``, ``Transport.normalise``).
     shaft_test_size : int
-        Largest roots x triangles for which ``links.unoccluded_roots`` looks
+        Largest roots x triangles for which ``visibility.unoccluded_roots`` looks
         for pairs of roots no occluder can come between (its memory is ~12
         bytes per entry).
     sample_shrink : float

@@ -12,7 +12,6 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from . import geometry
-from .config import TOLERANCES
 from .errors import NonFiniteError
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import find
@@ -185,8 +184,8 @@ def _evaluate_faces(h, receiver, source, occluders, rng, config):
     h : Hierarchy
     receiver, source : (L,) int64
     occluders : Occluders
-        Its ``clear_roots`` (r, r) bool, when set, marks pairs of roots no
-        occluder can come between (``unoccluded_roots``): their links cast no rays.
+        Links it says need no rays (``Occluders.must_cast``: between roots no
+        occluder can come between) cast none.
     rng : numpy.random.Generator
         Jitter of the ray ends.
     config : SolverConfig
@@ -209,8 +208,7 @@ def _evaluate_faces(h, receiver, source, occluders, rng, config):
     F_points = np.where(w > 0, point_factors(x, n_r, seen, straddles), 0.0)
     k = max(1, config.rays_per_link // m)
     lit = lit.reshape(L, m, -1, 3)
-    clear = occluders.clear_roots
-    need = np.ones(L, bool) if clear is None else ~clear[h.root[receiver], h.root[source]]
+    need = occluders.must_cast(h, receiver, source)
     seen_w, total_w = np.ones((L, m)), np.ones((L, m))
     near = np.zeros(L, bool)
     near[need] = near_field(h, receiver[need], source[need])
@@ -279,48 +277,6 @@ def check_finite_links(links):
         raise NonFiniteError(f"form factor is not finite on {int(bad.sum())} links, first "
                              f"link {k}: receiver element {int(links.receiver[k])} <- source "
                              f"element {int(links.source[k])}")
-
-
-def unoccluded_roots(h, triangles, max_pairs=TOLERANCES.shaft_test_size):
-    """Pairs of roots that no occluder can come between.
-
-    A segment from the front of root i to the front of root j lies strictly in
-    front of both planes, so a triangle can block it only if it has a vertex
-    in front of each, and only if the two roots do not lie on one (closed)
-    side of the triangle's plane, which the segment would then not cross. A
-    pair no triangle can block casts no rays for its links or theirs below
-    (every pair of walls of a convex room).
-
-    Parameters
-    ----------
-    h : Hierarchy
-    triangles : (t, 3, 3) float64, m
-    max_pairs : int
-        Above roots * triangles of this, return None (no shortcut).
-
-    Returns
-    -------
-    (r, r) bool or None
-    """
-    roots = h.roots
-    if len(roots) * len(triangles) > max_pairs:
-        return None
-    tol = 1e-9 * np.linalg.norm(np.ptp(triangles.reshape(-1, 3), axis=0))
-    n_root, n_tri = h.normal[roots], geometry.cross(triangles[:, 1] - triangles[:, 0],
-                                                    triangles[:, 2] - triangles[:, 0])
-    n_tri /= np.linalg.norm(n_tri, axis=1, keepdims=True)
-    # vertices of each triangle above each root's plane: (r, t)
-    up = np.einsum("tkj,rj->rtk", triangles, n_root) - np.einsum(
-        "rj,rj->r", n_root, h.vertices[roots, 0])[:, None, None]
-    F = (up > tol).any(axis=2).astype(np.float32)
-    # each root's vertices against each triangle's plane: (r, t)
-    side = np.einsum("rkj,tj->rtk", h.vertices[roots], n_tri) - np.einsum(
-        "tj,tj->t", n_tri, triangles[:, 0])[None, :, None]
-    above = (side >= -tol).all(axis=2)
-    below = (side <= tol).all(axis=2) & ~above
-    FA, FB = F * above, F * below
-    blockers = F @ F.T - FA @ FA.T - FB @ FB.T
-    return blockers < 0.5
 
 
 def _reverse_asked(h, receiver, source, among_r=None, among_s=None):

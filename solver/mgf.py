@@ -219,11 +219,6 @@ class MGFResult:
     facets: int
     primitives: dict
 
-    @property
-    def input_faces(self):
-        """``faces + facets``: the faces the file describes, before triangulation."""
-        return self.faces + self.facets
-
 
 def load_mgf(path, *, default_sides=1, segments=SEGMENTS):
     """Read an MGF file (and the files it includes) into a Scene.

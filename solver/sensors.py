@@ -78,7 +78,7 @@ def solve_importance(state, T, S, warm=True, rtol=None):
     x0 = warm_start(state.h, state.I_elements, T.leaves) if warm else None
     with state.timer("solve"):
         I, iterations, residual = solve_fixed_point(
-            T.bounce_adjoint, S3, x0, rtol or state.config.solve_rtol,
+            T.bounce_adjoint, S3, x0, state.config.solve_rtol if rtol is None else rtol,
             state.config.max_iterations)
     state.progress.iterations += iterations
     state.progress.importance_residual = residual

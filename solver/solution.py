@@ -67,8 +67,12 @@ class Solution:
     images: dict = field(default_factory=dict)
 
     @classmethod
-    def from_state(cls, scene, config, state, T, B, peak_mb):
-        """Collect the final fields and statistics of a solve."""
+    def from_state(cls, scene, config, state, T, B):
+        """Collect the fields of a solve and the statistics of its solution.
+
+        The statistics of the solve itself (links, rays, passes, time, memory)
+        are ``solve.solve_stats``'s.
+        """
         h = state.h
         check_finite(B, T.leaves, h, "radiosity")
         tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
@@ -80,12 +84,6 @@ class Solution:
             "scene": scene.name, "method": config.method, "tol": tol,
             "seed": config.seed, "channels": B.shape[1], "elements": len(h),
             "leaves": len(T.leaves),
-            "links": len(state.links), "rays": state.occluders.rays,
-            "passes": state.progress.passes, "iterations": state.progress.iterations,
-            "residual": state.progress.residual,
-            "importance_residual": state.progress.importance_residual,
-            "budget_reached": state.progress.budget_reached,
-            "time_s": state.timer.report(), "peak_memory_mb": round(peak_mb, 1),
             "emitted_power_w": sol.emitted_power().tolist(),
             "absorbed_power_w": sol.absorbed_power().tolist(),
             "escaped_power_w": sol.escaped_power().tolist(),

@@ -14,7 +14,7 @@ from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
 from .errors import BudgetError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene, warm_start
 from .importance_sources import combine_sources
-from .links import Links, evaluate_batches, unoccluded_roots
+from .links import Links, evaluate_batches
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
 from .scene import Scene, materials
@@ -22,7 +22,7 @@ from .sensors import Sensors, add_sensors, attach_importance, direct_fields, sol
 from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
-from .visibility import Occluders, enclosed
+from .visibility import Occluders, enclosed, unoccluded_roots
 
 METHODS = ("uniform", "hr", "importance")
 
@@ -119,7 +119,7 @@ def solve_radiosity(state, rtol=None):
     with state.timer("solve"):
         B, iterations, residual = solve_fixed_point(
             T.bounce, E_leaf, warm_start(state.h, state.B_elements, T.leaves),
-            rtol or state.config.solve_rtol, state.config.max_iterations)
+            state.config.solve_rtol if rtol is None else rtol, state.config.max_iterations)
     state.progress.iterations += iterations
     state.progress.residual = residual
     state.B_elements = T.pull(B)
@@ -191,7 +191,8 @@ def refine_loop(state, min_area, on_pass=None):
             T, B = solve_radiosity(state, _pass_rtol(config))
             error, threshold, element_error = pass_error(state, T, B)
             if on_pass is not None:
-                snapshot = Solution.from_state(state.scene, config, state, T, B, peak_memory_mb())
+                snapshot = Solution.from_state(state.scene, config, state, T, B)
+                snapshot.stats.update(solve_stats(state, T))
                 if state.sensors.pass_importance is not None:
                     attach_importance(snapshot, state, T, *state.sensors.pass_importance)
                 on_pass(snapshot)
@@ -225,18 +226,20 @@ def _bar(config, total, what):
                 leave=False)
 
 
-def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
+def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
     """Solve a scene for radiosity.
 
     Parameters
     ----------
     scene : Scene
         From ``load_scene`` or built in code.
-    method : {"uniform", "hr", "importance"}
+    method : {"uniform", "hr", "importance"}, optional
+        None for ``config.method`` ("hr" without a config).
     tol : float, optional
-        Refinement tolerance (see ``SolverConfig.tol``); None for the default.
+        Refinement tolerance (see ``SolverConfig.tol``); None for ``config.tol``
+        (without a config, the method's default).
     config : SolverConfig, optional
-        Base settings; ``method``, ``tol`` and ``settings`` override them.
+        Base settings; ``method``, ``tol`` and ``settings``, when given, override them.
     on_pass : callable, optional
         Called with the Solution of every refinement pass (radiosity, and for
         the importance method its importance, direct importance and error).
@@ -253,9 +256,51 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     >>> solution = solve(load_scene("data/cornell.toml"), method="hr")  # doctest: +SKIP
     >>> solution.save("out/cornell")  # doctest: +SKIP
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
-    config = replace(config or SolverConfig(), method=method, tol=tol, **settings)
+    given = {name: value for name, value in (("method", method), ("tol", tol))
+             if value is not None}
+    config = replace(config or SolverConfig(), **given, **settings)
+    if config.method not in METHODS:
+        raise ValueError(f"unknown method {config.method!r}: choose one of {', '.join(METHODS)}")
+    state = prepare_state(scene, config)
+    h = state.h
+    min_area = (config.min_area if config.min_area is not None
+                else config.min_area_fraction * float(h.area.sum()))
+    initial_links(state)
+    if config.method != "uniform":
+        with state.timer("prepare"):
+            state.contacts = contact_segments(h, state.tris.triangles,
+                                              TOLERANCES.contact * state.occluders.diagonal,
+                                              state.tris.twins(len(h.roots)))
+            state.contact = crossed(h, np.arange(len(h)), state.contacts)
+        refine_loop(state, min_area, on_pass)
+    # Solution.transport keeps the operator solved with
+    T, B = solve_radiosity(state)
+    solution = Solution.from_state(state.scene, config, state, T, B)
+    if state.sensors.sources:
+        add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
+    solution.stats.update(solve_stats(state, T))
+    return solution
+
+
+def prepare_state(scene, config):
+    """The state a solve starts from: the prepared scene, its root (or cluster)
+    hierarchy, the occluders, the materials and the importance sources.
+
+    Parameters
+    ----------
+    scene : Scene
+    config : SolverConfig
+
+    Returns
+    -------
+    SolverState
+        No links yet (``initial_links`` makes them).
+
+    Raises
+    ------
+    SceneError
+        Method "importance" with no importance source.
+    """
     timer = PhaseTimer()
     with timer("prepare"):
         prepared, _ = prepare_scene(scene)
@@ -265,37 +310,45 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
             # emitters in a tree of their own (clusters.cluster_roots says why)
             h, triangles = cluster_roots(h, triangles, TOLERANCES.cluster_size,
                                          group=(E[h.surface] > 0).any(axis=1))
-        occluders = Occluders(triangles.triangles, threads=config.threads)
-        if config.shaft_test:
-            occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
+        occluders = Occluders(triangles.triangles, threads=config.threads,
+                              clear_roots=(unoccluded_roots(h, triangles.triangles)
+                                           if config.shaft_test else None))
     state = SolverState(config, prepared, h, triangles, occluders,
                         np.random.default_rng(config.seed), rho, E, timer,
                         Sensors(select_sources(prepared, config)))
-    if method == "importance" and not state.sensors.sources:
+    if config.method == "importance" and not state.sensors.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
                          field="importance")
-    min_area = (config.min_area if config.min_area is not None
-                else config.min_area_fraction * float(h.area.sum()))
-    initial_links(state)
-    if method != "uniform":
-        with state.timer("prepare"):
-            state.contacts = contact_segments(h, triangles.triangles,
-                                              TOLERANCES.contact * occluders.diagonal,
-                                              triangles.twins(len(h.roots)))
-            state.contact = crossed(h, np.arange(len(h)), state.contacts)
-        refine_loop(state, min_area, on_pass)
-    # Solution.transport keeps the operator solved with
-    T, B = solve_radiosity(state)
-    solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
-    if state.sensors.sources:
-        add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
-    solution.stats.update(roots=int(len(state.h.roots)), clusters=int(state.h.is_cluster.sum()),
-                          **array_bytes(state, T))
-    solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
-                          rays=occluders.rays, sensor_rays=occluders.sensor_rays,
-                          rays_per_link=round(occluders.rays
-                                              / max(state.progress.links_evaluated, 1), 2))
-    return solution
+    return state
+
+
+def solve_stats(state, T):
+    """What stats.json reports of the solve itself: its counts, rays, time and memory.
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+        The operator of the links now.
+
+    Returns
+    -------
+    dict
+        ``links``, ``rays`` (visibility), ``sensor_rays``, ``rays_per_link``,
+        ``passes``, ``iterations``, ``residual``, ``importance_residual``,
+        ``budget_reached``, ``roots``, ``clusters``, ``time_s`` (per phase),
+        ``peak_memory_mb`` and ``array_bytes``'s ``memory_bytes`` and
+        ``bytes_per_link``.
+    """
+    progress, occluders, h = state.progress, state.occluders, state.h
+    return {"links": len(state.links), "rays": occluders.rays,
+            "sensor_rays": occluders.sensor_rays,
+            "rays_per_link": round(occluders.rays / max(progress.links_evaluated, 1), 2),
+            "passes": progress.passes, "iterations": progress.iterations,
+            "residual": progress.residual, "importance_residual": progress.importance_residual,
+            "budget_reached": progress.budget_reached, "roots": int(len(h.roots)),
+            "clusters": int(h.is_cluster.sum()), "time_s": state.timer.report(),
+            "peak_memory_mb": round(peak_memory_mb(), 1), **array_bytes(state, T)}
 
 
 def array_bytes(state, T):

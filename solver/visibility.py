@@ -33,6 +33,9 @@ class Occluders:
         so these are the occluders at every level of the hierarchy).
     threads : int
         Threads a large batch is split over.
+    clear_roots : (r, r) bool, optional
+        Pairs of root elements no occluder can come between
+        (``unoccluded_roots``): links between them need no rays (``must_cast``).
 
     Attributes
     ----------
@@ -44,9 +47,6 @@ class Occluders:
         Visibility (segment) rays cast so far.
     sensor_rays : int
         Primary rays of cameras and audiences cast so far (``first_hits``).
-    clear_roots : (r, r) bool or None
-        Pairs of root elements no occluder can come between, when known
-        (``links.unoccluded_roots``); links between them cast no rays.
 
     Examples
     --------
@@ -56,7 +56,7 @@ class Occluders:
     array([False])
     """
 
-    def __init__(self, triangles, threads=2):
+    def __init__(self, triangles, threads=2, clear_roots=None):
         lo, hi = triangles.reshape(-1, 3).min(axis=0), triangles.reshape(-1, 3).max(axis=0)
         self.diagonal = float(np.linalg.norm(hi - lo))
         extent = float(np.abs(np.concatenate([lo, hi])).max())
@@ -69,8 +69,22 @@ class Occluders:
         self.threads = threads
         self.rays = 0
         self.sensor_rays = 0
-        self.clear_roots = None
+        self._clear_roots = clear_roots
         self._lock = threading.Lock()
+
+    def must_cast(self, h, receiver, source):
+        """(L,) bool: the links whose visibility takes rays, all but those between roots
+        no occluder can come between (``clear_roots``).
+
+        Parameters
+        ----------
+        h : Hierarchy
+            Whose roots ``clear_roots`` was made for.
+        receiver, source : (L,) int64
+        """
+        if self._clear_roots is None:
+            return np.ones(len(receiver), bool)
+        return ~self._clear_roots[h.root[receiver], h.root[source]]
 
     def commit(self):
         """Build embree's acceleration structure now (its first query would), so that
@@ -302,3 +316,45 @@ def root_cells(h, offset):
     n = int(np.count_nonzero(h.level == 0))
     cells = geometry.quadrature(h.vertices[:n], h.is_tri[:n], TOLERANCES.weight_level)[0]
     return (cells + offset * h.normal[:n, None]).astype(np.float32)
+
+
+def unoccluded_roots(h, triangles, max_pairs=TOLERANCES.shaft_test_size):
+    """Pairs of roots that no occluder can come between.
+
+    A segment from the front of root i to the front of root j lies strictly in
+    front of both planes, so a triangle can block it only if it has a vertex
+    in front of each, and only if the two roots do not lie on one (closed)
+    side of the triangle's plane, which the segment would then not cross. A
+    pair no triangle can block casts no rays for its links or theirs below
+    (every pair of walls of a convex room).
+
+    Parameters
+    ----------
+    h : Hierarchy
+    triangles : (t, 3, 3) float64, m
+    max_pairs : int
+        Above roots * triangles of this, return None (no shortcut).
+
+    Returns
+    -------
+    (r, r) bool or None
+    """
+    roots = h.roots
+    if len(roots) * len(triangles) > max_pairs:
+        return None
+    tol = 1e-9 * np.linalg.norm(np.ptp(triangles.reshape(-1, 3), axis=0))
+    n_root, n_tri = h.normal[roots], geometry.cross(triangles[:, 1] - triangles[:, 0],
+                                                    triangles[:, 2] - triangles[:, 0])
+    n_tri /= np.linalg.norm(n_tri, axis=1, keepdims=True)
+    # vertices of each triangle above each root's plane: (r, t)
+    up = np.einsum("tkj,rj->rtk", triangles, n_root) - np.einsum(
+        "rj,rj->r", n_root, h.vertices[roots, 0])[:, None, None]
+    F = (up > tol).any(axis=2).astype(np.float32)
+    # each root's vertices against each triangle's plane: (r, t)
+    side = np.einsum("rkj,tj->rtk", h.vertices[roots], n_tri) - np.einsum(
+        "tj,tj->t", n_tri, triangles[:, 0])[None, :, None]
+    above = (side >= -tol).all(axis=2)
+    below = (side <= tol).all(axis=2) & ~above
+    FA, FB = F * above, F * below
+    blockers = F @ F.T - FA @ FA.T - FB @ FB.T
+    return blockers < 0.5
