@@ -1,4 +1,5 @@
-"""Camera geometry: a pinhole camera's frame and pixel rays, and the cameras of a path.
+"""Cameras: the pinhole camera and the camera path as importance sources, their frame and
+pixel rays, and the cameras of a path.
 
 The sensors (``importance_sources``), the path tracer and the plotting all
 take a camera's basis from ``camera_frame``, so the picture, the frustum
@@ -6,9 +7,68 @@ drawn and the importance rays agree.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 import numpy as np
 
-from .scene import Camera
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera; pixel (0, 0) is the top left, aspect = width / height.
+
+    ``near`` (m) is the distance of the near clipping plane, as in OpenGL:
+    what lies closer to the eye along the view direction is not seen (a view
+    set up with an eye just behind a wall, as RenderPark's office view is).
+    As an importance source (see ``solver.scene``) it senses through its pixel
+    rays, which also make its image.
+    """
+
+    name: str
+    eye: np.ndarray
+    target: np.ndarray
+    up: np.ndarray
+    fov: float
+    resolution: tuple[int, int]
+    near: float = 0.0
+
+    kind: ClassVar[str] = "camera"
+    label: ClassVar[str] = "camera"
+    seen_field: ClassVar[str] = "target"
+    makes_image: ClassVar[bool] = True
+    seeded: ClassVar[bool] = False
+
+    def sense(self, scene, trace, rng):
+        """Its one frame: ``trace`` of its pixel rays (``camera_rays``)."""
+        return [trace(*camera_rays(self))]
+
+
+@dataclass(frozen=True)
+class CameraPath:
+    """Keyframes ``(eye, target)`` interpolated smoothly over ``frames`` frames.
+
+    As an importance source it senses through the pixel rays of every frame's
+    camera (``path_cameras``).
+    """
+
+    name: str
+    eyes: np.ndarray
+    targets: np.ndarray
+    up: np.ndarray
+    fov: float
+    resolution: tuple[int, int]
+    frames: int
+
+    kind: ClassVar[str] = "path"
+    label: ClassVar[str] = "camera path"
+    seen_field: ClassVar[str] = "keyframes"
+    makes_image: ClassVar[bool] = False
+    seeded: ClassVar[bool] = False
+
+    def sense(self, scene, trace, rng):
+        """A frame per camera of the path, in order, traced one camera at a time (memory
+        stays at one image of rays)."""
+        return [trace(*camera_rays(camera)) for camera in path_cameras(self)]
 
 
 def camera_frame(camera):

@@ -13,10 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cameras import camera_rays, path_cameras
+from .cameras import path_cameras  # noqa: F401 -- the name hradviz imports from here
 from .errors import SceneError
 from .geometry import inward_edges
-from .scene import Camera, CameraPath, ObjectImportance, ViewVolume
 
 
 def _edge_planes(h):
@@ -159,40 +158,63 @@ class Hits:
 
 
 def sensor_hits(source, scene, h, tris, occluders, rng):
-    """Trace the rays of a camera, path or volume once.
+    """What a source senses, traced once: its frames (``source.sense``).
 
     Parameters
     ----------
-    source : Camera, CameraPath or ViewVolume
-    scene, h, tris, occluders
-        As for ``direct_importance``.
+    source : Camera, CameraPath, ViewVolume or ObjectImportance
+    scene : Scene
+        For error messages (its ``path``) and an object's surfaces.
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+        Built from ``tris.triangles``.
     rng : numpy.random.Generator
-        The volume's viewers.
+        For sources whose rays are random (a volume's viewers).
 
     Returns
     -------
-    list of Hits
-        One per camera (a path's frames in order).
+    list
+        A Hits per set of rays (a camera's pixels, each frame of a path in
+        order, a volume's viewers), or an object's ``SurfaceImportance``; each
+        frame's ``density(h)`` is its direct importance.
 
     Raises
     ------
     SceneError
-        Nothing seen, or only backs of one-sided surfaces.
+        Rays that see nothing, or only backs of one-sided surfaces.
     """
-    if isinstance(source, Camera):
-        rays, field = [camera_rays(source)], "target"
-    elif isinstance(source, CameraPath):
-        rays, field = (camera_rays(c) for c in path_cameras(source)), "keyframes"
-    else:
-        rays, field = [volume_rays(source, rng)], "min"
-    hits, front, anything = [], False, False
-    # one camera at a time: memory stays at one image of rays
-    for origins, directions in rays:
+    seen = {"rays": False, "front": False, "any": False}
+
+    def trace(origins, directions):
         leaf, hit, points = _trace(h, tris, occluders, origins, directions)
-        front, anything = front or (leaf >= 0).any(), anything or hit.any()
-        hits.append(Hits(leaf[leaf >= 0], points, len(leaf), np.flatnonzero(leaf >= 0)))
-    _check_seen(scene, source.name, field, front, anything)
-    return hits
+        seen.update(rays=True, front=seen["front"] or bool((leaf >= 0).any()),
+                    any=seen["any"] or bool(hit.any()))
+        return Hits(leaf[leaf >= 0], points, len(leaf), np.flatnonzero(leaf >= 0))
+    frames = source.sense(scene, trace, rng)
+    if seen["rays"]:
+        _check_seen(scene, source.name, source.seen_field, seen["front"], seen["any"])
+    return frames
+
+
+def direct_importance(frames, h, combine="max"):
+    """A source's direct importance on the current leaves: its frames' densities combined.
+
+    Parameters
+    ----------
+    frames : list
+        ``sensor_hits`` of the source.
+    h : Hierarchy
+    combine : {"max", "sum"}
+        How a path's frames combine (the scene's ``combine``).
+
+    Returns
+    -------
+    (n_leaves,) float64, 1/(sr m^2)
+        Aligned with ``h.leaves``; <S, B> is the mean radiance the source sees
+        (misses counted as black).
+    """
+    return combine_sources([frame.density(h) for frame in frames], combine)
 
 
 def _density(h, leaf, n_rays):
@@ -211,145 +233,6 @@ def _check_seen(scene, name, field, seen_front, seen_any):
     else:
         return
     raise SceneError(scene.path, message, where=f"importance {name!r}", field=field)
-
-
-def camera_importance(camera, scene, h, tris, occluders):
-    """Direct importance of one pinhole camera: S_i = n_i / (pi N A_i).
-
-    Parameters
-    ----------
-    camera : Camera
-    scene : Scene
-        For error messages (its ``path``).
-    h : Hierarchy
-    tris : SceneTriangles
-    occluders : Occluders
-
-    Returns
-    -------
-    (n_leaves,) float64, 1/(sr m^2)
-        <S, B> is the mean radiance over the N pixels, misses counted as black.
-
-    Raises
-    ------
-    SceneError
-        The camera sees nothing, or only backs of one-sided surfaces.
-    """
-    return sensor_hits(camera, scene, h, tris, occluders, None)[0].density(h)
-
-
-def path_importance(path, scene, h, tris, occluders, combine="max"):
-    """Direct importance of an animation path: its frames' cameras combined per leaf.
-
-    Parameters
-    ----------
-    path : CameraPath
-    scene : Scene
-    h : Hierarchy
-    tris : SceneTriangles
-    occluders : Occluders
-    combine : {"max", "sum"}
-
-    Returns
-    -------
-    (n_leaves,) float64, 1/(sr m^2)
-
-    Raises
-    ------
-    SceneError
-        No frame sees the front of any surface (single frames may see nothing).
-    """
-    hits = sensor_hits(path, scene, h, tris, occluders, None)
-    return combine_sources([frame.density(h) for frame in hits], combine)
-
-
-def _cone_directions(rng, n, axis, half_angle):
-    """(n, 3) float64 unit directions uniform in the cone of ``half_angle`` degrees about ``axis``.
-
-    Uniform in solid angle: cos(theta) uniform in [cos(half_angle), 1]; 180
-    degrees is the whole sphere.
-    """
-    axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    helper = np.eye(3)[np.argmin(np.abs(axis))]  # the axis least parallel to ``axis``
-    u = np.cross(axis, helper)
-    u /= np.linalg.norm(u)
-    v = np.cross(axis, u)
-    cos_max = np.cos(np.radians(half_angle))
-    z = 1 - rng.random(n) * (1 - cos_max)
-    phi = 2 * np.pi * rng.random(n)
-    r = np.sqrt(np.clip(1 - z * z, 0, None))
-    return (z[:, None] * axis + (r * np.cos(phi))[:, None] * u
-            + (r * np.sin(phi))[:, None] * v)
-
-
-def volume_importance(volume, scene, h, tris, occluders, rng):
-    """Direct importance of an audience: random viewers in a box, one random direction each.
-
-    Parameters
-    ----------
-    volume : ViewVolume
-        ``samples`` viewers uniform in [lo, hi] (m); directions uniform on the
-        sphere, or in the cone of ``half_angle`` degrees about ``direction``.
-    scene : Scene
-    h : Hierarchy
-    tris : SceneTriangles
-    occluders : Occluders
-    rng : numpy.random.Generator
-        Seeded by the caller, so that a solve is reproducible.
-
-    Returns
-    -------
-    (n_leaves,) float64, 1/(sr m^2)
-        S_i = n_i / (pi N A_i), N = ``samples``.
-
-    Raises
-    ------
-    SceneError
-        No viewer sees the front of any surface.
-    """
-    return sensor_hits(volume, scene, h, tris, occluders, rng)[0].density(h)
-
-
-def volume_rays(volume, rng):
-    """``samples`` viewers uniform in the box, one direction each: (N, 3) origins, directions."""
-    n = volume.samples
-    lo, hi = np.asarray(volume.lo, float), np.asarray(volume.hi, float)
-    origins = lo + (hi - lo) * rng.random((n, 3))
-    if volume.direction is None:
-        return origins, _cone_directions(rng, n, (0.0, 0.0, 1.0), 180.0)
-    return origins, _cone_directions(rng, n, volume.direction, volume.half_angle)
-
-
-def object_importance(obj, scene, h):
-    """Uniform importance per unit area on the named surfaces.
-
-    Parameters
-    ----------
-    obj : ObjectImportance
-    scene : Scene
-    h : Hierarchy
-
-    Returns
-    -------
-    (n_leaves,) float64, 1/(sr m^2)
-        1 / (pi A_obj) on the leaves of the surfaces (both sides of two-sided
-        ones), A_obj their total leaf area (m^2); 0 elsewhere. <S, B> is the
-        mean radiance over the object.
-
-    Raises
-    ------
-    SceneError
-        A name that is no surface of the scene.
-    """
-    names = [s.name for s in scene.surfaces]
-    for name in obj.surfaces:
-        if name not in names:
-            raise SceneError(scene.path, f"the scene has no surface {name!r}",
-                             where=f"importance {obj.name!r}", field="surfaces")
-    leaves = h.leaves
-    on = np.isin(h.surface[leaves], [names.index(name) for name in obj.surfaces])
-    area = h.area[leaves]
-    return np.where(on, 1.0 / (np.pi * area[on].sum()), 0.0)
 
 
 def combine_sources(fields, how="max"):
@@ -373,76 +256,3 @@ def combine_sources(fields, how="max"):
     return stack.max(axis=0) if how == "max" else stack.sum(axis=0)
 
 
-def direct_importance(source, scene, h, tris, occluders, rng, combine="max"):
-    """Direct importance of one source, dispatching on its type.
-
-    Parameters
-    ----------
-    source : Camera, CameraPath, ViewVolume or ObjectImportance
-    scene : Scene
-    h : Hierarchy
-    tris : SceneTriangles
-    occluders : Occluders
-    rng : numpy.random.Generator
-        Used by volumes only.
-    combine : {"max", "sum"}
-        How a path's frames combine.
-
-    Returns
-    -------
-    (n_leaves,) float64, 1/(sr m^2)
-        Aligned with ``h.leaves``.
-    """
-    if isinstance(source, Camera):
-        return camera_importance(source, scene, h, tris, occluders)
-    if isinstance(source, CameraPath):
-        return path_importance(source, scene, h, tris, occluders, combine)
-    if isinstance(source, ViewVolume):
-        return volume_importance(source, scene, h, tris, occluders, rng)
-    if isinstance(source, ObjectImportance):
-        return object_importance(source, scene, h)
-    raise TypeError(f"not an importance source: {type(source).__name__}")
-
-
-def render_radiance(camera, h, tris, occluders, leaves, B):
-    """Radiance image by ray casting: B / pi of the leaf each pixel sees.
-
-    Parameters
-    ----------
-    camera : Camera
-    h : Hierarchy
-    tris : SceneTriangles
-    occluders : Occluders
-    leaves : (n_l,) int64
-        Leaf element ids, in the row order of ``B``.
-    B : (n_l, c) float64, W/m^2
-        Radiosity per leaf and channel.
-
-    Returns
-    -------
-    (height, width, c) float64, W/m^2/sr
-        0 where a pixel misses or sees the back of a one-sided surface.
-    """
-    B = np.asarray(B, float)
-    B = B[:, None] if B.ndim == 1 else B
-    leaf = hit_leaves(h, tris, occluders, *camera_rays(camera))
-    row = np.full(len(h), -1, np.int64)
-    row[np.asarray(leaves, np.int64)] = np.arange(len(B))
-    seen = row[np.where(leaf >= 0, leaf, 0)]
-    if ((leaf >= 0) & (seen < 0)).any():
-        raise ValueError("a pixel sees an element that is not in 'leaves'")
-    image = np.where((leaf >= 0)[:, None], B[np.maximum(seen, 0)] / np.pi, 0.0)
-    width, height = camera.resolution
-    return image.reshape(height, width, B.shape[1])
-
-
-def image_mean(camera, h, tris, occluders, leaves, B):
-    """Mean radiance over the pixels of ``render_radiance``.
-
-    Returns
-    -------
-    (c,) float64, W/m^2/sr
-        Equal to <S, B> for this camera's S, up to which leaf a pixel on a
-        shared edge is given.
-    """
-    return render_radiance(camera, h, tris, occluders, leaves, B).mean(axis=(0, 1))

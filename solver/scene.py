@@ -2,14 +2,35 @@
 
 All geometry is in metres (the loader converts from the scene's ``unit``);
 emission is radiant exitance in W/m^2, reflectance is dimensionless.
+
+An importance source type (``Camera`` and ``CameraPath`` of ``solver.cameras``,
+``ViewVolume``, ``ObjectImportance``) carries what the solver and the pictures
+need of it, so that a new type is written in one place:
+
+``kind``
+    Its ``type`` in a scene file and in stats.json.
+``label``
+    How a chart names it.
+``seen_field``
+    The field a SceneError names when its rays see nothing.
+``makes_image``
+    Its rays are the pixels of an image (a camera).
+``seeded``
+    Its rays are drawn with the solve's seed (an audience volume).
+``sense(scene, trace, rng)``
+    Its frames: ``trace(origins, directions)`` of each set of its rays, or a
+    frame of its own for a source that casts none. Each frame's ``density(h)``
+    is its direct importance S on the leaves of ``h`` (``importance_sources``).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import ClassVar
 
 import numpy as np
 
-from .errors import NonFiniteError
+from .cameras import Camera, CameraPath
+from .errors import NonFiniteError, SceneError
 
 
 @dataclass(frozen=True)
@@ -44,39 +65,12 @@ class Surface:
 
 
 @dataclass(frozen=True)
-class Camera:
-    """A pinhole camera; pixel (0, 0) is the top left, aspect = width / height.
-
-    ``near`` (m) is the distance of the near clipping plane, as in OpenGL:
-    what lies closer to the eye along the view direction is not seen (a view
-    set up with an eye just behind a wall, as RenderPark's office view is).
-    """
-
-    name: str
-    eye: np.ndarray
-    target: np.ndarray
-    up: np.ndarray
-    fov: float
-    resolution: tuple[int, int]
-    near: float = 0.0
-
-
-@dataclass(frozen=True)
-class CameraPath:
-    """Keyframes ``(eye, target)`` interpolated smoothly over ``frames`` frames."""
-
-    name: str
-    eyes: np.ndarray
-    targets: np.ndarray
-    up: np.ndarray
-    fov: float
-    resolution: tuple[int, int]
-    frames: int
-
-
-@dataclass(frozen=True)
 class ViewVolume:
-    """An audience: viewers anywhere in the box ``[lo, hi]``, optionally looking into a cone."""
+    """An audience: viewers anywhere in the box ``[lo, hi]``, optionally looking into a cone.
+
+    As an importance source it senses through ``samples`` random viewers, one
+    random direction each (``rays``), drawn with the solve's seed.
+    """
 
     name: str
     lo: np.ndarray
@@ -85,13 +79,95 @@ class ViewVolume:
     half_angle: float | None
     samples: int
 
+    kind: ClassVar[str] = "volume"
+    label: ClassVar[str] = "audience volume"
+    seen_field: ClassVar[str] = "min"
+    makes_image: ClassVar[bool] = False
+    seeded: ClassVar[bool] = True
+
+    def sense(self, scene, trace, rng):
+        """Its one frame: ``trace`` of its viewers' rays."""
+        return [trace(*self.rays(rng))]
+
+    def rays(self, rng):
+        """``samples`` viewers uniform in the box, one direction each: (N, 3) origins, m,
+        and unit directions, float64; directions uniform on the sphere, or in the cone
+        of ``half_angle`` degrees about ``direction``."""
+        n = self.samples
+        lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
+        origins = lo + (hi - lo) * rng.random((n, 3))
+        if self.direction is None:
+            return origins, _cone_directions(rng, n, (0.0, 0.0, 1.0), 180.0)
+        return origins, _cone_directions(rng, n, self.direction, self.half_angle)
+
 
 @dataclass(frozen=True)
 class ObjectImportance:
-    """Uniform importance per unit area on the named surfaces."""
+    """Uniform importance per unit area on the named surfaces.
+
+    As an importance source it casts no rays: its one frame is the uniform
+    field (``SurfaceImportance``).
+    """
 
     name: str
     surfaces: tuple[str, ...]
+
+    kind: ClassVar[str] = "object"
+    label: ClassVar[str] = "object"
+    seen_field: ClassVar[str] = "surfaces"
+    makes_image: ClassVar[bool] = False
+    seeded: ClassVar[bool] = False
+
+    def sense(self, scene, trace, rng):
+        """Its one frame, uniform on its surfaces; a SceneError for a name that is no
+        surface of ``scene``."""
+        names = [s.name for s in scene.surfaces]
+        for name in self.surfaces:
+            if name not in names:
+                raise SceneError(scene.path, f"the scene has no surface {name!r}",
+                                 where=f"importance {self.name!r}", field="surfaces")
+        return [SurfaceImportance([names.index(name) for name in self.surfaces])]
+
+
+@dataclass
+class SurfaceImportance:
+    """The frame of an ``ObjectImportance``: uniform importance on some surfaces.
+
+    Attributes
+    ----------
+    surfaces : list of int
+        Their numbers in the scene.
+    """
+
+    surfaces: list
+
+    def density(self, h):
+        """S (n_leaves,) float64, 1/(sr m^2), on the current leaves of ``h``: 1 / (pi A)
+        on the leaves of the surfaces (both sides of two-sided ones), A their total leaf
+        area (m^2), 0 elsewhere. <S, B> is the mean radiance over the object."""
+        leaves = h.leaves
+        on = np.isin(h.surface[leaves], self.surfaces)
+        area = h.area[leaves]
+        return np.where(on, 1.0 / (np.pi * area[on].sum()), 0.0)
+
+
+def _cone_directions(rng, n, axis, half_angle):
+    """(n, 3) float64 unit directions uniform in the cone of ``half_angle`` degrees about ``axis``.
+
+    Uniform in solid angle: cos(theta) uniform in [cos(half_angle), 1]; 180
+    degrees is the whole sphere.
+    """
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    helper = np.eye(3)[np.argmin(np.abs(axis))]  # the axis least parallel to ``axis``
+    u = np.cross(axis, helper)
+    u /= np.linalg.norm(u)
+    v = np.cross(axis, u)
+    cos_max = np.cos(np.radians(half_angle))
+    z = 1 - rng.random(n) * (1 - cos_max)
+    phi = 2 * np.pi * rng.random(n)
+    r = np.sqrt(np.clip(1 - z * z, 0, None))
+    return (z[:, None] * axis + (r * np.cos(phi))[:, None] * u
+            + (r * np.sin(phi))[:, None] * v)
 
 
 @dataclass(frozen=True)
@@ -105,6 +181,7 @@ class Scene:
         The file it was read from ("" for scenes built in code).
     surfaces : tuple of Surface
     importance : tuple of Camera, CameraPath, ViewVolume or ObjectImportance
+        The importance sources; see the module docstring for what a source type has.
     combine : str
         How several importance sources combine per element: "max" or "sum".
     """
@@ -116,8 +193,8 @@ class Scene:
     combine: str = "max"
 
 
-SOURCE_TYPES = {"camera": Camera, "path": CameraPath, "volume": ViewVolume,
-                "object": ObjectImportance}
+SOURCE_TYPES = {cls.kind: cls for cls in (Camera, CameraPath, ViewVolume, ObjectImportance)}
+"""Each importance source type by its ``type`` in scene files and records."""
 
 
 def source_record(source):
@@ -129,8 +206,7 @@ def source_record(source):
     >>> source_from_record(source_record(cam)).resolution
     (4, 3)
     """
-    kind = next(k for k, cls in SOURCE_TYPES.items() if isinstance(source, cls))
-    record = {"type": kind}
+    record = {"type": source.kind}
     for f in fields(source):
         value = getattr(source, f.name)
         record[f.name] = value.tolist() if isinstance(value, np.ndarray) else value

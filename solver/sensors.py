@@ -14,9 +14,8 @@ import numpy as np
 from .config import TOLERANCES
 from .final_gather import gather_at, indirect_at, smooth_over_surfaces
 from .hierarchy import warm_start
-from .importance_sources import combine_sources, object_importance, sensor_hits
+from .importance_sources import combine_sources, direct_importance, sensor_hits
 from .refinement import link_error
-from .scene import Camera, ObjectImportance
 from .solution import rgb
 from .transport import solve_fixed_point
 
@@ -29,8 +28,8 @@ class Sensors:
     ----------
     sources : tuple of Camera, CameraPath, ViewVolume or ObjectImportance
     hits : list or None
-        Per source, its traced rays (``importance_sources.sensor_hits``; None
-        for an object), once ``direct_fields`` has traced them.
+        Per source, its frames (``importance_sources.sensor_hits``), once
+        ``direct_fields`` has traced them.
     pass_importance : tuple or None
         Direct importance S (n_l,) and importance I (n_l, c), 1/(sr m^2), of the
         last refinement pass: what ``on_pass`` snapshots show.
@@ -50,12 +49,11 @@ def direct_fields(state):
     with state.timer("importance"):
         if state.sensors.hits is None:
             rng = np.random.default_rng(state.config.seed)
-            state.sensors.hits = [None if isinstance(src, ObjectImportance) else
-                          sensor_hits(src, state.scene, state.h, state.tris, state.occluders, rng)
-                          for src in state.sensors.sources]
-        return [object_importance(src, state.scene, state.h) if hits is None else
-                combine_sources([frame.density(state.h) for frame in hits], state.scene.combine)
-                for src, hits in zip(state.sensors.sources, state.sensors.hits)]
+            state.sensors.hits = [sensor_hits(src, state.scene, state.h, state.tris,
+                                              state.occluders, rng)
+                                  for src in state.sensors.sources]
+        return [direct_importance(frames, state.h, state.scene.combine)
+                for frames in state.sensors.hits]
 
 
 def solve_importance(state, T, S, warm=True, rtol=None):
@@ -103,7 +101,7 @@ def add_sensors(solution, state, T, B):
             "type": type(src).__name__, "direct": rgb((T.leaf_area * S) @ B).tolist(),
             "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
             "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
-        if isinstance(src, Camera):
+        if src.makes_image:
             # the pixel rays are the camera's importance rays, already traced
             width, height = src.resolution
             image = rgb(hits[0].radiance(state.h, T.leaves, B)).reshape(height, width, -1)

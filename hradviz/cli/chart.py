@@ -41,9 +41,6 @@ MARKERS = {"uniform": "s", "hr": "o", "importance": "^"}
 #: The reference's tolerance is the hr default divided by this, unless told otherwise.
 REFERENCE_FACTOR = 30.0
 CHART_SUFFIXES = (".png", ".pdf", ".svg")
-#: How each importance source type is named in the chart's title.
-SENSOR_KINDS = {"Camera": "camera", "CameraPath": "camera path", "ViewVolume": "audience volume",
-                "ObjectImportance": "object"}
 
 
 def add_parser(subparsers):
@@ -542,8 +539,7 @@ def run(args):
     if args.sensor not in sources:
         raise UsageError(f"{args.scene}: no importance source named {args.sensor!r} (the "
                          f"scene has {', '.join(sources) or 'none'})")
-    is_camera = type(sources[args.sensor]).__name__ == "Camera"
-    per_seed = type(sources[args.sensor]).__name__ == "ViewVolume"
+    is_camera, per_seed = sources[args.sensor].makes_image, sources[args.sensor].seeded
     parameters = sweep_parameters(args, methods)
     work = (Path(args.work) if args.work else
             Path("out") / f"chart_{Path(args.scene).stem}_{args.sensor}")
@@ -603,7 +599,7 @@ def run(args):
     failed = sum(1 for r in results if r["error"])
     print(table(results, is_camera))
     polygons = sum(len(s.faces) for s in scene.surfaces)
-    kind = SENSOR_KINDS.get(type(sources[args.sensor]).__name__, "sensor")
+    kind = sources[args.sensor].label
     caption = [
         f"{scene.name}: error at {kind} '{args.sensor}' against cost",
         f"Scene: {polygons:,} input polygons on {len(scene.surfaces)} surfaces. "

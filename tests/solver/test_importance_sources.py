@@ -1,18 +1,20 @@
 """Direct importance from cameras, paths, volumes and objects (solver.importance_sources)."""
 from __future__ import annotations
 
+from dataclasses import dataclass, replace
+from typing import ClassVar
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose, assert_array_equal
 
-from solver import visibility
+from solver import analytic, solve, visibility
 from solver.cameras import camera_rays, path_cameras
 from solver.errors import SceneError
 from solver.geometry import random_points
 from solver.hierarchy import roots_from_scene
 from solver.importance_sources import (
-    camera_importance, combine_sources, direct_importance, hit_leaves, image_mean, locate,
-    render_radiance)
+    combine_sources, direct_importance, hit_leaves, locate, sensor_hits)
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 from solver.scene_loader import make_surface
 from solver.visibility import Occluders
@@ -51,6 +53,11 @@ def build(surfaces, levels=2, importance=()):
     for _ in range(levels):
         h.split(h.leaves)
     return scene, h, tris, Occluders(tris.triangles)
+
+
+def direct(source, scene, h, tris, occ, rng=None, combine="max"):
+    """The direct importance S of one source on the leaves of ``h``, as a solve finds it."""
+    return direct_importance(sensor_hits(source, scene, h, tris, occ, rng), h, combine)
 
 
 def camera(eye, target, up=(0, 1, 0), fov=60.0, resolution=(16, 12), name="cam"):
@@ -126,7 +133,7 @@ def test_camera_normalisation_is_the_fraction_of_pixels_that_hit():
     assert margin.min() > 1e-4  # no pixel grazes an edge of the wall
     fraction = hits.mean()
     assert 0 < fraction < 1
-    S = camera_importance(cam, scene, h, tris, occ)
+    S = direct(cam, scene, h, tris, occ)
     assert S.shape == h.leaves.shape and S.dtype == np.float64
     assert_allclose(np.pi * (h.area[h.leaves] * S).sum(), fraction, rtol=1e-12)
 
@@ -135,7 +142,7 @@ def test_surfaces_behind_the_camera_get_no_importance():
     front = make_surface("front", [square(0.0)], 0.5)
     behind = make_surface("behind", [square(6.0, -5, 5, -5, 5, up=False)], 0.5)
     scene, h, tris, occ = build([front, behind])
-    S = camera_importance(camera((0, 0, 3.0), (0, 0, 0)), scene, h, tris, occ)
+    S = direct(camera((0, 0, 3.0), (0, 0, 0)), scene, h, tris, occ)
     assert (S[leaf_surface(h) == 1] == 0).all()
     assert (S[leaf_surface(h) == 0] > 0).any()
 
@@ -145,7 +152,7 @@ def test_back_of_a_one_sided_wall_gets_no_importance():
     far = make_surface("far", [square(5.0, -20, 20, -20, 20, up=False)], 0.5)
     scene, h, tris, occ = build([near, far])
     cam = camera((0, 0, -3.0), (0, 0, 0))
-    S = camera_importance(cam, scene, h, tris, occ)
+    S = direct(cam, scene, h, tris, occ)
     leaf = hit_leaves(h, tris, occ, *camera_rays(cam))
     assert (leaf == -1).any()  # the pixels on the near wall's back see black
     assert (S[leaf_surface(h) == 0] == 0).all()
@@ -157,7 +164,7 @@ def test_back_of_a_two_sided_wall_is_its_reversed_root():
     wall = make_surface("wall", [square(0.0)], 0.5, two_sided=True)
     scene, h, tris, occ = build([wall])
     cam = camera((0.3, 0.1, -3.0), (0.3, 0.1, 0.0))
-    S = camera_importance(cam, scene, h, tris, occ)
+    S = direct(cam, scene, h, tris, occ)
     facing_camera = h.normal[h.leaves, 2] < 0  # the reversed copy faces -z
     assert facing_camera.any() and (~facing_camera).any()
     assert (S[~facing_camera] == 0).all()
@@ -194,12 +201,12 @@ def test_camera_rays_are_unit_and_span_the_vertical_fov():
 
 def test_max_of_coinciding_cameras_is_one_camera_and_sum_is_twice():
     scene, h, tris, occ = build([make_surface("wall", [square(0.0)], 0.5)])
-    one = camera_importance(camera((0.3, 0.1, 3.0), (0, 0, 0)), scene, h, tris, occ)
-    other = camera_importance(camera((0.3, 0.1, 3.0), (0, 0, 0), name="b"), scene, h, tris,
+    one = direct(camera((0.3, 0.1, 3.0), (0, 0, 0)), scene, h, tris, occ)
+    other = direct(camera((0.3, 0.1, 3.0), (0, 0, 0), name="b"), scene, h, tris,
                               occ)
     assert_array_equal(combine_sources([one, other], "max"), one)
     assert_allclose(combine_sources([one, other], "sum"), 2 * one, rtol=1e-15)
-    shifted = camera_importance(camera((-0.5, 0.0, 2.0), (0, 0, 0)), scene, h, tris, occ)
+    shifted = direct(camera((-0.5, 0.0, 2.0), (0, 0, 0)), scene, h, tris, occ)
     assert_array_equal(combine_sources([one, shifted], "max"), np.maximum(one, shifted))
     with pytest.raises(ValueError, match="combine"):
         combine_sources([one], "mean")
@@ -211,10 +218,10 @@ def test_path_with_equal_keyframes_is_one_camera():
     cam = camera(eye, target, resolution=(8, 6))
     path = CameraPath("walk", np.array([eye, eye, eye]), np.array([target] * 3),
                       np.array([0.0, 1.0, 0.0]), 60.0, (8, 6), 4)
-    one = camera_importance(cam, scene, h, tris, occ)
+    one = direct(cam, scene, h, tris, occ)
     rng = np.random.default_rng(0)
-    assert_allclose(direct_importance(path, scene, h, tris, occ, rng, "max"), one, rtol=1e-15)
-    assert_allclose(direct_importance(path, scene, h, tris, occ, rng, "sum"), 4 * one,
+    assert_allclose(direct(path, scene, h, tris, occ, rng, "max"), one, rtol=1e-15)
+    assert_allclose(direct(path, scene, h, tris, occ, rng, "sum"), 4 * one,
                     rtol=1e-14)
 
 
@@ -247,7 +254,7 @@ def test_volume_in_a_closed_room_sees_everything():
     volume = ViewVolume("audience", np.array([1.0, 1.0, 0.5]), np.array([3.0, 2.0, 1.5]),
                         None, None, 2000)
     scene, h, tris, occ = build(room_surfaces(), importance=[volume])
-    S = direct_importance(volume, scene, h, tris, occ, np.random.default_rng(3))
+    S = direct(volume, scene, h, tris, occ, np.random.default_rng(3))
     assert_allclose(np.pi * (h.area[h.leaves] * S).sum(), 1.0, rtol=1e-12)
     assert (S > 0).sum() > len(S) // 4  # the sphere of directions reaches every wall
     assert all((S[leaf_surface(h) == k] > 0).any() for k in range(6))
@@ -257,7 +264,7 @@ def test_volume_cone_never_sees_behind_the_viewers():
     volume = ViewVolume("stage", np.array([1.0, 1.0, 0.5]), np.array([3.0, 2.0, 1.5]),
                         np.array([1.0, 0.0, 0.0]), 30.0, 2000)
     scene, h, tris, occ = build(room_surfaces(), importance=[volume])
-    S = direct_importance(volume, scene, h, tris, occ, np.random.default_rng(4))
+    S = direct(volume, scene, h, tris, occ, np.random.default_rng(4))
     names = [s.name for s in scene.surfaces]
     assert (S[leaf_surface(h) == names.index("x-")] == 0).all()
     assert (S[leaf_surface(h) == names.index("x+")] > 0).any()
@@ -268,15 +275,15 @@ def test_volume_is_reproducible_from_the_seed():
     volume = ViewVolume("v", np.array([1.0, 1.0, 0.5]), np.array([3.0, 2.0, 1.5]), None,
                         None, 300)
     scene, h, tris, occ = build(room_surfaces(), levels=1)
-    a = direct_importance(volume, scene, h, tris, occ, np.random.default_rng(5))
-    b = direct_importance(volume, scene, h, tris, occ, np.random.default_rng(5))
+    a = direct(volume, scene, h, tris, occ, np.random.default_rng(5))
+    b = direct(volume, scene, h, tris, occ, np.random.default_rng(5))
     assert_array_equal(a, b)
 
 
 def test_object_importance_is_uniform_on_the_named_surfaces():
     obj = ObjectImportance("statue", ("y-", "z+"))
     scene, h, tris, occ = build(room_surfaces(), importance=[obj])
-    S = direct_importance(obj, scene, h, tris, occ, np.random.default_rng(0))
+    S = direct(obj, scene, h, tris, occ, np.random.default_rng(0))
     names = [s.name for s in scene.surfaces]
     on = np.isin(leaf_surface(h), [names.index("y-"), names.index("z+")])
     assert (S[~on] == 0).all()
@@ -291,13 +298,13 @@ def test_camera_that_sees_nothing_is_an_error():
     scene, h, tris, occ = build([make_surface("wall", [square(0.0)], 0.5)])
     away = camera((0, 0, 3.0), (0, 0, 6.0), name="lost")
     with pytest.raises(SceneError, match="'lost'.*sees nothing"):
-        direct_importance(away, scene, h, tris, occ, np.random.default_rng(0))
+        direct(away, scene, h, tris, occ, np.random.default_rng(0))
 
 
 def test_camera_that_sees_only_backs_is_an_error():
     scene, h, tris, occ = build([make_surface("wall", [square(0.0, -9, 9, -9, 9)], 0.5)])
     with pytest.raises(SceneError, match="'under'.*only the backs"):
-        camera_importance(camera((0, 0, -3.0), (0, 0, 0), name="under"), scene, h, tris, occ)
+        direct(camera((0, 0, -3.0), (0, 0, 0), name="under"), scene, h, tris, occ)
 
 
 def test_volume_outside_a_one_sided_box_is_an_error():
@@ -307,39 +314,39 @@ def test_volume_outside_a_one_sided_box_is_an_error():
     leaf = hit_leaves(h, tris, occ, np.array([[5.5, 1.5, 1.0]]), np.array([[-1.0, 0, 0]]))
     assert_array_equal(leaf, [-1])  # the box's outside is the back of its walls
     with pytest.raises(SceneError, match="'outside'.*only the backs"):
-        direct_importance(volume, scene, h, tris, occ, np.random.default_rng(0))
+        direct(volume, scene, h, tris, occ, np.random.default_rng(0))
 
 
 def test_object_naming_an_unknown_surface_is_an_error():
     scene, h, tris, occ = build(room_surfaces(), levels=0)
     obj = ObjectImportance("statue", ("y-", "plinth"))
     with pytest.raises(SceneError, match="'statue'.*'plinth'"):
-        direct_importance(obj, scene, h, tris, occ, np.random.default_rng(0))
+        direct(obj, scene, h, tris, occ, np.random.default_rng(0))
 
 
 # ---------------------------------------------------------------- rendering
 
 
-def test_render_radiance_of_a_uniform_wall():
+def test_the_camera_image_of_a_uniform_wall():
     scene, h, tris, occ = build([make_surface("wall", [square(0.0)], 0.5)])
     cam = camera((0.3, 0.1, 3.0), (0.3, 0.1, 0.0), resolution=(16, 12))
     B = np.tile([1.0, 2.0, 3.0], (len(h.leaves), 1))
-    image = render_radiance(cam, h, tris, occ, h.leaves, B)
-    assert image.shape == (12, 16, 3)
+    (frame,) = sensor_hits(cam, scene, h, tris, occ, None)
+    image = frame.radiance(h, h.leaves, B).reshape(12, 16, 3)
     hits = plane_hits(cam, 0.0)[0].reshape(12, 16)
     assert_allclose(image[hits], np.tile([1.0, 2.0, 3.0], (hits.sum(), 1)) / np.pi,
                     rtol=1e-15)
     assert (image[~hits] == 0).all()
 
 
-def test_image_mean_is_the_camera_response_for_leaves_in_any_order():
+def test_the_camera_image_mean_is_the_camera_response():
     scene, h, tris, occ = build([make_surface("wall", [square(0.0)], 0.5)])
     cam = camera((0.3, 0.1, 3.0), (0.3, 0.1, 0.0), resolution=(16, 12))
     leaves = h.leaves
     B = np.c_[h.centroid[leaves, 0] + 2, h.centroid[leaves, 1] + 3]
-    S = camera_importance(cam, scene, h, tris, occ)
-    order = np.random.default_rng(2).permutation(len(leaves))
-    mean = image_mean(cam, h, tris, occ, leaves[order], B[order])
+    (frame,) = sensor_hits(cam, scene, h, tris, occ, None)
+    S = frame.density(h)
+    mean = frame.radiance(h, leaves, B).mean(axis=0)
     assert mean.shape == (2,)
     assert_allclose(mean, (h.area[leaves] * S) @ B, rtol=1e-12)
 
@@ -358,3 +365,43 @@ def test_near_plane_starts_the_pixel_rays_past_a_wall_just_in_front_of_the_eye(n
     scene, h, tris, occ = build([wall, far], levels=0)
     seen = h.surface[hit_leaves(h, tris, occ, origins, directions)]
     assert_array_equal(seen, 1 if near else 0)
+
+
+# ---------------------------------------------------------------- a new source type
+
+
+@dataclass(frozen=True)
+class Pencil:
+    """Parallel rays straight down from the unit square at height z: a source type written
+    here alone, with the protocol of ``solver.scene``, and solved with."""
+
+    name: str
+    z: float
+
+    kind: ClassVar[str] = "pencil"
+    label: ClassVar[str] = "pencil"
+    seen_field: ClassVar[str] = "z"
+    makes_image: ClassVar[bool] = False
+    seeded: ClassVar[bool] = False
+
+    def sense(self, scene, trace, rng):
+        x, y = np.meshgrid(*2 * [(np.arange(8) + 0.5) / 8])
+        origins = np.c_[x.ravel(), y.ravel(), np.full(x.size, self.z)]
+        return [trace(origins, np.tile([0.0, 0.0, -1.0], (x.size, 1)))]
+
+
+def test_a_source_type_is_written_in_one_place():
+    """Nothing in the solver names the source types: a new one needs no change there."""
+    base = analytic.parallel_squares()
+    scene = replace(base, importance=(Pencil("p", 0.5),))
+    solution = solve(scene, method="importance", progress=False)
+    sensor = solution.stats["sensors"]["p"]
+    receiver = solution.surface == [s.name for s in scene.surfaces].index("receiver")
+    radiance = solution.B[receiver].mean(axis=1) / np.pi
+    # every ray lands on the receiver: <S, B> is a mean of its leaves' radiance
+    assert sensor["type"] == "Pencil"
+    assert radiance.min() <= np.mean(sensor["direct"]) <= radiance.max()
+    with pytest.raises(SceneError, match="sees nothing") as error:
+        solve(replace(base, importance=(Pencil("p", -0.5),)), method="importance",
+              progress=False)
+    assert "'z'" in str(error.value)
