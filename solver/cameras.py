@@ -12,15 +12,17 @@ from typing import ClassVar
 
 import numpy as np
 
+from .sources import ImportanceSource
+
 
 @dataclass(frozen=True)
-class Camera:
+class Camera(ImportanceSource):
     """A pinhole camera; pixel (0, 0) is the top left, aspect = width / height.
 
     ``near`` (m) is the distance of the near clipping plane, as in OpenGL:
     what lies closer to the eye along the view direction is not seen (a view
     set up with an eye just behind a wall, as RenderPark's office view is).
-    As an importance source (see ``solver.scene``) it senses through its pixel
+    As an importance source it senses through its pixel
     rays, which also make its image.
     """
 
@@ -36,7 +38,6 @@ class Camera:
     label: ClassVar[str] = "camera"
     seen_field: ClassVar[str] = "target"
     makes_image: ClassVar[bool] = True
-    seeded: ClassVar[bool] = False
 
     def sense(self, scene, trace, rng):
         """Its one frame: ``trace`` of its pixel rays (``camera_rays``)."""
@@ -44,7 +45,7 @@ class Camera:
 
 
 @dataclass(frozen=True)
-class CameraPath:
+class CameraPath(ImportanceSource):
     """Keyframes ``(eye, target)`` interpolated smoothly over ``frames`` frames.
 
     As an importance source it senses through the pixel rays of every frame's
@@ -62,8 +63,6 @@ class CameraPath:
     kind: ClassVar[str] = "path"
     label: ClassVar[str] = "camera path"
     seen_field: ClassVar[str] = "keyframes"
-    makes_image: ClassVar[bool] = False
-    seeded: ClassVar[bool] = False
 
     def sense(self, scene, trace, rng):
         """A frame per camera of the path, in order, traced one camera at a time (memory

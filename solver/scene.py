@@ -3,24 +3,9 @@
 All geometry is in metres (the loader converts from the scene's ``unit``);
 emission is radiant exitance in W/m^2, reflectance is dimensionless.
 
-An importance source type (``Camera`` and ``CameraPath`` of ``solver.cameras``,
-``ViewVolume``, ``ObjectImportance``) carries what the solver and the pictures
-need of it, so that a new type is written in one place:
-
-``kind``
-    Its ``type`` in a scene file and in stats.json.
-``label``
-    How a chart names it.
-``seen_field``
-    The field a SceneError names when its rays see nothing.
-``makes_image``
-    Its rays are the pixels of an image (a camera).
-``seeded``
-    Its rays are drawn with the solve's seed (an audience volume).
-``sense(scene, trace, rng)``
-    Its frames: ``trace(origins, directions)`` of each set of its rays, or a
-    frame of its own for a source that casts none. Each frame's ``density(h)``
-    is its direct importance S on the leaves of ``h`` (``importance_sources``).
+The importance source types (``Camera`` and ``CameraPath`` of ``solver.cameras``,
+``ViewVolume``, ``ObjectImportance``) derive from ``sources.ImportanceSource``:
+each carries its rays (``sense``), its scene-file ``kind`` and how it is named.
 """
 from __future__ import annotations
 
@@ -31,6 +16,7 @@ import numpy as np
 
 from .cameras import Camera, CameraPath
 from .errors import NonFiniteError, SceneError
+from .sources import ImportanceSource
 
 
 @dataclass(frozen=True)
@@ -65,7 +51,7 @@ class Surface:
 
 
 @dataclass(frozen=True)
-class ViewVolume:
+class ViewVolume(ImportanceSource):
     """An audience: viewers anywhere in the box ``[lo, hi]``, optionally looking into a cone.
 
     As an importance source it senses through ``samples`` random viewers, one
@@ -82,7 +68,6 @@ class ViewVolume:
     kind: ClassVar[str] = "volume"
     label: ClassVar[str] = "audience volume"
     seen_field: ClassVar[str] = "min"
-    makes_image: ClassVar[bool] = False
     seeded: ClassVar[bool] = True
 
     def sense(self, scene, trace, rng):
@@ -102,7 +87,7 @@ class ViewVolume:
 
 
 @dataclass(frozen=True)
-class ObjectImportance:
+class ObjectImportance(ImportanceSource):
     """Uniform importance per unit area on the named surfaces.
 
     As an importance source it casts no rays: its one frame is the uniform
@@ -115,8 +100,6 @@ class ObjectImportance:
     kind: ClassVar[str] = "object"
     label: ClassVar[str] = "object"
     seen_field: ClassVar[str] = "surfaces"
-    makes_image: ClassVar[bool] = False
-    seeded: ClassVar[bool] = False
 
     def sense(self, scene, trace, rng):
         """Its one frame, uniform on its surfaces; a SceneError for a name that is no
@@ -181,7 +164,7 @@ class Scene:
         The file it was read from ("" for scenes built in code).
     surfaces : tuple of Surface
     importance : tuple of Camera, CameraPath, ViewVolume or ObjectImportance
-        The importance sources; see the module docstring for what a source type has.
+        The importance sources (``sources.ImportanceSource``).
     combine : str
         How several importance sources combine per element: "max" or "sum".
     """

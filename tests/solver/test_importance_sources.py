@@ -17,6 +17,7 @@ from solver.importance_sources import (
     combine_sources, direct_importance, hit_leaves, locate, sensor_hits)
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 from solver.scene_loader import make_surface
+from solver.sources import ImportanceSource
 from solver.visibility import Occluders
 
 
@@ -371,9 +372,9 @@ def test_near_plane_starts_the_pixel_rays_past_a_wall_just_in_front_of_the_eye(n
 
 
 @dataclass(frozen=True)
-class Pencil:
+class Pencil(ImportanceSource):
     """Parallel rays straight down from the unit square at height z: a source type written
-    here alone, with the protocol of ``solver.scene``, and solved with."""
+    here alone, and solved with."""
 
     name: str
     z: float
@@ -381,8 +382,6 @@ class Pencil:
     kind: ClassVar[str] = "pencil"
     label: ClassVar[str] = "pencil"
     seen_field: ClassVar[str] = "z"
-    makes_image: ClassVar[bool] = False
-    seeded: ClassVar[bool] = False
 
     def sense(self, scene, trace, rng):
         x, y = np.meshgrid(*2 * [(np.arange(8) + 0.5) / 8])

@@ -1,0 +1,52 @@
+"""What every importance source type has: the protocol the solver and the pictures use.
+
+The types (``cameras.Camera``, ``cameras.CameraPath``, ``scene.ViewVolume``,
+``scene.ObjectImportance``) derive from ``ImportanceSource``, so that a new
+type is written in one place: nothing else names the types.
+"""
+from __future__ import annotations
+
+from typing import ClassVar
+
+
+class ImportanceSource:
+    """Base of the importance source types (frozen dataclasses with a ``name``).
+
+    Attributes
+    ----------
+    kind : str
+        Its ``type`` in a scene file and in stats.json.
+    label : str
+        How a chart names it.
+    seen_field : str
+        The field a SceneError names when its rays see nothing.
+    makes_image : bool
+        Its rays are the pixels of an image (a camera).
+    seeded : bool
+        Its rays are drawn with the solve's seed (an audience volume).
+    """
+
+    kind: ClassVar[str]
+    label: ClassVar[str]
+    seen_field: ClassVar[str]
+    makes_image: ClassVar[bool] = False
+    seeded: ClassVar[bool] = False
+
+    def sense(self, scene, trace, rng):
+        """Its frames, each with ``density(h)``, its direct importance S on the leaves.
+
+        Parameters
+        ----------
+        scene : Scene
+        trace : callable (origins (N, 3), directions (N, 3)) -> Hits
+            Traces one set of its rays (``importance_sources.sensor_hits``).
+        rng : numpy.random.Generator
+            For random rays.
+
+        Returns
+        -------
+        list
+            ``trace`` of each set of its rays, or a frame of its own for a
+            source that casts none.
+        """
+        raise NotImplementedError(f"{type(self).__name__} does not say what it senses")
