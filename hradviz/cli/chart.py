@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hradviz.errors import UsageError
+
 from .solve import add_camera, add_camera_options, camera_arguments, option_camera
 
 #: The CSV columns, in order.
@@ -124,8 +126,6 @@ def _positive_float(text):
 
 def parse_list(text, kind, what):
     """``"a,b,c"`` -> [kind(a), ...]; UsageError naming ``what`` otherwise."""
-    from hradviz.cli import UsageError
-
     try:
         values = [kind(part) for part in text.split(",") if part.strip()]
     except ValueError:
@@ -149,8 +149,6 @@ def tolerance_series(default, steps=2, ratio=math.sqrt(10.0)):
 def sweep_parameters(args, methods):
     """Method -> list of levels (uniform) or tolerances (hr, importance), coarse to fine."""
     from solver.config import DEFAULT_TOL
-
-    from hradviz.cli import UsageError
 
     levels = parse_list(args.levels, int, "--levels")
     if any(level < 0 for level in levels):
@@ -518,7 +516,6 @@ def run(args):
     from solver.scene_loader import load_scene
     from solver.solve import METHODS
 
-    from hradviz.cli import UsageError
     from hradviz.sweep import Job, SweepError, run_jobs
 
     out = Path(args.out)
