@@ -4,6 +4,8 @@ from __future__ import annotations
 import logging
 import sys
 
+from hradviz.errors import UsageError
+
 #: Where the page is served: this machine only.
 HOST = "127.0.0.1"
 #: The loggers that report a page closed while the server was still sending to it.
@@ -39,7 +41,7 @@ def add_parser(subparsers):
 
 def run(args):
     """Serve until Ctrl-C; returns the exit status."""
-    from hradviz.cli import UsageError
+    # trame and its web server load only when a page is served (a second of start-up)
     from hradviz.serve import build_app
 
     if len(args.dirs) > 2:

@@ -6,6 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import SolverConfig, analytic, solve
+from solver.errors import ConfigError
 from solver.hierarchy import roots_from_scene
 from solver.links import evaluate
 from solver.prepare import prepare_scene
@@ -33,7 +34,7 @@ def test_arguments_override_the_config():
 
 
 def test_an_unknown_method_in_the_config_is_refused():
-    with pytest.raises(ValueError, match="unknown method 'bf'"):
+    with pytest.raises(ConfigError, match="'method' must be one of .*not 'bf'"):
         solve(analytic.parallel_squares(), config=SolverConfig(method="bf"))
 
 
