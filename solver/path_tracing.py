@@ -1,13 +1,14 @@
-"""A path-traced reference for camera sensors, independent of any element or link.
+"""Path-traced references for every kind of sensor, independent of any element or link.
 
-A radiosity sensor is the mean radiance B / pi seen along a camera's pixel
-rays. Tracing those rays on into diffuse paths (Kajiya 1986) estimates the
-same quantity for the exact B of the scene's rendering equation, with no
-subdivision, form factor or clustering in it: the truth the hierarchical
-solutions converge to, with a standard error that says how close the
-estimate is. The scene model is the solver's: Lambertian reflectance
-``rho`` and emission ``E``, one-sided surfaces black and opaque from behind,
-two-sided ones reflecting and emitting on both sides.
+A radiosity sensor is the mean radiance B / pi it sees: along a camera's
+pixel rays, a path's frames, an audience's viewer rays, or over an object's
+area. Tracing on from those rays (or points) into diffuse paths (Kajiya
+1986) estimates the same quantity for the exact B of the scene's rendering
+equation, with no subdivision, form factor or clustering in it: the truth
+the hierarchical solutions converge to, with a standard error that says how
+close the estimate is. The scene model is the solver's: Lambertian
+reflectance ``rho`` and emission ``E``, one-sided surfaces black and opaque
+from behind, two-sided ones reflecting and emitting on both sides.
 
 Each vertex of a path adds the light of one point drawn on the emitters
 (next-event estimation), and an emitter its cosine-sampled continuation
@@ -16,6 +17,13 @@ Guibas 1995). Without it the 1/r^2 of a point drawn on an emitter next to
 the vertex (a lit wall beside an emitting one, every corner of a furnace)
 gives the estimate an infinite variance. Paths end by Russian roulette on
 their throughput.
+
+One function per kind of sensor: ``trace_sensor`` (a camera),
+``trace_path`` (a camera path: the mean of its frames), ``trace_volume``
+(an audience: the viewers the solver draws with the same seed) and
+``trace_object`` (an object: B = E + rho H at points drawn uniformly over its
+area, H the path-traced irradiance); ``trace_source`` picks the one for a
+source.
 """
 from __future__ import annotations
 
@@ -24,9 +32,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import geometry
+from .errors import SceneError
 from .hierarchy import roots_from_scene
-from .importance_sources import camera_rays
+from .importance_sources import camera_rays, path_cameras, volume_rays
 from .prepare import prepare_scene
+from .scene import Camera, CameraPath, ObjectImportance, ViewVolume
 from .solve import materials
 from .visibility import Occluders
 
@@ -42,11 +52,13 @@ class TracedSensor:
     Attributes
     ----------
     mean : (c,) float64, W/(m^2 sr)
-        Mean radiance over the camera's pixel rays, misses and backs black.
+        The sensor's mean radiance: over its rays (misses and backs black),
+        or over an object's area.
     stderr : (c,) float64, W/(m^2 sr)
-        Its standard error (stratified by pixel).
+        Its standard error (stratified by ray where the rays are fixed).
     image : (N, c) float64, W/(m^2 sr)
-        Mean radiance per pixel ray, in ``camera_rays`` order.
+        Mean radiance per ray (``camera_rays`` order for a camera, frame by
+        frame for a path) or per point drawn on an object.
     paths : int
     rays : int
         Intersection and shadow rays cast.
@@ -106,6 +118,104 @@ class _Emitters:
         return k, t[:, 0] + u[:, None] * (t[:, 1] - t[:, 0]) + v[:, None] * (t[:, 2] - t[:, 0])
 
 
+@dataclass(frozen=True)
+class _Tracer:
+    """The scene as the path tracer sees it: roots, occluders, materials, emitters.
+
+    Attributes
+    ----------
+    h : Hierarchy
+        Roots only.
+    tris : SceneTriangles
+    occluders : Occluders
+    rho, E : (r, c) float64
+        Per root (E in W/m^2).
+    emitters : _Emitters or None
+        None when nothing emits.
+    """
+
+    h: object
+    tris: object
+    occluders: Occluders
+    rho: np.ndarray
+    E: np.ndarray
+    emitters: _Emitters | None
+
+    @classmethod
+    def of(cls, scene):
+        """The tracer of ``scene``, prepared as the solver prepares it."""
+        prepared, _ = prepare_scene(scene)
+        h, tris = roots_from_scene(prepared)
+        rho, E = (m[h.surface] for m in materials(prepared, grey_channels=False))
+        return cls(h, tris, Occluders(tris.triangles), rho, E,
+                   _Emitters.of(h, tris, E) if E.any() else None)
+
+    @property
+    def rays(self):
+        """Intersection and shadow rays cast so far: int."""
+        return self.occluders.rays + self.occluders.sensor_rays
+
+    def along(self, origin, direction, rng, max_bounces):
+        """(N, c) float64, W/(m^2 sr): one path's radiance along each ray (N, 3) float64."""
+        v = _next_vertex(self.occluders, self.tris, self.h.normal, self.rho, self.E,
+                         origin, direction)
+        return self.walk(v, len(origin), rng, max_bounces)
+
+    def walk(self, v, n, rng, max_bounces):
+        """(n, c) float64, W/(m^2 sr): radiance leaving the vertices ``v`` towards
+        where they were seen from, row ``v.ray`` each, one path per vertex (0 for
+        the rows no vertex has).
+
+        The first vertex was not sampled by a bounce: its emission counts whole.
+        """
+        occluders, normal, emitters = self.occluders, self.h.normal, self.emitters
+        L = np.zeros((n, self.rho.shape[1]))
+        path, beta = v.ray, np.ones((len(v.ray), self.rho.shape[1]))
+        p_bounce = np.full(len(path), np.inf)
+        for bounce in range(max_bounces):
+            if emitters is not None:
+                # what the last bounce's ray found itself, against drawing that point
+                p_light = emitters.density[v.root] * v.t ** 2 / v.cos
+                L[path] += beta * v.E / np.pi / (1.0 + p_light / p_bounce)[:, None]
+                # the last vertex a cap allows has no continuation to share its direct light
+                last = bounce == max_bounces - 1
+                L[path] += beta * v.rho / np.pi * _direct(occluders, emitters, normal, self.E,
+                                                            v.x, v.n, rng, shared=not last)
+            elif bounce == 0:
+                L[path] += beta * v.E / np.pi
+            beta = beta * v.rho
+            survive = beta.max(axis=1) > 0
+            if bounce >= _ROULETTE_AFTER:
+                q = np.minimum(beta.max(axis=1), 1.0)
+                survive &= rng.random(len(path)) < q
+                beta = beta / np.where(q > 0, q, 1.0)[:, None]
+            if bounce == max_bounces - 1 or not survive.any():
+                break
+            path, beta, x, n_x = path[survive], beta[survive], v.x[survive], v.n[survive]
+            direction = geometry.cosine_directions(rng, n_x)
+            v = _next_vertex(occluders, self.tris, normal, self.rho, self.E,
+                             x + occluders.offset * n_x, direction)
+            path, beta = path[v.ray], beta[v.ray]
+            p_bounce = np.einsum("ij,ij->i", direction[v.ray], n_x[v.ray]) / np.pi
+        return L
+
+
+def _over_rays(tracer, origin, direction, samples, rng, max_bounces):
+    """Radiance along fixed rays, ``samples`` paths each, and its stratified error.
+
+    Returns
+    -------
+    mean, stderr : (c,) float64, W/(m^2 sr)
+        Over the rays; the error from the spread of each ray's paths (the
+        rays themselves are fixed: a stratified estimate).
+    per_ray : (N, c) float64, W/(m^2 sr)
+    """
+    L = tracer.along(np.repeat(origin, samples, axis=0), np.repeat(direction, samples, axis=0),
+                     rng, max_bounces).reshape(len(origin), samples, -1)
+    spread = L.var(axis=1, ddof=1) if samples > 1 else np.full_like(L[:, 0], np.nan)
+    return L.mean(axis=(0, 1)), np.sqrt(spread.mean(axis=0) / L[..., 0].size), L.mean(axis=1)
+
+
 def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
     """Path-trace the mean radiance a camera's pixel rays see.
 
@@ -132,47 +242,152 @@ def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
     >>> trace_sensor(scene, scene.importance[0], samples=16).mean  # doctest: +SKIP
     array([...])
     """
-    prepared, _ = prepare_scene(scene)
-    h, tris = roots_from_scene(prepared)
-    occluders = Occluders(tris.triangles)
-    rho, E = (m[h.surface] for m in materials(prepared, grey_channels=False))
-    emitters = _Emitters.of(h, tris, E) if E.any() else None
-    rng = np.random.default_rng(seed)
+    tracer = _Tracer.of(scene)
     origin, direction = camera_rays(camera)
-    n_pixels = len(origin)
-    origin, direction = np.repeat(origin, samples, axis=0), np.repeat(direction, samples, axis=0)
-    L = np.zeros((len(origin), rho.shape[1]))
-    path, beta = np.arange(len(origin)), np.ones_like(L)
-    p_bounce = np.full(len(origin), np.inf)  # the camera's rays are not sampled: weight 1
-    for bounce in range(max_bounces):
-        if not len(path):
-            break
-        v = _next_vertex(occluders, tris, h.normal, rho, E, origin, direction)
-        path, beta, p_bounce = path[v.ray], beta[v.ray], p_bounce[v.ray]
-        if emitters is not None:
-            # what the last bounce's ray found itself, against drawing that point
-            p_light = emitters.density[v.root] * v.t ** 2 / v.cos
-            L[path] += beta * v.E / np.pi / (1.0 + p_light / p_bounce)[:, None]
-            # the last vertex a cap allows has no continuation to share its direct light with
-            last = bounce == max_bounces - 1
-            L[path] += beta * v.rho / np.pi * _direct(occluders, emitters, h.normal, E, v.x,
-                                                        v.n, rng, shared=not last)
-        elif bounce == 0:
-            L[path] += beta * v.E / np.pi
-        beta = beta * v.rho
-        survive = beta.max(axis=1) > 0
-        if bounce >= _ROULETTE_AFTER:
-            q = np.minimum(beta.max(axis=1), 1.0)
-            survive &= rng.random(len(path)) < q
-            beta = beta / np.where(q > 0, q, 1.0)[:, None]
-        path, beta, x, n = path[survive], beta[survive], v.x[survive], v.n[survive]
-        origin, direction = x + occluders.offset * n, geometry.cosine_directions(rng, n)
-        p_bounce = np.einsum("ij,ij->i", direction, n) / np.pi
-    per_pixel = L.reshape(n_pixels, samples, -1)
-    spread = per_pixel.var(axis=1, ddof=1) if samples > 1 else np.full_like(per_pixel[:, 0], np.nan)
-    return TracedSensor(L.mean(axis=0), np.sqrt(spread.mean(axis=0) / len(L)),
-                        per_pixel.mean(axis=1), len(L),
-                        occluders.rays + occluders.sensor_rays)
+    mean, stderr, image = _over_rays(tracer, origin, direction, samples,
+                                     np.random.default_rng(seed), max_bounces)
+    return TracedSensor(mean, stderr, image, len(origin) * samples, tracer.rays)
+
+
+def trace_path(scene, path, samples=64, seed=0, max_bounces=100):
+    """Path-trace a camera path's sensor: the mean over its frames of each frame's.
+
+    Parameters
+    ----------
+    scene : Scene
+    path : CameraPath
+        Its frames are the solver's (``importance_sources.path_cameras``).
+    samples, seed, max_bounces
+        As for ``trace_sensor``; per pixel ray of every frame.
+
+    Returns
+    -------
+    TracedSensor
+        ``image`` (frames * N, c), frame after frame; the frames are traced
+        one at a time (memory stays at one frame's paths).
+
+    Examples
+    --------
+    >>> trace_path(scene, path, samples=4).stderr  # doctest: +SKIP
+    """
+    tracer, rng = _Tracer.of(scene), np.random.default_rng(seed)
+    frames = [_over_rays(tracer, *camera_rays(c), samples, rng, max_bounces)
+              for c in path_cameras(path)]
+    mean = np.mean([f[0] for f in frames], axis=0)
+    stderr = np.sqrt(np.sum([f[1] ** 2 for f in frames], axis=0)) / len(frames)
+    image = np.concatenate([f[2] for f in frames])
+    return TracedSensor(mean, stderr, image, len(image) * samples, tracer.rays)
+
+
+def trace_volume(scene, volume, samples=16, seed=0, max_bounces=100):
+    """Path-trace an audience volume's sensor over the solver's viewers.
+
+    Parameters
+    ----------
+    scene : Scene
+    volume : ViewVolume
+    samples : int
+        Paths per viewer ray.
+    seed : int
+        The solver's seed: the viewers are those a solve of this one source
+        with that seed draws (``volume_rays`` on ``default_rng(seed)``), so
+        that the reference is of the same sensor; the paths take another
+        stream of the same seed.
+    max_bounces : int
+
+    Returns
+    -------
+    TracedSensor
+        The error is over the paths for these viewers (other viewers are
+        another sensor: a volume's S is itself a sample).
+
+    Examples
+    --------
+    >>> trace_volume(scene, volume, samples=4, seed=1).mean  # doctest: +SKIP
+    """
+    tracer = _Tracer.of(scene)
+    origin, direction = volume_rays(volume, np.random.default_rng(seed))
+    mean, stderr, image = _over_rays(tracer, origin, direction, samples,
+                                     np.random.default_rng([seed, 1]), max_bounces)
+    return TracedSensor(mean, stderr, image, len(origin) * samples, tracer.rays)
+
+
+def trace_object(scene, obj, points=65536, seed=0, max_bounces=100):
+    """Path-trace an object's sensor: its mean radiosity over pi, B = E + rho H.
+
+    Parameters
+    ----------
+    scene : Scene
+    obj : ObjectImportance
+        Both sides of a two-sided surface count, each by its area, as the
+        solver's object importance weights them.
+    points : int
+        Points drawn uniformly over the object's area, one path each: the
+        path from a point estimates rho H / pi there (H its irradiance).
+    seed : int
+    max_bounces : int
+
+    Returns
+    -------
+    TracedSensor
+        ``image`` (points, c): each point's estimate of B / pi. The points
+        are independent: the error is their spread over sqrt(points).
+
+    Raises
+    ------
+    SceneError
+        A name that is no surface of the scene.
+
+    Examples
+    --------
+    >>> trace_object(scene, scene.importance[0], points=4096).mean  # doctest: +SKIP
+    """
+    tracer, rng = _Tracer.of(scene), np.random.default_rng(seed)
+    h = tracer.h
+    root = np.flatnonzero(np.isin(h.surface, _surface_indices(scene, obj)))
+    weight = np.cumsum(h.area[root])
+    root = root[np.minimum(np.searchsorted(weight, rng.random(points) * weight[-1]),
+                           len(root) - 1)]
+    x = geometry.random_points(h.vertices, 1, rng, index=root)[:, 0]
+    v = _Vertex(np.arange(points), root, x, h.normal[root], np.zeros(points), np.ones(points),
+                tracer.rho[root], tracer.E[root])
+    L = tracer.walk(v, points, rng, max_bounces)
+    return TracedSensor(L.mean(axis=0), L.std(axis=0, ddof=1) / np.sqrt(points), L, points,
+                        tracer.rays)
+
+
+def _surface_indices(scene, obj):
+    """(k,) int64: the scene surfaces an object names; a SceneError for an unknown name."""
+    names = [s.name for s in scene.surfaces]
+    for name in obj.surfaces:
+        if name not in names:
+            raise SceneError(scene.path, f"the scene has no surface {name!r}",
+                             where=f"importance {obj.name!r}", field="surfaces")
+    return np.array([names.index(name) for name in obj.surfaces], np.int64)
+
+
+#: The tracer of each kind of importance source.
+TRACERS = {Camera: trace_sensor, CameraPath: trace_path, ViewVolume: trace_volume,
+           ObjectImportance: trace_object}
+
+
+def trace_source(scene, source, seed=0, **settings):
+    """Path-trace any importance source's sensor with the function of its kind.
+
+    Parameters
+    ----------
+    scene : Scene
+    source : Camera, CameraPath, ViewVolume or ObjectImportance
+    seed : int
+    **settings
+        ``samples`` (paths per ray) for the ray sensors, ``points`` for an
+        object; ``max_bounces``.
+
+    Returns
+    -------
+    TracedSensor
+    """
+    return TRACERS[type(source)](scene, source, seed=seed, **settings)
 
 
 @dataclass(frozen=True)

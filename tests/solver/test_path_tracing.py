@@ -3,12 +3,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from solver import analytic, make_surface
 from solver.form_factors import point_to_polygon
 from solver.importance_sources import camera_rays
-from solver.path_tracing import trace_sensor
-from solver.scene import Camera, Scene
+from solver.errors import SceneError
+from solver.path_tracing import trace_object, trace_sensor, trace_source
+from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 
 # The estimate must land within this many standard errors of the truth:
 # a 4-sigma miss happens by chance once in ~16,000 runs.
@@ -28,6 +30,52 @@ def test_furnace_radiance_is_E_over_1_minus_rho(rho):
     exact = 1.0 / (1.0 - rho) / np.pi
     assert (traced.stderr < 0.01 * exact).all(), "enough paths to mean something"
     assert (np.abs(traced.mean - exact) < SIGMAS * traced.stderr).all()
+
+
+#: One source of each kind inside the furnace box (1 x 1.5 x 0.7 m), and its settings:
+#: enough paths for a standard error under 1% of B / pi at rho 0.9.
+FURNACE_SOURCES = [
+    (CameraPath("path", np.array([[0.2, 0.3, 0.2], [0.8, 1.2, 0.5]]),
+                np.array([[0.9, 1.4, 0.1], [0.9, 0.1, 0.3]]), np.array([0.0, 0.0, 1.0]), 60.0,
+                (8, 8), 3), {"samples": 64}),
+    (ViewVolume("audience", np.array([0.1, 0.1, 0.1]), np.array([0.9, 1.4, 0.6]), None, None,
+                512), {"samples": 32}),
+    (ViewVolume("cone", np.array([0.1, 0.1, 0.1]), np.array([0.9, 1.4, 0.6]),
+                np.array([0.0, 1.0, 0.0]), 30.0, 512), {"samples": 32}),
+    (ObjectImportance("walls", ("face0", "face3")), {"points": 16384}),
+]
+
+
+@pytest.mark.parametrize("source, settings", FURNACE_SOURCES, ids=lambda s: getattr(s, "name", ""))
+def test_every_sensor_kind_sees_E_over_1_minus_rho_in_the_furnace(source, settings):
+    # B = E / (1 - rho) on every face: whatever a sensor looks at or averages
+    # over, its mean radiance is B / pi
+    rho = 0.9
+    scene = analytic.furnace(rho, E=1.0, hi=(1.0, 1.5, 0.7))
+    traced = trace_source(scene, source, seed=2, **settings)
+    exact = 1.0 / (1.0 - rho) / np.pi
+    assert (traced.stderr < 0.01 * exact).all(), "enough paths to mean something"
+    assert (np.abs(traced.mean - exact) < SIGMAS * traced.stderr).all()
+
+
+def test_object_under_a_square_light_has_rho_E_F():
+    # the receiver's mean radiosity is rho E F, F the parallel unit squares'
+    # form factor at distance 1 (Howell C-11); the emitter is black, so no
+    # light comes back; the emitter's own mean radiosity is its E exactly
+    rho, E = 0.5, 2.0
+    scene = analytic.parallel_squares(E=E, rho=rho)
+    receiver = trace_object(scene, ObjectImportance("r", ("receiver",)), points=65536, seed=1)
+    exact = rho * E * analytic.F_PARALLEL_SQUARES / np.pi
+    assert (receiver.stderr < 0.01 * exact).all()
+    # Howell's F is given to 5 digits: its rounding (2.5e-6 relative) is far inside the error
+    assert (np.abs(receiver.mean - exact) < SIGMAS * receiver.stderr).all()
+    emitter = trace_object(scene, ObjectImportance("e", ("emitter",)), points=256)
+    assert_allclose(emitter.mean, E / np.pi, rtol=1e-12)  # E at every point, nothing reflected
+
+
+def test_object_of_an_unknown_surface_is_a_scene_error():
+    with pytest.raises(SceneError, match="no surface 'nowhere'"):
+        trace_object(analytic.parallel_squares(), ObjectImportance("o", ("nowhere",)))
 
 
 def test_receiver_under_a_square_light_sees_rho_E_F():
