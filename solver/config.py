@@ -174,8 +174,15 @@ class SolverConfig:
         Rays from each hit point to each source its link saw partly hidden;
         0 takes each such link's own visible fraction.
     indirect_rays : int
-        Cosine rays from each hit point into the leaves' reflected radiosity
-        (``final_gather.indirect_at``); 0 gathers that over the links too.
+        Cosine rays per pixel into the leaves' reflected radiosity
+        (``final_gather.indirect_at``), shared among its ``subpixels`` cells
+        (at least one each); 0 gathers that over the links too.
+    subpixels : int
+        A camera's pixels (a path's frames' too) are each seen through a
+        jittered subpixels x subpixels grid of rays, for its importance S and
+        its images, so that a small light or a thin edge gets the share of a
+        pixel it covers (one ray per pixel centre gave the Cornell light 88
+        pixels where it covers 95.7).
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -211,6 +218,7 @@ class SolverConfig:
     final_gather: bool = True
     gather_rays: int = 4
     indirect_rays: int = 16
+    subpixels: int = 2
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of

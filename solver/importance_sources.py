@@ -18,23 +18,34 @@ from .geometry import inward_edges
 from .scene import Camera, CameraPath, ObjectImportance, ViewVolume
 
 
-def camera_rays(camera):
-    """Primary rays of a pinhole camera through its pixel centres.
+def camera_rays(camera, subpixels=1, jitter=None):
+    """Primary rays of a pinhole camera through its pixels, or a grid of cells in each.
 
     Parameters
     ----------
     camera : Camera
         ``fov`` is the vertical field of view in degrees; aspect = width / height.
+    subpixels : int
+        Each pixel is cut into a subpixels x subpixels grid of cells, one ray
+        each: the rays of a camera of ``subpixels`` times the resolution.
+    jitter : (2, ..., H, W) float64 in [0, 1), optional
+        Where in each cell its ray passes (x to the right, y down), H and W
+        the cells' rows and columns; leading axes give several rays per cell.
+        None: through the cell's centre. Uniform jitter in every cell is
+        stratified sampling of each pixel's area.
 
     Returns
     -------
     origins : (N, 3) float64, m
-        On the near plane (the eye when ``near`` is 0), once per pixel; N = width * height.
+        On the near plane (the eye when ``near`` is 0); N = cells times the
+        jitter's leading sizes.
     directions : (N, 3) float64
-        Unit directions in row-major pixel order, pixel (0, 0) top left and
-        rows top to bottom, so that per-pixel values reshape to (height, width).
+        Unit directions in row-major cell order, cell (0, 0) top left and
+        rows top to bottom, so that per-ray values reshape to (..., H, W);
+        the leading axes of ``jitter`` come first.
     """
     width, height = camera.resolution
+    W, H = width * subpixels, height * subpixels
     eye = np.asarray(camera.eye, float)
     forward = np.asarray(camera.target, float) - eye
     forward /= np.linalg.norm(forward)
@@ -42,14 +53,40 @@ def camera_rays(camera):
     right /= np.linalg.norm(right)
     up = np.cross(right, forward)
     half = np.tan(np.radians(camera.fov) / 2)
-    x = (2 * (np.arange(width) + 0.5) / width - 1) * half * width / height
-    y = (1 - 2 * (np.arange(height) + 0.5) / height) * half
+    jx, jy = (0.5, 0.5) if jitter is None else jitter
     # rows are the slow index: y varies over rows, x within a row
-    d = forward + x[None, :, None] * right + y[:, None, None] * up
+    x = (2 * (np.arange(W) + jx) / W - 1) * half * width / height * np.ones((H, 1))
+    y = (1 - 2 * (np.arange(H)[:, None] + jy) / H) * half * np.ones(W)
+    d = forward + x[..., None] * right + y[..., None] * up
     d = d.reshape(-1, 3)
     d /= np.linalg.norm(d, axis=1)[:, None]
     near = camera.near / (d @ forward)
     return eye + near[:, None] * d, d
+
+
+def pixel_means(values, camera, subpixels):
+    """Per-pixel means of per-cell values: the box filter over each pixel's cells.
+
+    Parameters
+    ----------
+    values : (H * W, c) float64
+        One value per cell of ``camera_rays(camera, subpixels)``, in its order.
+    camera : Camera
+    subpixels : int
+
+    Returns
+    -------
+    (height, width, c) float64
+    """
+    width, height = camera.resolution
+    s = subpixels
+    return values.reshape(height, s, width, s, -1).mean(axis=(1, 3))
+
+
+def pixel_jitter(camera, subpixels, rng):
+    """(2, H, W) float64: a uniform place in each cell of ``camera_rays(camera, subpixels)``."""
+    width, height = camera.resolution
+    return rng.random((2, height * subpixels, width * subpixels))
 
 
 def _hermite(points, s):
@@ -233,7 +270,7 @@ class Hits:
         return image
 
 
-def sensor_hits(source, scene, h, tris, occluders, rng):
+def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=None):
     """Trace the rays of a camera, path or volume once.
 
     Parameters
@@ -243,6 +280,14 @@ def sensor_hits(source, scene, h, tris, occluders, rng):
         As for ``direct_importance``.
     rng : numpy.random.Generator
         The volume's viewers.
+    subpixels : int
+        A camera's (and a path frame's) rays: ``subpixels`` x ``subpixels``
+        cells per pixel (``camera_rays``), so that S integrates each pixel's
+        area instead of sampling its centre.
+    pixel_rng : numpy.random.Generator, optional
+        Jitters each cell's ray uniformly in it (stratified sampling) when
+        there are several cells per pixel; None, or one cell per pixel:
+        through the cells' centres.
 
     Returns
     -------
@@ -254,10 +299,14 @@ def sensor_hits(source, scene, h, tris, occluders, rng):
     SceneError
         Nothing seen, or only backs of one-sided surfaces.
     """
+    def pixel_rays(camera):
+        jitter = (None if pixel_rng is None or subpixels == 1 else
+                  pixel_jitter(camera, subpixels, pixel_rng))
+        return camera_rays(camera, subpixels, jitter)
     if isinstance(source, Camera):
-        rays, field = [camera_rays(source)], "target"
+        rays, field = [pixel_rays(source)], "target"
     elif isinstance(source, CameraPath):
-        rays, field = (camera_rays(c) for c in path_cameras(source)), "keyframes"
+        rays, field = (pixel_rays(c) for c in path_cameras(source)), "keyframes"
     else:
         rays, field = [volume_rays(source, rng)], "min"
     hits, front, anything = [], False, False

@@ -200,20 +200,27 @@ class _Tracer:
         return L
 
 
-def _over_rays(tracer, origin, direction, samples, rng, max_bounces):
-    """Radiance along fixed rays, ``samples`` paths each, and its stratified error.
+def _stratified(L):
+    """Mean over rays of (N, samples, c) path radiances, and its stratified error.
 
     Returns
     -------
     mean, stderr : (c,) float64, W/(m^2 sr)
-        Over the rays; the error from the spread of each ray's paths (the
-        rays themselves are fixed: a stratified estimate).
+        Over the rays; the error from the spread of each ray's (or pixel's)
+        samples: the rays are fixed, a stratified estimate.
     per_ray : (N, c) float64, W/(m^2 sr)
     """
-    L = tracer.along(np.repeat(origin, samples, axis=0), np.repeat(direction, samples, axis=0),
-                     rng, max_bounces).reshape(len(origin), samples, -1)
-    spread = L.var(axis=1, ddof=1) if samples > 1 else np.full_like(L[:, 0], np.nan)
+    spread = L.var(axis=1, ddof=1) if L.shape[1] > 1 else np.full_like(L[:, 0], np.nan)
     return L.mean(axis=(0, 1)), np.sqrt(spread.mean(axis=0) / L[..., 0].size), L.mean(axis=1)
+
+
+def _over_pixels(tracer, camera, samples, rng, max_bounces):
+    """``_stratified`` over a camera's pixels, each sample through a uniform point of its
+    pixel: the pixel's area integral, as the solver's ``subpixels`` approach it."""
+    width, height = camera.resolution
+    origin, direction = camera_rays(camera, jitter=rng.random((2, samples, height, width)))
+    L = tracer.along(origin, direction, rng, max_bounces)
+    return _stratified(L.reshape(samples, width * height, -1).swapaxes(0, 1))
 
 
 def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
@@ -224,9 +231,11 @@ def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
     scene : Scene
         Prepared here as the solver prepares it.
     camera : Camera
-        Its pixel rays are the solver's sensor rays (``camera_rays``).
+        Its pixels are the solver's (``camera_rays``); each path starts
+        through a uniform point of its pixel, so that the estimate is of the
+        pixels' areas, which the solver's ``subpixels`` integrate.
     samples : int
-        Paths per pixel ray.
+        Paths per pixel.
     seed : int
     max_bounces : int
         Hard cap on a path's length (Russian roulette ends nearly all sooner).
@@ -243,10 +252,9 @@ def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
     array([...])
     """
     tracer = _Tracer.of(scene)
-    origin, direction = camera_rays(camera)
-    mean, stderr, image = _over_rays(tracer, origin, direction, samples,
-                                     np.random.default_rng(seed), max_bounces)
-    return TracedSensor(mean, stderr, image, len(origin) * samples, tracer.rays)
+    mean, stderr, image = _over_pixels(tracer, camera, samples, np.random.default_rng(seed),
+                                       max_bounces)
+    return TracedSensor(mean, stderr, image, len(image) * samples, tracer.rays)
 
 
 def trace_path(scene, path, samples=64, seed=0, max_bounces=100):
@@ -271,8 +279,7 @@ def trace_path(scene, path, samples=64, seed=0, max_bounces=100):
     >>> trace_path(scene, path, samples=4).stderr  # doctest: +SKIP
     """
     tracer, rng = _Tracer.of(scene), np.random.default_rng(seed)
-    frames = [_over_rays(tracer, *camera_rays(c), samples, rng, max_bounces)
-              for c in path_cameras(path)]
+    frames = [_over_pixels(tracer, c, samples, rng, max_bounces) for c in path_cameras(path)]
     mean = np.mean([f[0] for f in frames], axis=0)
     stderr = np.sqrt(np.sum([f[1] ** 2 for f in frames], axis=0)) / len(frames)
     image = np.concatenate([f[2] for f in frames])
@@ -307,8 +314,9 @@ def trace_volume(scene, volume, samples=16, seed=0, max_bounces=100):
     """
     tracer = _Tracer.of(scene)
     origin, direction = volume_rays(volume, np.random.default_rng(seed))
-    mean, stderr, image = _over_rays(tracer, origin, direction, samples,
-                                     np.random.default_rng([seed, 1]), max_bounces)
+    L = tracer.along(np.repeat(origin, samples, axis=0), np.repeat(direction, samples, axis=0),
+                     np.random.default_rng([seed, 2]), max_bounces)
+    mean, stderr, image = _stratified(L.reshape(len(origin), samples, -1))
     return TracedSensor(mean, stderr, image, len(origin) * samples, tracer.rays)
 
 

@@ -14,7 +14,7 @@ from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
 from .final_gather import gather_at, indirect_at, smooth_over_surfaces
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
-from .importance_sources import combine_sources, object_importance, sensor_hits
+from .importance_sources import combine_sources, object_importance, pixel_means, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
@@ -152,9 +152,12 @@ def direct_fields(state):
     """
     with state.timer("importance"):
         if state.hits is None:
-            rng = np.random.default_rng(state.config.seed)
+            config = state.config
+            # the pixels' jitter is a stream of its own: a volume's viewers do not depend on it
+            rng, pixel_rng = (np.random.default_rng(s) for s in (config.seed, [config.seed, 1]))
             state.hits = [None if isinstance(src, ObjectImportance) else
-                          sensor_hits(src, state.scene, state.h, state.tris, state.occluders, rng)
+                          sensor_hits(src, state.scene, state.h, state.tris, state.occluders, rng,
+                                      config.subpixels, pixel_rng)
                           for src in state.sources]
         return [object_importance(src, state.scene, state.h) if hits is None else
                 combine_sources([frame.density(state.h) for frame in hits], state.scene.combine)
@@ -420,11 +423,13 @@ def add_sensors(solution, state, T, B):
             "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
         if isinstance(src, Camera):
             # the pixel rays are the camera's importance rays, already traced
+            s = state.config.subpixels
             width, height = src.resolution
-            image = rgb(hits[0].radiance(state.h, T.leaves, B)).reshape(height, width, -1)
+            image = pixel_means(rgb(hits[0].radiance(state.h, T.leaves, B)), src, s)
             sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
             if state.config.final_gather:
-                image = rgb(gathered_image(state, T, B, hits[0], (height, width)))
+                cells = gathered_image(state, T, B, hits[0], (height * s, width * s))
+                image = pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), src, s)
                 sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
             solution.images[src.name] = image
     S_all = combine_sources(fields, state.scene.combine)
@@ -437,7 +442,7 @@ def add_sensors(solution, state, T, B):
 
 
 def gathered_image(state, T, B, hits, shape):
-    """(height, width, c) float64, W/(m^2 sr): a camera's radiance by final gather.
+    """(H, W, c) float64, W/(m^2 sr): a camera's radiance by final gather, per ray cell.
 
     The emitted light comes over the links (``final_gather.gather_at``), the
     light the leaves reflect by rays into them (``final_gather.indirect_at``,
@@ -452,8 +457,11 @@ def gathered_image(state, T, B, hits, shape):
                       hits.points, state.occluders, rng, config.gather_rays)
         if config.indirect_rays:
             normal = h.normal[hits.node]
+            # a pixel's cells share its rays: the pixel's noise stays what it was, the
+            # cost too (the cells' 16 rays each made the Cornell gather 3.8x slower)
+            rays = max(1, round(config.indirect_rays / config.subpixels ** 2))
             reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
-                                    hits.points, normal, rng, config.indirect_rays)
+                                    hits.points, normal, rng, rays)
             H += on_pixels(hits, reflected, shape, h.surface[hits.node], normal)
         image = np.zeros((hits.n_rays, B.shape[1]))
         image[hits.ray] = (E[row] + T.rho[row] * H) / np.pi

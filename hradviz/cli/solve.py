@@ -69,6 +69,9 @@ def add_parser(subparsers):
                         default=SolverConfig.indirect_rays,
                         help="final gather: cosine rays from a hit point into the reflected "
                              "light (0: over the links)")
+    parser.add_argument("--subpixels", type=positive(int, 1), default=SolverConfig.subpixels,
+                        help="a camera's pixels are each seen through N x N jittered rays, "
+                             "for its importance and its images (1: one ray per pixel centre)")
     parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -178,7 +181,7 @@ def run(args):
                      rays_per_link=args.rays_per_link, seed=args.seed,
                      progress=not args.quiet, clusters=CLUSTERS[args.clusters],
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
-                     indirect_rays=args.indirect_rays,
+                     indirect_rays=args.indirect_rays, subpixels=args.subpixels,
                      importance=None if args.importance is None else tuple(args.importance))
     files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))

@@ -34,12 +34,13 @@ def floor_hits(cam):
 def test_gathered_pixel_is_rho_E_F_at_the_point_seen():
     # one receiver root, never split: its leaf value is the mean over the
     # square, while each pixel must get rho E F(x) / pi with F the closed-form
-    # point factor at the very point it sees (the link is unoccluded: no rays),
+    # point factor at the very point it sees through its centre (one ray per pixel;
+    # the link is unoccluded: no rays),
     # times the transport's row and column scalings of the two leaves
     rho, E = 0.5, 2.0
     cam = camera((0.5, 0.5, 0.9), (0.5, 0.5, 0.0), resolution=(12, 12), fov=50.0)
     scene = Scene("squares", analytic.parallel_squares(E=E, rho=rho).surfaces, importance=(cam,))
-    sol = solve(scene, method="hr", tol=1e9)
+    sol = solve(scene, method="hr", tol=1e9, subpixels=1)
     assert len(sol.leaves) == 2, "nothing refined: the receiver is one leaf"
     x = floor_hits(cam)
     emitter = scene.surfaces[0].vertices[scene.surfaces[0].faces[0]]
@@ -131,3 +132,39 @@ def test_smoothing_averages_within_a_surface_and_never_across():
     turned[:, :3] = [1.0, 0.0, 0.0]
     H[:, :3] = 9.0
     assert_allclose(smooth_over_surfaces(H, key, turned, 3)[:, :3, 0], 9.0)
+
+
+# The light of the antialiasing test: columns 10.45-40.05 and rows 8.45-38.05 of a
+# 64 x 48 image, edges off the pixel centres (one ray per centre counts 30 x 30 pixels,
+# 2.7% too many). Jittered cells miss a pixel's share by Bernoulli noise on the cells an
+# edge crosses: at 2 x 2 cells per pixel its standard deviation is about 0.2% of the
+# light's 876 pixels, so 1% is 5 of them.
+LIGHT_COLUMNS, LIGHT_ROWS, WIDTH, HEIGHT = (10.45, 40.05), (8.45, 38.05), 64, 48
+
+
+def light_in_view():
+    """A square light 2 m in front of a camera, facing it; nothing else. Returns the
+    scene and the pixels it covers, its projection on the image plane (exact: it is
+    parallel to it) over a pixel's area there."""
+    half = np.tan(np.radians(20.0))
+    pixel = 2 * half / HEIGHT  # a pixel's side on the image plane at distance 1
+    (x0, x1), (y1, y0) = ((-half * WIDTH / HEIGHT + np.array(LIGHT_COLUMNS) * pixel) * 2,
+                          (half - np.array(LIGHT_ROWS) * pixel) * 2)
+    light = np.array([[x0, y0, -2], [x1, y0, -2], [x1, y1, -2], [x0, y1, -2]], float)
+    cam = Camera("camera", np.zeros(3), np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]),
+                 40.0, (WIDTH, HEIGHT))
+    covered = np.ptp(LIGHT_COLUMNS) * np.ptp(LIGHT_ROWS)
+    return Scene("light", (make_surface("light", [light], 0.0, 1.0),), importance=(cam,)), covered
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_light_covers_its_projected_area_in_the_pixels(seed):
+    # the light (E = 1, black) alone: a pixel's radiance is E / pi times the share of
+    # it the light covers, in the gathered image and in <S, B> (the importance's cells)
+    scene, covered = light_in_view()
+    sensor = solve(scene, method="hr", tol=1e9, seed=seed).stats["sensors"]["camera"]
+    for value in (sensor["gathered"], sensor["image_mean"]):
+        assert_allclose(np.array(value) * np.pi * WIDTH * HEIGHT, covered, rtol=0.01)
+    centres = solve(scene, method="hr", tol=1e9, subpixels=1).stats["sensors"]["camera"]
+    assert_allclose(np.array(centres["gathered"]) * np.pi * WIDTH * HEIGHT, 900.0, rtol=1e-9,
+                    err_msg="one ray per pixel centre counts whole pixels")

@@ -11,7 +11,7 @@ from solver.geometry import random_points
 from solver.hierarchy import roots_from_scene
 from solver.importance_sources import (
     camera_importance, camera_rays, combine_sources, direct_importance, hit_leaves,
-    image_mean, locate, path_cameras, render_radiance)
+    image_mean, locate, path_cameras, pixel_jitter, pixel_means, render_radiance)
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 from solver.scene_loader import make_surface
 from solver.visibility import Occluders
@@ -186,6 +186,24 @@ def test_camera_rays_are_unit_and_span_the_vertical_fov():
     # rows of a 2-pixel-high image sit at +-tan(45 deg)/2 of the vertical half-height
     assert_allclose(d[:, 1] / -d[:, 2], np.repeat([0.5, -0.5], 4))
     assert_allclose(d[:4, 0] / -d[:4, 2], [-1.5, -0.5, 0.5, 1.5])
+
+
+@pytest.mark.parametrize("subpixels", [2, 3])
+def test_cells_tile_their_pixels(subpixels):
+    # on the image plane (distance 1) a cell ray lands in its pixel's square, and a
+    # pixel's cells average to its centre (centred cells); jittered ones stay in it
+    cam = camera((0, 0, 0), (0, 0, -1), fov=90.0, resolution=(4, 2))
+    centre = camera_rays(cam)[1]
+    plane = lambda d: (d[:, :2] / -d[:, 2:])  # noqa: E731  (x, y) on the plane z = -1
+    cells = plane(camera_rays(cam, subpixels)[1])
+    assert_allclose(pixel_means(cells, cam, subpixels).reshape(-1, 2), plane(centre),
+                    atol=1e-12)
+    rng = np.random.default_rng(0)
+    jittered = plane(camera_rays(cam, subpixels, pixel_jitter(cam, subpixels, rng))[1])
+    pixel = 1.0  # a pixel's side on the plane: 2 tan(45 deg) / 2 rows
+    offset = jittered.reshape(2, subpixels, 4, subpixels, 2) - plane(centre).reshape(
+        2, 1, 4, 1, 2)
+    assert (np.abs(offset) < pixel / 2).all()
 
 
 # ---------------------------------------------------------------- several cameras, paths

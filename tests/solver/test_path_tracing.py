@@ -85,7 +85,9 @@ def test_receiver_under_a_square_light_sees_rho_E_F():
     scene = analytic.parallel_squares(E=E, rho=rho)
     cam = camera((0.5, 0.5, 0.6), (0.5, 0.5, 0.0), resolution=(12, 12), fov=70.0)
     traced = trace_sensor(scene, cam, samples=64)
-    origin, direction = camera_rays(cam)
+    # the pixels' areas, by the midpoint rule on 8 x 8 cells of each: F is smooth,
+    # the rule's error (~1e-4 of the mean) far below the 1% standard error
+    origin, direction = camera_rays(cam, subpixels=8)
     t = -origin[:, 2] / direction[:, 2]
     x = origin + t[:, None] * direction
     on = (x[:, :2] >= 0).all(axis=1) & (x[:, :2] <= 1).all(axis=1)
