@@ -43,6 +43,8 @@ from .visibility import Occluders
 # Bounces before Russian roulette starts; after it a path survives with
 # probability min(1, max_c throughput_c), which keeps the estimator unbiased.
 _ROULETTE_AFTER = 3
+# paths traced at once: bounds the (paths, c) arrays of a batch (~1 kB a path at its peak)
+_BATCH_PATHS = 1 << 19
 
 
 @dataclass(frozen=True)
@@ -57,8 +59,12 @@ class TracedSensor:
     stderr : (c,) float64, W/(m^2 sr)
         Its standard error (stratified by ray where the rays are fixed).
     image : (N, c) float64, W/(m^2 sr)
-        Mean radiance per ray (``camera_rays`` order for a camera, frame by
-        frame for a path) or per point drawn on an object.
+        Mean radiance per ray (per pixel for a camera, in ``camera_rays``
+        order; frame after frame for a path; one row, the mean, for an
+        object).
+    image_stderr : (N, c) float64, W/(m^2 sr)
+        The standard error of each row of ``image``: the reference image's
+        own noise.
     paths : int
     rays : int
         Intersection and shadow rays cast.
@@ -67,6 +73,7 @@ class TracedSensor:
     mean: np.ndarray
     stderr: np.ndarray
     image: np.ndarray
+    image_stderr: np.ndarray
     paths: int
     rays: int
 
@@ -200,27 +207,45 @@ class _Tracer:
         return L
 
 
-def _stratified(L):
-    """Mean over rays of (N, samples, c) path radiances, and its stratified error.
+def _stratified(draw, rays, samples):
+    """Mean radiance over fixed rays of ``samples`` paths each, and its stratified error.
+
+    Parameters
+    ----------
+    draw : callable
+        ``draw(k)`` traces k more paths along each ray: (rays, k, c) float64,
+        W/(m^2 sr). Called for batches of at most ``_BATCH_PATHS`` paths.
+    rays, samples : int
 
     Returns
     -------
     mean, stderr : (c,) float64, W/(m^2 sr)
-        Over the rays; the error from the spread of each ray's (or pixel's)
-        samples: the rays are fixed, a stratified estimate.
-    per_ray : (N, c) float64, W/(m^2 sr)
+        Over the rays; the error from the spread of each ray's samples (the
+        rays are fixed: a stratified estimate).
+    per_ray, per_ray_stderr : (rays, c) float64, W/(m^2 sr)
     """
-    spread = L.var(axis=1, ddof=1) if L.shape[1] > 1 else np.full_like(L[:, 0], np.nan)
-    return L.mean(axis=(0, 1)), np.sqrt(spread.mean(axis=0) / L[..., 0].size), L.mean(axis=1)
+    batch = max(1, min(samples, _BATCH_PATHS // max(rays, 1)))
+    total = square = 0.0
+    for done in range(0, samples, batch):
+        L = draw(min(batch, samples - done))
+        total, square = total + L.sum(axis=1), square + (L ** 2).sum(axis=1)
+    per_ray = total / samples
+    spread = (np.maximum(square - samples * per_ray ** 2, 0.0) / (samples - 1) if samples > 1
+              else np.full_like(per_ray, np.nan))
+    return (per_ray.mean(axis=0), np.sqrt(spread.mean(axis=0) / (rays * samples)), per_ray,
+            np.sqrt(spread / samples))
 
 
 def _over_pixels(tracer, camera, samples, rng, max_bounces):
     """``_stratified`` over a camera's pixels, each sample through a uniform point of its
     pixel: the pixel's area integral, as the solver's ``subpixels`` approach it."""
     width, height = camera.resolution
-    origin, direction = camera_rays(camera, jitter=rng.random((2, samples, height, width)))
-    L = tracer.along(origin, direction, rng, max_bounces)
-    return _stratified(L.reshape(samples, width * height, -1).swapaxes(0, 1))
+
+    def draw(k):
+        origin, direction = camera_rays(camera, jitter=rng.random((2, k, height, width)))
+        L = tracer.along(origin, direction, rng, max_bounces)
+        return L.reshape(k, width * height, -1).swapaxes(0, 1)
+    return _stratified(draw, width * height, samples)
 
 
 def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
@@ -252,9 +277,8 @@ def trace_sensor(scene, camera, samples=64, seed=0, max_bounces=100):
     array([...])
     """
     tracer = _Tracer.of(scene)
-    mean, stderr, image = _over_pixels(tracer, camera, samples, np.random.default_rng(seed),
-                                       max_bounces)
-    return TracedSensor(mean, stderr, image, len(image) * samples, tracer.rays)
+    estimate = _over_pixels(tracer, camera, samples, np.random.default_rng(seed), max_bounces)
+    return TracedSensor(*estimate, len(estimate[2]) * samples, tracer.rays)
 
 
 def trace_path(scene, path, samples=64, seed=0, max_bounces=100):
@@ -282,8 +306,8 @@ def trace_path(scene, path, samples=64, seed=0, max_bounces=100):
     frames = [_over_pixels(tracer, c, samples, rng, max_bounces) for c in path_cameras(path)]
     mean = np.mean([f[0] for f in frames], axis=0)
     stderr = np.sqrt(np.sum([f[1] ** 2 for f in frames], axis=0)) / len(frames)
-    image = np.concatenate([f[2] for f in frames])
-    return TracedSensor(mean, stderr, image, len(image) * samples, tracer.rays)
+    image, image_stderr = (np.concatenate([f[k] for f in frames]) for k in (2, 3))
+    return TracedSensor(mean, stderr, image, image_stderr, len(image) * samples, tracer.rays)
 
 
 def trace_volume(scene, volume, samples=16, seed=0, max_bounces=100):
@@ -312,12 +336,15 @@ def trace_volume(scene, volume, samples=16, seed=0, max_bounces=100):
     --------
     >>> trace_volume(scene, volume, samples=4, seed=1).mean  # doctest: +SKIP
     """
-    tracer = _Tracer.of(scene)
+    tracer, rng = _Tracer.of(scene), np.random.default_rng([seed, 2])
     origin, direction = volume_rays(volume, np.random.default_rng(seed))
-    L = tracer.along(np.repeat(origin, samples, axis=0), np.repeat(direction, samples, axis=0),
-                     np.random.default_rng([seed, 2]), max_bounces)
-    mean, stderr, image = _stratified(L.reshape(len(origin), samples, -1))
-    return TracedSensor(mean, stderr, image, len(origin) * samples, tracer.rays)
+
+    def draw(k):
+        L = tracer.along(np.repeat(origin, k, axis=0), np.repeat(direction, k, axis=0), rng,
+                         max_bounces)
+        return L.reshape(len(origin), k, -1)
+    estimate = _stratified(draw, len(origin), samples)
+    return TracedSensor(*estimate, len(origin) * samples, tracer.rays)
 
 
 def trace_object(scene, obj, points=65536, seed=0, max_bounces=100):
@@ -338,8 +365,8 @@ def trace_object(scene, obj, points=65536, seed=0, max_bounces=100):
     Returns
     -------
     TracedSensor
-        ``image`` (points, c): each point's estimate of B / pi. The points
-        are independent: the error is their spread over sqrt(points).
+        ``image`` (1, c) is the mean: the points are independent draws over
+        the whole object, the error their spread over sqrt(points).
 
     Raises
     ------
@@ -352,16 +379,18 @@ def trace_object(scene, obj, points=65536, seed=0, max_bounces=100):
     """
     tracer, rng = _Tracer.of(scene), np.random.default_rng(seed)
     h = tracer.h
-    root = np.flatnonzero(np.isin(h.surface, _surface_indices(scene, obj)))
-    weight = np.cumsum(h.area[root])
-    root = root[np.minimum(np.searchsorted(weight, rng.random(points) * weight[-1]),
-                           len(root) - 1)]
-    x = geometry.random_points(h.vertices, 1, rng, index=root)[:, 0]
-    v = _Vertex(np.arange(points), root, x, h.normal[root], np.zeros(points), np.ones(points),
-                tracer.rho[root], tracer.E[root])
-    L = tracer.walk(v, points, rng, max_bounces)
-    return TracedSensor(L.mean(axis=0), L.std(axis=0, ddof=1) / np.sqrt(points), L, points,
-                        tracer.rays)
+    roots = np.flatnonzero(np.isin(h.surface, _surface_indices(scene, obj)))
+    weight = np.cumsum(h.area[roots])
+
+    def draw(k):
+        root = roots[np.minimum(np.searchsorted(weight, rng.random(k) * weight[-1]),
+                                len(roots) - 1)]
+        x = geometry.random_points(h.vertices, 1, rng, index=root)[:, 0]
+        v = _Vertex(np.arange(k), root, x, h.normal[root], np.zeros(k), np.ones(k),
+                    tracer.rho[root], tracer.E[root])
+        return tracer.walk(v, k, rng, max_bounces)[None]
+    estimate = _stratified(draw, 1, points)
+    return TracedSensor(*estimate, points, tracer.rays)
 
 
 def _surface_indices(scene, obj):

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from solver import analytic, make_surface
+from solver import analytic, make_surface, path_tracing
 from solver.form_factors import point_to_polygon
 from solver.importance_sources import camera_rays
 from solver.errors import SceneError
@@ -78,9 +78,13 @@ def test_object_of_an_unknown_surface_is_a_scene_error():
         trace_object(analytic.parallel_squares(), ObjectImportance("o", ("nowhere",)))
 
 
-def test_receiver_under_a_square_light_sees_rho_E_F():
+@pytest.mark.parametrize("batch", [None, 500])
+def test_receiver_under_a_square_light_sees_rho_E_F(batch, monkeypatch):
     # one bounce: the receiver point x sends rho E F(x) / pi, F the exact point
-    # factor to the emitter (closed form), and the emitter's black back is unseen
+    # factor to the emitter (closed form), and the emitter's black back is unseen;
+    # in batches of 500 paths (3 per pixel) the sums over batches give the same estimate
+    if batch is not None:
+        monkeypatch.setattr(path_tracing, "_BATCH_PATHS", batch)
     rho, E = 0.5, 2.0
     scene = analytic.parallel_squares(E=E, rho=rho)
     cam = camera((0.5, 0.5, 0.6), (0.5, 0.5, 0.0), resolution=(12, 12), fov=70.0)
