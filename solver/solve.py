@@ -15,7 +15,7 @@ from .errors import BudgetError, NonFiniteError, SceneError
 from .final_gather import gather_at, indirect_at, smooth_over_surfaces
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, pixel_means, sensor_hits
-from .scene import Camera, ObjectImportance, Scene
+from .scene import Camera, CameraPath, ObjectImportance, Scene
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
@@ -422,6 +422,11 @@ def add_sensors(solution, state, T, B):
             "type": type(src).__name__, "direct": rgb((T.leaf_area * S) @ B).tolist(),
             "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
             "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
+        if isinstance(src, CameraPath):
+            # <S, B> of a path is of its frames' combined S; what the path shows is the
+            # mean over its frames of each frame's mean radiance
+            frames = [(T.leaf_area * frame.density(state.h)) @ B for frame in hits]
+            sensors[src.name]["frames_mean"] = rgb(np.mean(frames, axis=0)).tolist()
         if isinstance(src, Camera):
             # the pixel rays are the camera's importance rays, already traced
             s = state.config.subpixels

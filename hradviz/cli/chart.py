@@ -3,18 +3,24 @@
 For each method a sweep of solves (uniform: subdivision levels; hr and
 importance: a geometric series of tolerances around the method's default, the
 default included), each in its own process through ``hradviz.sweep.run_jobs``.
-Every run is compared with a reference solution at the sensor: the relative
-error of the sensor's mean response ``<S, B>`` (RGB mean of stats.json
-``sensors[NAME].direct``) and, for a camera, the RMS error of its radiance
-image over the pixels relative to the reference image's mean. The chart has two
-log-log panels, error against solve time and error against links; the table is
-printed and written as CSV.
+Every run is compared with the truth at the sensor: by default the sensor
+path-traced (``hradviz.reference``: ``solver.path_tracing``, the scene's exact
+diffuse model with no elements or links) to a standard error of
+``--reference-stderr``, which a pilot trace turns into a number of paths and a
+time, said before the trace starts; or a solved folder (``--reference DIR``).
+Measured: the relative error of the sensor's mean response ``<S, B>`` (RGB mean
+of stats.json ``sensors[NAME].direct``; for a camera path the mean of its
+frames', ``frames_mean``), for a camera also that of its gathered image
+(``gathered``) and the RMS error of that image over the pixels relative to the
+reference image's mean; and the solver's own error estimate
+(``error_estimate``) against the true error. The chart has two log-log panels,
+error against solve time and error against links, with the reference's
+standard error as bars; the table is printed and written as CSV.
 
 With several ``--seeds`` every point is solved once per seed and drawn as the
-RMS over the seeds of its error, with the range as a bar. The reference is hr at
-1/30 of its default tolerance (or ``--reference DIR``), solved with the first
-seed; for an audience volume, whose viewer rays the seed draws, one reference
-per seed, each compared with the runs of its seed.
+RMS over the seeds of its error, with the range as a bar. The reference is
+traced with the first seed, except for an audience volume, whose viewer rays
+the seed draws: one reference per seed, each compared with the runs of its seed.
 """
 from __future__ import annotations
 
@@ -34,12 +40,17 @@ from .solve import add_camera, add_camera_options, camera_arguments, option_came
 #: The CSV columns, in order.
 COLUMNS = ("role", "method", "parameter", "value", "seed", "default", "time_s", "process_s",
            "peak_memory_mb", "links", "leaves", "rays", "sensor_value", "sensor_error",
-           "image_rms_error", "budget_reached", "exit_status", "error", "solver", "out")
+           "reference_value", "reference_stderr", "error_estimate", "estimate_ratio",
+           "gathered_value", "gathered_error", "image_rms_error", "budget_reached",
+           "exit_status", "error", "solver", "out")
 #: Line colours per method (colour-blind safe: Okabe-Ito).
 COLORS = {"uniform": "#555555", "hr": "#0072B2", "importance": "#D55E00"}
 MARKERS = {"uniform": "s", "hr": "o", "importance": "^"}
-#: The reference's tolerance is the hr default divided by this, unless told otherwise.
-REFERENCE_FACTOR = 30.0
+#: The path-traced reference's standard error, relative, unless told otherwise: well
+#: below the 0.5% the acceptance asks of the solver at a tenth of its default tolerance.
+REFERENCE_STDERR = 0.002
+#: Error bars span this many of the reference's standard errors either side.
+SIGMAS = 2.0
 CHART_SUFFIXES = (".png", ".pdf", ".svg")
 #: How each importance source type is named in the chart's title.
 SENSOR_KINDS = {"Camera": "camera", "CameraPath": "camera path", "ViewVolume": "audience volume",
@@ -54,8 +65,9 @@ def add_parser(subparsers):
                     "importance: tolerances around the method's default, the default "
                     "included), solve every point in its own process (dask.distributed), "
                     "and chart the error at the sensor against solve time and against "
-                    "links, relative to a reference solution. Prints the table and writes "
-                    "it as CSV. Exit status 1 if a run failed (it stays in the table).")
+                    "links, relative to the path-traced sensor (or a solution folder). "
+                    "Prints the table and writes it as CSV. Exit status 1 if a run failed "
+                    "(it stays in the table).")
     parser.add_argument("scene", help="scene file: .toml, .obj with its .mtl, or .mgf")
     parser.add_argument("--sensor", required=True,
                         help="importance source the error is measured at (camera, path, "
@@ -67,12 +79,13 @@ def add_parser(subparsers):
                         help="table file (default: --out with the suffix .csv)")
     parser.add_argument("--reference", default=None, metavar="DIR",
                         help="a solved folder (stats.json with the sensor, and for a camera "
-                             "image_NAME.npy) to measure against; default: solve one with hr "
-                             f"at 1/{REFERENCE_FACTOR:g} of its default tolerance")
-    parser.add_argument("--reference-factor", type=_positive_float, default=REFERENCE_FACTOR,
+                             "image_NAME.npy) to measure against; default: the sensor "
+                             "path-traced (solver.path_tracing)")
+    parser.add_argument("--reference-stderr", type=_positive_float, default=REFERENCE_STDERR,
                         metavar="F",
-                        help="without --reference, the reference's tolerance is the hr default "
-                             f"divided by F (default {REFERENCE_FACTOR:g})")
+                        help="the path-traced reference's relative standard error; a pilot "
+                             "trace says how many paths and how long that takes before the "
+                             f"trace starts (default {REFERENCE_STDERR:g})")
     parser.add_argument("--levels", default="0,1,2,3",
                         help="comma-separated subdivision levels for uniform (default 0,1,2,3)")
     parser.add_argument("--tols", nargs="+", default=None, metavar="[METHOD=]T,T,...",
@@ -215,10 +228,18 @@ def sweep_jobs(scene_path, sensor, parameters, work, seeds=(0,), options=()):
 
 # --------------------------------------------------------------------------- errors
 
-def sensor_value(sensors, sensor):
-    """RGB mean of ``sensors[sensor]["direct"]``, or NaN when absent."""
-    record = (sensors or {}).get(sensor)
-    return float(np.mean(record["direct"])) if record else float("nan")
+def sensor_value(sensors, sensor, key="direct"):
+    """RGB mean of ``sensors[sensor][key]``, or NaN when absent.
+
+    ``key`` "direct" is the sensor's ``<S, B>``, except for a camera path,
+    whose ``frames_mean`` (the mean of its frames' ``<S, B>``) is the value
+    of what it shows; "gathered" is a camera's final gather, "error_estimate"
+    the solver's estimate of the error of ``<S, B>``.
+    """
+    record = (sensors or {}).get(sensor) or {}
+    if key == "direct" and "frames_mean" in record:
+        key = "frames_mean"
+    return float(np.mean(record[key])) if key in record else float("nan")
 
 
 def load_image(folder, sensor):
@@ -237,7 +258,11 @@ def image_rms_error(image, reference):
 
 
 class Reference:
-    """What the runs are compared with: the sensor value, the camera image, a description."""
+    """A solved folder the runs are compared with: the sensor value, the camera image,
+    a description; as exact as the solve (no standard error is known)."""
+
+    stderr = relative_stderr = 0.0
+    noise = math.nan
 
     def __init__(self, folder, stats, sensor, description, row=None):
         self.folder, self.stats, self.row = Path(folder), stats, row
@@ -286,15 +311,33 @@ def reference_row(reference, sensor):
             "peak_memory_mb": stats.get("peak_memory_mb"), "links": stats.get("links"),
             "leaves": stats.get("leaves"), "rays": stats.get("rays"),
             "sensor_value": reference.value, "sensor_error": 0.0,
+            "reference_value": reference.value, "reference_stderr": 0.0,
+            "error_estimate": relative(sensor_value(stats.get("sensors"), sensor,
+                                                    "error_estimate"), reference.value),
+            "estimate_ratio": math.nan,
+            "gathered_value": sensor_value(stats.get("sensors"), sensor, "gathered"),
+            "gathered_error": math.nan,
             "image_rms_error": 0.0 if reference.image is not None else float("nan"),
             "budget_reached": stats.get("budget_reached"), "exit_status": 0, "error": "",
             "solver": reference.solver, "out": str(reference.folder), "reused": False}
 
 
+def relative(value, reference):
+    """``value / |reference|``, NaN for a zero reference."""
+    return value / abs(reference) if reference else math.nan
+
+
 def chart_row(row, sensor, reference, role="sweep"):
-    """One CSV/table row of a sweep run: its cost and its errors against ``reference``."""
-    value = sensor_value(row.get("sensors"), sensor) if not row["error"] else float("nan")
-    error = abs(value - reference.value) / abs(reference.value) if reference.value else math.nan
+    """One CSV/table row of a sweep run: its cost and its errors against ``reference``.
+
+    ``estimate_ratio`` is the solver's ``error_estimate`` over the true error
+    of ``<S, B>``: >= 1 where the estimate bounds it.
+    """
+    sensors = row.get("sensors") if not row["error"] else None
+    value = sensor_value(sensors, sensor)
+    error = relative(abs(value - reference.value), reference.value)
+    estimate = sensor_value(sensors, sensor, "error_estimate")
+    gathered = sensor_value(sensors, sensor, "gathered")
     image = load_image(row["out"], sensor) if not row["error"] else None
     return {"role": role, "method": row["method"], "parameter": row["parameter"],
             "value": row["value"], "seed": row["seed"],
@@ -302,7 +345,14 @@ def chart_row(row, sensor, reference, role="sweep"):
             "time_s": row.get("time_s"), "process_s": row.get("process_s"),
             "peak_memory_mb": row.get("peak_memory_mb"), "links": row.get("links"),
             "leaves": row.get("leaves"), "rays": row.get("rays"), "sensor_value": value,
-            "sensor_error": error, "image_rms_error": image_rms_error(image, reference.image),
+            "sensor_error": error, "reference_value": reference.value,
+            "reference_stderr": reference.relative_stderr,
+            "error_estimate": relative(estimate, reference.value),
+            "estimate_ratio": estimate / abs(value - reference.value)
+            if value != reference.value else math.nan,
+            "gathered_value": gathered,
+            "gathered_error": relative(abs(gathered - reference.value), reference.value),
+            "image_rms_error": image_rms_error(image, reference.image),
             "budget_reached": row.get("budget_reached"), "exit_status": row["exit_status"],
             "error": row["error"] or "", "solver": row.get("solver"), "out": row["out"],
             "reused": row.get("reused", False)}
@@ -320,8 +370,8 @@ def table(rows, is_camera):
     """The rows as fixed-width text for the terminal."""
     seeds = len({r["seed"] for r in rows}) > 1
     head = ["method", "parameter"] + (["seed"] if seeds else []) + [
-        "time s", "peak MB", "links", "rays", "sensor", "rel. error"] + (
-        ["image RMS"] if is_camera else []) + ["status"]
+        "time s", "peak MB", "links", "rays", "sensor", "rel. error", "estimate",
+        "est./err."] + (["gathered err.", "image RMS"] if is_camera else []) + ["status"]
     lines = []
     for r in rows:
         value = (f"level {r['value']}" if r["parameter"] == "level" else
@@ -337,14 +387,18 @@ def table(rows, is_camera):
             [str(r["seed"])] if seeds else []) + [
                  _fmt(r["time_s"], ".2f"), _fmt(r["peak_memory_mb"], ".0f"),
                  _fmt(r["links"], ","), _fmt(r["rays"], ","), _fmt(r["sensor_value"], ".5g"),
-                 _fmt(r["sensor_error"], ".2e")]
-        cells += [_fmt(r["image_rms_error"], ".2e")] if is_camera else []
+                 _fmt(r["sensor_error"], ".2e"), _fmt(r["error_estimate"], ".2e"),
+                 _fmt(r["estimate_ratio"], ".3g")]
+        cells += ([_fmt(r["gathered_error"], ".2e"), _fmt(r["image_rms_error"], ".2e")]
+                  if is_camera else [])
         lines.append(cells + [status])
     widths = [max(len(str(c)) for c in column) for column in zip(head, *lines)]
     out = ["  ".join(f"{c:<{w}}" if k in (0, 1, len(head) - 1) else f"{c:>{w}}"
                      for k, (c, w) in enumerate(zip(cells, widths))).rstrip()
            for cells in [head, *lines]]
-    return "\n".join(out + ["(* the method's default setting)"])
+    return "\n".join(out + ["(* the method's default setting; errors relative to the "
+                            "reference; est./err.: the solver's error estimate over the true "
+                            "error of <S,B>, >= 1 where it bounds it)"])
 
 
 def _csv_cell(key, value):
@@ -419,7 +473,8 @@ def aggregate(runs, key, measure):
     -------
     list of dict
         ``x`` (mean of ``key``), ``y`` (RMS of ``measure``), ``lo`` and ``hi``
-        (its smallest and largest value), ``n`` (seeds), ``default``, ``label``.
+        (its smallest and largest value), ``n`` (seeds), ``sigma`` (the largest
+        relative standard error of their references), ``default``, ``label``.
     """
     points = []
     for value in dict.fromkeys(r["value"] for r in runs):
@@ -429,10 +484,40 @@ def aggregate(runs, key, measure):
         ok = np.isfinite(x) & np.isfinite(y)
         if not ok.any():
             continue
+        sigma = [float(r.get("reference_stderr") or 0.0) for r in group]
         points.append({"x": float(x[ok].mean()), "y": float(np.sqrt(np.mean(y[ok] ** 2))),
                        "lo": float(y[ok].min()), "hi": float(y[ok].max()), "n": int(ok.sum()),
+                       "sigma": max(s for s in sigma if math.isfinite(s)) if sigma else 0.0,
                        "default": group[0]["default"], "label": point_label(group[0])})
     return [p for p in points if p["x"] > 0 and p["y"] > 0]
+
+
+def error_bars(points, with_reference):
+    """Lower and upper ends of each point's bar: (k,) float64 each.
+
+    The range over the seeds, widened by ``SIGMAS`` of the reference's
+    relative standard errors where ``with_reference`` (a sensor error: the
+    truth is known only to within them); a lower end at or below zero is cut
+    at a tenth of the point's lowest error, the log scale's stand-in for
+    "consistent with no error".
+    """
+    sigma = np.array([p["sigma"] if with_reference else 0.0 for p in points])
+    lo = np.array([p["lo"] for p in points]) - SIGMAS * sigma
+    lowest = np.array([p["lo"] if p["lo"] > 0 else p["y"] for p in points])
+    return (np.where(lo > 0, lo, 0.1 * lowest),
+            np.array([p["hi"] for p in points]) + SIGMAS * sigma)
+
+
+def estimate_summary(rows):
+    """How often the solver's error estimate bounded the true error of ``<S, B>``: str."""
+    ratio = np.array([float(r["estimate_ratio"]) for r in rows
+                      if r["role"] == "sweep" and not r["error"]], float)
+    ratio = ratio[np.isfinite(ratio)]
+    if not len(ratio):
+        return "No run has an error estimate to compare"
+    return (f"The solver's error estimate bounds the true error of <S,B> in "
+            f"{int((ratio >= 1).sum())} of {len(ratio)} runs (estimate / error: median "
+            f"{np.median(ratio):.3g}, range {ratio.min():.3g}-{ratio.max():.3g})")
 
 
 def draw(rows, sensor, is_camera, caption, out):
@@ -444,9 +529,10 @@ def draw(rows, sensor, is_camera, caption, out):
     fig = Figure(figsize=(11.0, 6.0), dpi=130)
     axes = fig.subplots(1, 2)
     fig.subplots_adjust(left=0.07, right=0.985, top=0.84, bottom=0.25, wspace=0.22)
-    measures = [("sensor_error", "-", f"mean response of '{sensor}'")]
+    measures = [("sensor_error", "-", f"mean response <S,B> of '{sensor}'")]
     if is_camera:
-        measures.append(("image_rms_error", "--", "image RMS over pixels"))
+        measures += [("gathered_error", ":", "gathered image's mean"),
+                     ("image_rms_error", "--", "gathered image's RMS over pixels")]
     sweep = [r for r in rows if r["role"] == "sweep" and not r["error"]]
     methods = list(dict.fromkeys(r["method"] for r in sweep))
     for ax, key, label in [(axes[0], "time_s", "solve wall time, s (stats.json time_s.total)"),
@@ -465,16 +551,14 @@ def draw(rows, sensor, is_camera, caption, out):
                 ax.plot(x, y, style, color=color, marker=MARKERS.get(method), markersize=5,
                         linewidth=1.6 if style == "-" else 1.2,
                         alpha=1.0 if style == "-" else 0.75)
-                spread = [p for p in points if p["n"] > 1 and p["lo"] > 0]
-                if spread:
-                    ax.errorbar([p["x"] for p in spread], [p["y"] for p in spread],
-                                yerr=[[p["y"] - p["lo"] for p in spread],
-                                      [p["hi"] - p["y"] for p in spread]],
+                lo, hi = error_bars(points, measure != "image_rms_error")
+                bar = (lo < y) | (hi > y)
+                if bar.any():
+                    ax.errorbar(x[bar], y[bar], yerr=[(y - lo)[bar], (hi - y)[bar]],
                                 fmt="none", ecolor=color, elinewidth=0.9, capsize=2.5,
                                 alpha=0.8 if style == "-" else 0.5)
                 xs.append(x)
-                ys.append(np.array([p["lo"] if p["lo"] > 0 else p["y"] for p in points]))
-                ys.append(np.array([p["hi"] for p in points]))
+                ys += [lo, hi]
                 for p in points:
                     if style == "-":
                         ax.annotate(p["label"], (p["x"], p["y"]), xytext=(4, 4),
@@ -492,8 +576,11 @@ def draw(rows, sensor, is_camera, caption, out):
                 axis.set_major_locator(LogLocator(base=10.0, subs=subs))
                 axis.set_major_formatter(FuncFormatter(tick_label))
                 axis.set_minor_formatter(NullFormatter())
+        floor = max((float(r.get("reference_stderr") or 0.0) for r in sweep), default=0.0)
+        if floor > 0:
+            ax.axhline(SIGMAS * floor, color="black", linestyle="-.", linewidth=0.8, alpha=0.6)
         ax.set_xlabel(label)
-        ax.set_ylabel("relative error vs reference")
+        ax.set_ylabel("relative error against the reference")
         ax.grid(True, which="major", alpha=0.35)
         ax.grid(True, which="minor", alpha=0.12)
     axes[0].set_title("error against solve time", fontsize=11)
@@ -505,6 +592,9 @@ def draw(rows, sensor, is_camera, caption, out):
     handles.append(Line2D([], [], linestyle="none", marker="o", markersize=11,
                           markerfacecolor="none", markeredgecolor="black",
                           label="default tolerance / level"))
+    if any(float(r.get("reference_stderr") or 0.0) > 0 for r in sweep):
+        handles.append(Line2D([], [], color="black", linestyle="-.", linewidth=0.8,
+                              label=f"{SIGMAS:g} reference standard errors"))
     fig.suptitle(caption[0], fontsize=12, y=0.975)
     fig.legend(handles=handles, fontsize=8.5, loc="upper center", bbox_to_anchor=(0.5, 0.945),
                ncols=len(handles), frameon=False, handlelength=2.4, columnspacing=1.6)
@@ -517,12 +607,12 @@ def draw(rows, sensor, is_camera, caption, out):
 
 def run(args):
     """Sweep, compare with the reference, print the table, write the CSV and the chart."""
-    from solver.config import DEFAULT_TOL
     from solver.scene_loader import load_scene
     from solver.solve import METHODS
 
     from hradviz.cli import UsageError
-    from hradviz.sweep import Job, SweepError, run_jobs
+    from hradviz.reference import traced_reference
+    from hradviz.sweep import run_jobs
 
     out = Path(args.out)
     if out.suffix.lower() not in CHART_SUFFIXES:
@@ -553,53 +643,28 @@ def run(args):
     if args.reference is not None:
         given = Reference.from_folder(args.reference, scene, args.sensor)
         references = {seed: given for seed in seeds}
-        ref_jobs = []
+        if per_seed and any(s != given.stats.get("seed") for s in seeds):
+            given.description += (f", seed {given.stats.get('seed')}: runs of other seeds "
+                                  "also differ by the sensor's own samples")
     else:
         # An audience volume's viewer rays are drawn with the seed: the sensor itself
         # differs from seed to seed (the 20,000 viewers of data/theater.toml move <S,B>
-        # by ~2%), so each seed gets its own reference. Cameras and objects do not
-        # depend on the seed: one reference, and the seeds' spread is the solver's.
-        ref_tol = DEFAULT_TOL["hr"] / args.reference_factor
-        ref_seeds = seeds if per_seed and len(seeds) > 1 else seeds[:1]
-        ref_jobs = [Job(args.scene, "hr", tol=ref_tol, importance=(args.sensor,), seed=seed,
-                        options=options,
-                        out=str(work / ("reference" if len(ref_seeds) == 1 else
-                                        f"reference_seed{seed}")),
-                        label="reference" + (f" seed {seed}" if len(ref_seeds) > 1 else ""))
-                    for seed in ref_seeds]
-    rows = run_jobs(ref_jobs + jobs, scheduler=args.scheduler, workers=args.workers,
-                    progress=not args.quiet, timeout=args.timeout, reuse=args.reuse)
-    ref_rows, rows = rows[:len(ref_jobs)], rows[len(ref_jobs):]
-    for ref_row in ref_rows:
-        if ref_row["error"]:
-            raise SweepError(f"the reference solve (hr, tol {ref_row['tol']:.3g}, seed "
-                             f"{ref_row['seed']}) failed with exit status "
-                             f"{ref_row['exit_status']}: {ref_row['error']}")
-    if ref_rows:
-        first = ref_rows[0]
-        description = (f"hr at tol {first['tol']:.3g} (1/{args.reference_factor:g} of its "
-                       f"default {DEFAULT_TOL['hr']:g}), {first['links']:,} links, "
-                       f"{first['time_s']:.3g} s")
-        if len(ref_rows) > 1:
-            description += (f" (seed {first['seed']}), solved for each seed and compared with "
-                            "that seed's runs")
-        by_seed = {
-            r["seed"]: Reference(r["out"], json.loads((Path(r["out"]) / "stats.json")
-                                                      .read_text()), args.sensor, description, r)
-            for r in ref_rows}
+        # by ~2%), so each seed gets its own reference. Cameras, paths and objects do
+        # not depend on the seed: one reference, and the seeds' spread is the solver's.
+        ref_seeds = seeds if per_seed else seeds[:1]
+        by_seed = {seed: traced_reference(scene, sources[args.sensor], seed,
+                                          args.reference_stderr, work, per_seed, args.reuse)
+                   for seed in ref_seeds}
         references = {seed: by_seed.get(seed, by_seed[seeds[0]]) for seed in seeds}
+        if len(ref_seeds) > 1:
+            references[seeds[0]].description += ", traced for each seed's viewers"
     reference = references[seeds[0]]
-    if (args.reference is not None and per_seed
-            and any(s != reference.stats.get("seed") for s in seeds)):
-        reference.description += (f", seed {reference.stats.get('seed')}: runs of other seeds "
-                                  "also differ by the sensor's own samples")
+    rows = run_jobs(jobs, scheduler=args.scheduler, workers=args.workers,
+                    progress=not args.quiet, timeout=args.timeout, reuse=args.reuse)
 
     results = [chart_row(r, args.sensor, references[r["seed"]]) for r in rows]
-    results += [chart_row(r, args.sensor, references[r["seed"]], role="reference")
-                for r in ref_rows]
     if args.reference is not None:
-        given = references[seeds[0]]
-        results.append(reference_row(given, args.sensor))
+        results.append(reference_row(reference, args.sensor))
     failed = sum(1 for r in results if r["error"])
     print(table(results, is_camera))
     polygons = sum(len(s.faces) for s in scene.surfaces)
@@ -607,10 +672,15 @@ def run(args):
     caption = [
         f"{scene.name}: error at {kind} '{args.sensor}' against cost",
         f"Scene: {polygons:,} input polygons on {len(scene.surfaces)} surfaces. "
-        f"Reference: {reference.description}. Error: |<S,B> - <S,B>_ref| / <S,B>_ref of the "
-        "RGB-mean sensor response" + (", and the RMS of the camera image's pixel differences "
-                                      "over the reference image's mean (dashed)"
-                                      if is_camera else "") + ".",
+        f"Reference: {reference.description}. Error: |<S,B> - ref| / ref of the RGB-mean "
+        "sensor response" + (", of the gathered image's mean (dotted), and the RMS of the "
+                             "gathered image's pixel differences over the reference image's "
+                             "mean (dashed"
+                             + (f"; the reference image's own noise is {reference.noise:.2g}"
+                                if math.isfinite(reference.noise) else "") + ")"
+                             if is_camera else "")
+        + (f"; bars: {SIGMAS:g} reference standard errors" if reference.stderr else "")
+        + f". {estimate_summary(results)}.",
         f"Machine: {machine()}; "
         + (("one solve at a time" if args.workers == 1 else f"{args.workers} solves at a time")
            if args.scheduler is None else
@@ -618,7 +688,8 @@ def run(args):
         + ", each in its own process; "
         + (f"seed {seeds[0]}." if len(seeds) == 1 else
            f"{len(seeds)} seeds ({', '.join(map(str, seeds))}): points are the RMS over the "
-           "seeds of the error, bars its range, time and links their means.")
+           "seeds of the error, bars its range (widened by the reference's), time and links "
+           "their means.")
         + (f" {failed} run(s) failed and are not drawn." if failed else ""),
     ]
     versions = {r["solver"] for r in results if r["solver"]}
@@ -634,6 +705,7 @@ def run(args):
     written_csv = write_file(csv_path, lambda path: path.write_text(csv_text(results)))
     written_png = draw(results, args.sensor, is_camera, caption, out)
     print(f"reference: {reference.description}")
+    print(estimate_summary(results))
     print(f"wrote {written_csv}")
     print(f"wrote {written_png}")
     return 1 if failed else 0

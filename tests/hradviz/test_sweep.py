@@ -10,7 +10,9 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from hradviz.cli import build_parser, main
 from hradviz.cli.chart import COLUMNS, sweep_jobs
@@ -121,12 +123,34 @@ def test_run_jobs_on_a_local_cluster_keeps_the_job_order(tmp_path):
     assert rows[1]["exit_status"] == 2 and "no such file" in rows[1]["error"]
 
 
+def squares_camera_truth():
+    """The camera's RGB-mean sensor in ``SQUARES_WITH_CAMERA``, closed form: mean(rho) E F / pi
+    over its pixels' areas (the midpoint rule on 8 x 8 cells of each, ~1e-4 relative:
+    F is smooth), F the point factor to the emitter; the emitter's back is black."""
+    import numpy as np
+
+    from solver.form_factors import point_to_polygon
+    from solver.importance_sources import camera_rays
+    from solver.scene import Camera
+
+    cam = Camera("cam", np.array([0.5, 0.5, 0.6]), np.array([0.5, 0.5, 0.0]),
+                 np.array([0.0, 1.0, 0.0]), 60.0, (16, 16))
+    origin, direction = camera_rays(cam, subpixels=8)
+    x = origin + (-origin[:, 2] / direction[:, 2])[:, None] * direction
+    on = (x[:, :2] >= 0).all(axis=1) & (x[:, :2] <= 1).all(axis=1)
+    emitter = np.array([[0.0, 1.0, 1.0], [1.0, 1.0, 1.0], [1.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
+    F = point_to_polygon(x[on][:, None], np.tile([0.0, 0.0, 1.0], (on.sum(), 1)),
+                         np.repeat(emitter[None], on.sum(), axis=0))[:, 0]
+    return 0.4 * F.sum() / np.pi / len(x)
+
+
 def test_chart_writes_the_png_and_the_csv(tmp_path, camera_scene, scheduler, capsys):
-    out, table = tmp_path / "chart.png", tmp_path / "chart.csv"
-    status = main(["chart", camera_scene, "--sensor", "cam", "--methods", "uniform,importance",
-                   "--levels", "0,1", "--tols", "importance=1e-2,1e-3", "--reference-factor",
-                   "1", "--out", str(out), "--csv", str(table), "--work", str(tmp_path / "runs"),
-                   "--scheduler", scheduler, "--quiet"])
+    out, table, work = tmp_path / "chart.png", tmp_path / "chart.csv", tmp_path / "runs"
+    args = ["chart", camera_scene, "--sensor", "cam", "--methods", "uniform,importance",
+            "--levels", "0,1", "--tols", "importance=1e-2,1e-3", "--reference-stderr", "0.01",
+            "--out", str(out), "--csv", str(table), "--work", str(work), "--scheduler",
+            scheduler, "--quiet"]
+    status = main(args)
     stdout, _ = capsys.readouterr()
     assert status == 0, stdout
     assert out.read_bytes().startswith(PNG)
@@ -135,16 +159,31 @@ def test_chart_writes_the_png_and_the_csv(tmp_path, camera_scene, scheduler, cap
     assert tuple(rows[0]) == COLUMNS
     assert [(r["role"], r["method"], r["parameter"]) for r in rows] == [
         ("sweep", "uniform", "level"), ("sweep", "uniform", "level"),
-        ("sweep", "importance", "tol"), ("sweep", "importance", "tol"),
-        ("reference", "hr", "tol")]
+        ("sweep", "importance", "tol"), ("sweep", "importance", "tol")]
     assert [r["default"] for r in rows[2:4]] == ["False", "True"]  # importance's 1e-3
+    # the reference is the path-traced truth: within 4 of its standard errors of the closed
+    # form, the error asked for reached within a factor 1.5 (the pilot's own spread is noisy)
+    truth, reference = squares_camera_truth(), float(rows[0]["reference_value"])
+    stderr = float(rows[0]["reference_stderr"])
+    assert 0 < stderr < 0.015
+    assert abs(reference - truth) < 4 * stderr * reference
     for r in rows:
         assert r["error"] == "" and int(r["links"]) > 0 and float(r["time_s"]) >= 0
-        assert float(r["sensor_value"]) > 0
-        assert float(r["sensor_error"]) >= 0 and float(r["image_rms_error"]) >= 0
-    assert float(rows[-1]["sensor_error"]) == 0.0  # the reference against itself
-    assert "reference: hr at tol 0.0001 (1/1 of its default" in stdout
+        value = float(r["sensor_value"])
+        assert float(r["sensor_error"]) == pytest.approx(abs(value - reference) / reference)
+        assert float(r["gathered_error"]) >= 0 and float(r["image_rms_error"]) >= 0
+        assert float(r["error_estimate"]) >= 0 and r["estimate_ratio"] != ""
+    assert "reference: path-tracing 'cam' to a standard error of 1%: " in stdout
+    assert "paths per ray, about " in stdout and "(pilot of 2 paths per ray: " in stdout
+    assert "error estimate bounds the true error of <S,B> in " in stdout
     assert f"wrote {out}" in stdout and "importance  tol 0.001 *" in stdout
+    assert (work / "traced_cam.json").is_file() and (work / "traced_cam.npy").is_file()
+
+    # --reuse takes the trace again: no pilot, the same reference
+    assert main([*args, "--reuse"]) == 0
+    assert "path-tracing" not in capsys.readouterr().out
+    with open(table, newline="") as file:
+        assert next(csv.DictReader(file))["reference_value"] == rows[0]["reference_value"]
 
 
 #: A camera between the two squares looking down at the receiver, as command-line options.
@@ -155,21 +194,19 @@ VIEW = ("--eye", "0.5", "0.5", "0.6", "--target", "0.5", "0.5", "0", "--up", "0"
 def test_chart_measures_at_a_command_line_camera(tmp_path, scheduler, capsys):
     out, work = tmp_path / "chart.png", tmp_path / "runs"
     status = main(["chart", TWO_SQUARES, "--sensor", "view", "--methods", "importance",
-                   "--tols", "importance=1e-2", "--reference-factor", "1", "--out", str(out),
+                   "--tols", "importance=1e-2", "--reference-stderr", "0.02", "--out", str(out),
                    "--work", str(work), "--scheduler", scheduler, "--quiet", *VIEW])
     stdout, _ = capsys.readouterr()
     assert status == 0, stdout
     with open(out.with_suffix(".csv"), newline="") as file:
-        rows = list(csv.DictReader(file))
-    assert [(r["role"], r["method"]) for r in rows] == [("sweep", "importance"),
-                                                       ("reference", "hr")]
-    for r in rows:  # the camera's image is there to compare, in every solve
-        assert r["error"] == "" and float(r["sensor_value"]) > 0
-        assert float(r["image_rms_error"]) >= 0
-    for folder in ("importance_tol0.01", "reference"):
-        stats = json.loads((work / folder / "stats.json").read_text())
-        assert list(stats["sensors"]) == ["view"]
-        assert stats["importance_sources"][0]["eye"] == [0.5, 0.5, 0.6]
+        (row,) = list(csv.DictReader(file))
+    # the camera's image is there to compare, and the traced camera is the command line's
+    assert row["role"] == "sweep" and row["error"] == "" and float(row["sensor_value"]) > 0
+    assert float(row["image_rms_error"]) >= 0 and float(row["reference_value"]) > 0
+    assert np.load(work / "traced_view.npy").shape == (16, 16, 3)
+    stats = json.loads((work / "importance_tol0.01" / "stats.json").read_text())
+    assert list(stats["sensors"]) == ["view"]
+    assert stats["importance_sources"][0]["eye"] == [0.5, 0.5, 0.6]
 
     # --reuse takes a run again only if it was solved with the same camera
     (job,) = sweep_jobs(TWO_SQUARES, "view", {"importance": [1e-2]}, work,
@@ -262,7 +299,23 @@ def test_the_tolerance_series_holds_the_default_and_seeds_are_pooled_per_point()
     assert point["x"] == 200 and point["n"] == 2 and point["default"]
     assert point["y"] == pytest.approx((0.5 * (0.03**2 + 0.04**2)) ** 0.5)
     assert (point["lo"], point["hi"]) == (0.03, 0.04)
-    import numpy as np
     reference = np.full((2, 2, 3), 2.0)
     assert image_rms_error(reference + 0.5, reference) == pytest.approx(0.25)
     assert np.isnan(image_rms_error(None, reference))
+
+
+def test_error_bars_widen_by_the_reference_and_the_estimate_is_scored():
+    from hradviz.cli.chart import SIGMAS, error_bars, estimate_summary
+
+    points = [{"y": 0.05, "lo": 0.04, "hi": 0.06, "sigma": 0.002},
+              {"y": 0.003, "lo": 0.003, "hi": 0.003, "sigma": 0.002}]
+    lo, hi = error_bars(points, with_reference=True)
+    assert_allclose(hi, [0.06 + SIGMAS * 0.002, 0.003 + SIGMAS * 0.002])
+    # 0.003 - 2 * 0.002 is below zero: cut at a tenth of the point's error
+    assert_allclose(lo, [0.04 - SIGMAS * 0.002, 0.0003])
+    assert_allclose(error_bars(points, with_reference=False)[0], [0.04, 0.003])
+    rows = [{"role": "sweep", "error": "", "estimate_ratio": r} for r in (0.5, 2.0, 8.0)]
+    rows.append({"role": "sweep", "error": "", "estimate_ratio": float("nan")})
+    assert estimate_summary(rows) == ("The solver's error estimate bounds the true error of "
+                                      "<S,B> in 2 of 3 runs (estimate / error: median 2, "
+                                      "range 0.5-8)")
