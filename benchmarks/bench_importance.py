@@ -3,15 +3,16 @@
 For the museum's two importance sources, the object "sculpture" and the camera
 "visitor":
 
-1. a converged reference per source: ``importance`` at a small tolerance
-   (``--ref-tol``) with 64 rays per link and no clusters, whose sensor value
-   ``stats["sensors"][name]["direct"]`` (RGB mean radiance) is the reference;
-   ``hr`` at the same tolerance is solved beside it as a check (BF refinement
-   refines by power, so it leaves a small object such as the sculpture coarse
-   even there);
+1. the truth per source: the sensor path-traced (``hradviz.reference``, which
+   runs ``solver.path_tracing`` to a relative standard error of ``--ref-stderr``
+   after a pilot, and keeps it in ``--work`` for the next run), the scene's exact
+   diffuse model with no element, link or cluster in it; ``hr`` without
+   clusters at a small tolerance is solved as a check (BF refinement refines by
+   power, so it leaves a small object such as the sculpture coarse even there);
 2. tolerance sweeps of ``hr`` and of ``importance`` (``importance=(name,)``),
-   recording links, wall time (``stats["time_s"]["total"]``), rays and the sensor
-   error ``mean_RGB |direct - reference| / reference``;
+   recording links, wall time (``stats["time_s"]["total"]``), rays, the sensor
+   error ``|mean_RGB direct - reference| / reference`` and the solver's own
+   ``error_estimate`` over that error (>= 1 where it bounds it);
 3. the links and time each method needs for a 2% sensor error, interpolated
    log-log between the two sweep points that bracket it, and the ratios
    hr / importance, beside the fraction of the surface area that is important
@@ -54,8 +55,8 @@ ALSO = 0.01   # a second, tighter target printed beside the requested one
 
 HR_TOLS = (2e-2, 1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6)
 IMP_TOLS = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5)
-REF_TOL = 1e-5
-REF_RAYS = 64   # rays per link of the reference and the check (the sweeps use the default)
+REF_STDERR = 0.002  # the traced references' relative standard error: a tenth of TARGET
+REF_RAYS = 64   # rays per link of the check (the sweeps use the default)
 CHECK_TOL = 1e-5
 
 
@@ -74,8 +75,14 @@ def run(scene, method, tol, importance, **settings):
 
 
 def sensor_error(direct, reference):
-    d, r = np.asarray(direct), np.asarray(reference)
-    return float(np.mean(np.abs(d - r) / r))
+    """|RGB mean of ``direct`` - ``reference``| / ``reference`` (a float, RGB mean)."""
+    return float(abs(np.mean(direct) - reference) / reference)
+
+
+def estimate_ratio(row, name, reference):
+    """The solver's error estimate over the true error of its sensor (>= 1: it bounds it)."""
+    error = abs(np.mean(row["direct"][name]) - reference)
+    return float(np.mean(row["error_estimate"][name]) / error) if error else float("nan")
 
 
 def important_fraction(sol):
@@ -125,9 +132,12 @@ def fmt_value(value, note, digits=3):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--ref-tol", type=float, default=REF_TOL)
+    parser.add_argument("--ref-stderr", type=float, default=REF_STDERR,
+                        help="relative standard error of the path-traced references")
+    parser.add_argument("--work", type=Path, default=ROOT / "out" / "bench_importance",
+                        help="where the traced references are kept for the next run")
     parser.add_argument("--ref-rays", type=int, default=REF_RAYS,
-                        help="rays per link of the reference and of the check runs")
+                        help="rays per link of the check run")
     parser.add_argument("--hr-tols", type=float, nargs="+", default=HR_TOLS)
     parser.add_argument("--imp-tols", type=float, nargs="+", default=IMP_TOLS)
     parser.add_argument("--check-tol", type=float, default=CHECK_TOL,
@@ -151,9 +161,17 @@ def main(argv=None):
             if args.json:
                 args.json.write_text(json.dumps(data, indent=1))
 
-        # without clusters: the reference owes nothing to the cluster approximation
-        data["ref"] = {name: run(scene, "importance", args.ref_tol, (name,), clusters=False,
-                                 rays_per_link=args.ref_rays)[1] for name in SOURCES}
+        from hradviz.reference import traced_reference
+
+        sources = {src.name: src for src in scene.importance}
+        data["ref"] = {}
+        for name in SOURCES:
+            t0 = time.perf_counter()
+            ref = traced_reference(scene, sources[name], 0, args.ref_stderr, args.work, False,
+                                   reuse=True, say=lambda text: print(text, file=sys.stderr))
+            data["ref"][name] = {"value": ref.value, "stderr": ref.stderr,
+                                 "description": ref.description,
+                                 "seconds": round(time.perf_counter() - t0, 1)}
         print("references done", file=sys.stderr)
         save()
         for tol in sorted(args.hr_tols, reverse=True):
@@ -229,31 +247,40 @@ def render(data, kinds=None):
                f"{m.get('git', '?')}. "
                f"Command: `{data.get('command', '?')}`.")
     out.append("")
-    out.append("References: `importance` for each source alone, without clusters, at "
-               + "; ".join(f"{n}: tol {r['tol']:g}, {r['rays_per_link']} rays per link, "
-                           f"{r['links']} links, {r['time_s']:.1f} s, sensor (RGB mean "
-                           f"radiance, W/(sr m^2)) [{', '.join(f'{v:.5g}' for v in r['direct'][n])}]"
-                           + (" (link budget reached)" if r["budget_reached"] else "")
-                           for n, r in ref.items())
+    out.append("References, path-traced (RGB mean radiance, W/(sr m^2), and its standard "
+               "error): " + "; ".join(f"{n}: {r['value']:.5g} +- {r['stderr']:.2g} "
+                                      f"({r['description']})" for n, r in ref.items())
                + f". The sweeps use {data['hr'][0]['rays_per_link'] if data['hr'] else '?'} "
                "rays per link and clusters (the museum's 496 roots are more than "
                "`cluster_roots`).")
     out.append("")
-    out.append("Sweeps (error = mean over RGB of |direct - reference| / reference):")
+    out.append("Sweeps (error = |RGB mean of direct - reference| / reference; estimate / error: "
+               "the solver's `error_estimate` over that error, >= 1 where it bounds it):")
     out.append("")
-    out.append("| source | method | tol | links | leaves | rays | time (s) | error |")
-    out.append("|---|---|---|---|---|---|---|---|")
+    out.append("| source | method | tol | links | leaves | rays | time (s) | error "
+               "| estimate / error |")
+    out.append("|---|---|---|---|---|---|---|---|---|")
     sweeps = {}
     for name in SOURCES:
-        truth = ref[name]["direct"][name]
-        hr_rows = [dict(r, error=sensor_error(r["direct"][name], truth)) for r in data["hr"]]
-        imp_rows = [dict(r, error=sensor_error(r["direct"][name], truth))
+        truth = ref[name]["value"]
+        hr_rows = [dict(r, error=sensor_error(r["direct"][name], truth),
+                        ratio=estimate_ratio(r, name, truth)) for r in data["hr"]]
+        imp_rows = [dict(r, error=sensor_error(r["direct"][name], truth),
+                         ratio=estimate_ratio(r, name, truth))
                     for r in data["importance"][name]]
         sweeps[name] = (hr_rows, imp_rows)
         for method, rows in (("hr", hr_rows), ("importance", imp_rows)):
             for r in rows:
                 out.append(f"| {name} | {method} | {r['tol']:g} | {r['links']} | {r['leaves']} "
-                           f"| {r['rays']} | {r['time_s']:.2f} | {r['error']:.4f} |")
+                           f"| {r['rays']} | {r['time_s']:.2f} | {r['error']:.4f} "
+                           f"| {r['ratio']:.3g} |")
+    ratios = np.array([r["ratio"] for rows in sweeps.values() for part in rows for r in part])
+    ratios = ratios[np.isfinite(ratios)]
+    if len(ratios):
+        out.append("")
+        out.append(f"The error estimate bounds the true error in {int((ratios >= 1).sum())} of "
+                   f"{len(ratios)} runs; estimate / error median {np.median(ratios):.3g}, "
+                   f"range {ratios.min():.3g}-{ratios.max():.3g}.")
     out.append("")
     out.append(f"At {TARGET:.0%} (and {ALSO:.0%}) sensor error (log-log interpolation between the bracketing "
                "sweep points; `<=` the coarsest point already meets it, `>` no point does):")
@@ -286,13 +313,14 @@ def render(data, kinds=None):
         out.append("")
         r = data["check"]["hr"]
         out.append(f"Check: `hr` without clusters at tol {r['tol']:g}, {r['rays_per_link']} rays "
-                   f"per link ({r['links']} links, {r['time_s']:.1f} s), against the references:")
+                   f"per link ({r['links']} links, {r['time_s']:.1f} s), against the traced "
+                   "references:")
         out.append("")
         out.append("| source | hr direct | difference from reference |")
         out.append("|---|---|---|")
         for name in SOURCES:
             out.append(f"| {name} | [{', '.join(f'{v:.5g}' for v in r['direct'][name])}] "
-                       f"| {sensor_error(r['direct'][name], ref[name]['direct'][name]):.4f} |")
+                       f"| {sensor_error(r['direct'][name], ref[name]['value']):.4f} |")
     end = data.get("machine_end", {}).get("git")
     if end and end != m.get("git"):
         out.append("")

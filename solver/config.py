@@ -174,9 +174,9 @@ class SolverConfig:
         Rays from each hit point to each source its link saw partly hidden;
         0 takes each such link's own visible fraction.
     indirect_rays : int
-        Cosine rays per pixel into the leaves' reflected radiosity
-        (``final_gather.indirect_at``), shared among its ``subpixels`` cells
-        (at least one each); 0 gathers that over the links too.
+        Cosine rays from each gathered point into the leaves' reflected
+        radiosity (``final_gather.indirect_at``); 0 gathers that over the
+        links too.
     subpixels : int
         A camera's pixels (a path's frames' too) are each seen through a
         jittered subpixels x subpixels grid of rays, for its importance S and

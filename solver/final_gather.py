@@ -138,6 +138,44 @@ def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays):
     return H
 
 
+def representatives(root, shape, subpixels, rng):
+    """Which cell's gathered irradiance stands for each cell of a camera's image.
+
+    A pixel whose cells all see one root (one planar face, one side) has an
+    irradiance that varies smoothly over it: one of its cells, drawn at
+    random, is gathered for all (a point uniform over the pixel, since each
+    cell's ray is uniform in its cell). Where the cells see different roots
+    or nothing (an edge, a light's outline), every cell is gathered. The
+    emission stays each cell's own: a light's coverage is the cells'.
+
+    Parameters
+    ----------
+    root : (H * W,) int64
+        Root element each cell's ray sees (-1 for none), in
+        ``camera_rays(camera, subpixels)`` order.
+    shape : (int, int)
+        The image's (height, width) in pixels; H = height * subpixels.
+    subpixels : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (H * W,) int64
+        The cell whose gather each cell takes (itself where its pixel is cut).
+    """
+    height, width = shape
+    s = subpixels
+    # (height, width, s * s): each pixel's cells, from the row-major fine grid
+    cell = np.arange(height * s * width * s).reshape(height, s, width, s).transpose(
+        0, 2, 1, 3).reshape(height, width, s * s)
+    seen = root[cell]
+    whole = (seen == seen[..., :1]).all(axis=-1)
+    drawn = np.take_along_axis(cell, rng.integers(s * s, size=(height, width, 1)), axis=-1)
+    stand = np.empty(len(root), np.int64)
+    stand[cell] = np.where(whole[..., None], drawn, cell)
+    return stand
+
+
 def smooth_over_surfaces(H, key, normal, radius):
     """Average each pixel's value with its neighbours on the same surface, facing alike.
 

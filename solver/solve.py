@@ -12,7 +12,7 @@ from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
 from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
-from .final_gather import gather_at, indirect_at, smooth_over_surfaces
+from .final_gather import gather_at, indirect_at, representatives, smooth_over_surfaces
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, pixel_means, sensor_hits
 from .scene import Camera, CameraPath, ObjectImportance, Scene
@@ -452,23 +452,28 @@ def gathered_image(state, T, B, hits, shape):
 
     The emitted light comes over the links (``final_gather.gather_at``), the
     light the leaves reflect by rays into them (``final_gather.indirect_at``,
-    smoothed over each surface), unless ``config.indirect_rays`` is 0.
+    smoothed over each surface), unless ``config.indirect_rays`` is 0; both
+    at one cell of each pixel that sees one face only, at every cell of the
+    others (``final_gather.representatives``).
     """
     config, h = state.config, state.h
     with state.timer("gather"):
         row = np.searchsorted(T.leaves, hits.node)
         rng = np.random.default_rng(config.seed)
         E = state.E[h.surface[T.leaves]]
-        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node,
-                      hits.points, state.occluders, rng, config.gather_rays)
+        s = config.subpixels
+        seen = np.full(hits.n_rays, -1, np.int64)
+        seen[hits.ray] = np.arange(len(hits.ray))
+        root = np.where(seen >= 0, h.root[hits.node[np.maximum(seen, 0)]], -1)
+        stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s, rng)[hits.ray]]
+        at, take = np.unique(stand, return_inverse=True)
+        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node[at],
+                      hits.points[at], state.occluders, rng, config.gather_rays)[take]
         if config.indirect_rays:
             normal = h.normal[hits.node]
-            # a pixel's cells share its rays: the pixel's noise stays what it was, the
-            # cost too (the cells' 16 rays each made the Cornell gather 3.8x slower)
-            rays = max(1, round(config.indirect_rays / config.subpixels ** 2))
             reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
-                                    hits.points, normal, rng, rays)
-            H += on_pixels(hits, reflected, shape, h.surface[hits.node], normal)
+                                    hits.points[at], normal[at], rng, config.indirect_rays)
+            H += on_pixels(hits, reflected[take], shape, h.surface[hits.node], normal)
         image = np.zeros((hits.n_rays, B.shape[1]))
         image[hits.ray] = (E[row] + T.rho[row] * H) / np.pi
         return image.reshape(*shape, -1)

@@ -6,7 +6,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import analytic, make_surface, solve
-from solver.final_gather import indirect_at, smooth_over_surfaces
+from solver.final_gather import indirect_at, representatives, smooth_over_surfaces
 from solver.form_factors import point_to_polygon
 from solver.hierarchy import roots_from_scene
 from solver.importance_sources import camera_rays
@@ -168,3 +168,25 @@ def test_a_light_covers_its_projected_area_in_the_pixels(seed):
     centres = solve(scene, method="hr", tol=1e9, subpixels=1).stats["sensors"]["camera"]
     assert_allclose(np.array(centres["gathered"]) * np.pi * WIDTH * HEIGHT, 900.0, rtol=1e-9,
                     err_msg="one ray per pixel centre counts whole pixels")
+
+
+def test_a_pixel_on_one_face_gathers_at_one_cell_an_edge_pixel_at_all():
+    # a 2 x 3 pixel image at 2 x 2 cells: pixel (0, 1) is cut by an edge (roots 4 and 5),
+    # pixel (1, 2) half misses; every other pixel sees one root through all its cells
+    s, (height, width) = 2, (2, 3)
+    root = np.full((height * s, width * s), 4)
+    root[0, 3], root[3, 5] = 5, -1
+    stand = representatives(root.ravel(), (height, width), s, np.random.default_rng(0))
+    cells = stand.reshape(height, s, width, s).transpose(0, 2, 1, 3).reshape(height, width, 4)
+    own = np.arange(root.size).reshape(root.shape).reshape(height, s, width, s).transpose(
+        0, 2, 1, 3).reshape(height, width, 4)
+    cut = np.zeros((height, width), bool)
+    cut[0, 1] = cut[1, 2] = True
+    np.testing.assert_array_equal(cells[cut], own[cut])
+    whole = cells[~cut]
+    assert (whole == whole[:, :1]).all(), "one cell stands for the whole pixel"
+    assert (whole[:, :1] == own[~cut]).any(axis=1).all(), "and it is one of the pixel's own"
+    # the cell drawn is uniform over the pixel's four: over many draws each is taken
+    draws = np.stack([representatives(np.zeros(16, np.int64), (2, 2), 2,
+                                      np.random.default_rng(k))[0] for k in range(64)])
+    assert set(draws) == {0, 1, 4, 5}
