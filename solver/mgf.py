@@ -56,7 +56,9 @@ Surfaces
     are unique.
 Colour
     Every colour is held as CIE 1931 XYZ with Y = 1. ``cxy x y`` is (x/y, 1, (1-x-y)/y)
-    (x = 0, outside the spectrum locus but found in real scenes, is accepted);
+    (x = 0, outside the spectrum locus but found in real scenes, is accepted; one outside
+    x >= 0, y > 0, x + y <= 1, such as RenderPark's ``cxy 0 0``, is black, as RenderPark
+    reads it, with a warning);
     ``cspec`` (linear between its samples, zero outside its range) and ``cct T`` (Planck's
     law) are integrated at 1 nm over 380-780 nm against the CIE 1931 2-degree colour
     matching functions in the multi-lobe Gaussian fit of Wyman, Sloan and Shirley (JCGT
@@ -181,7 +183,7 @@ def blackbody_xyz(temperature):
 
 def xyz_to_rgb(xyz):
     """Linear RGB (3,) of luminance 1 with the chromaticity of XYZ (3,), out-of-gamut
-    channels raised to 0 (then rescaled to luminance 1).
+    channels raised to 0 (then rescaled to luminance 1); black (XYZ 0) stays 0.
 
     Examples
     --------
@@ -190,13 +192,16 @@ def xyz_to_rgb(xyz):
     """
     rgb = np.maximum(XYZ_TO_RGB @ xyz, 0.0)
     luminance = RGB_LUMINANCE @ rgb
-    return rgb / luminance if luminance > 0 else np.ones(3)
+    if luminance > 0:
+        return rgb / luminance
+    return np.zeros(3) if not xyz.any() else np.ones(3)
 
 
 class MGFWarning(UserWarning):
     """An MGF entity this reader does not support (reported once per keyword), a material
-    that reflects and transmits more than it receives (once per material), or a context
-    left open at the end of a file."""
+    that reflects and transmits more than it receives (once per material), a ``cxy``
+    outside the chromaticity triangle (read as black), or a context left open at the end
+    of a file."""
 
 
 @dataclass(frozen=True)
@@ -526,9 +531,15 @@ class _Reader:
     def _cxy(self, words):
         x, y = self.numbers(words, 2)
         # The specification asks for x, y > 0; real scenes have x = 0 (cube.mgf, graz.mgf).
-        if not (x >= 0 and y > 0 and x + y <= 1):
-            raise self.error("expected x >= 0, y > 0 and x + y <= 1")
-        self._set_colour(np.array([x / y, 1.0, (1 - x - y) / y]))
+        if x >= 0 and y > 0 and x + y <= 1:
+            self._set_colour(np.array([x / y, 1.0, (1 - x - y) / y]))
+            return
+        # RenderPark's scenes hold 'cxy 0 0', which it reads as black with a warning; so
+        # does this reader, so that they load as they render there
+        warnings.warn(MGFWarning(
+            f"{self.file}: line {self.line}: cxy {x:g} {y:g} is outside x >= 0, y > 0, "
+            "x + y <= 1; read as black, as RenderPark reads it"), stacklevel=4)
+        self.colour.xyz = np.zeros(3)
 
     def _cspec(self, words):
         if len(words) < 5:

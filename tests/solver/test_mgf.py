@@ -333,6 +333,19 @@ def test_material_reflecting_too_much_warns(tmp_path):
     assert_allclose(s.rho, 0.6, atol=1e-3)
 
 
+@pytest.mark.parametrize("cxy", ["0 0", "0.7 0.5", "-0.1 0.3"])
+def test_a_colour_out_of_range_is_black_with_a_warning(tmp_path, cxy):
+    # RenderPark's reading of e.g. 'cxy 0 0': black, and a warning naming file and line
+    text = (f"m dark =\n\tc\n\t\tcxy {cxy}\n\trd 0.6\n" + GREY + SQUARE
+            + "m dark\nf a b c d\nm grey\nf a b c d\n")
+    path = write(tmp_path, text)
+    with pytest.warns(MGFWarning, match=rf"{path}: line 3: cxy .* read as black") as caught:
+        scene = load_mgf(path)
+    assert len(caught) == 1
+    assert_allclose(surface(scene, "dark").rho, 0.0, atol=0)
+    assert_allclose(surface(scene, "grey").rho, 0.6, atol=1e-3)  # the next colour is its own
+
+
 def test_unclosed_context_warns(tmp_path):
     with pytest.warns(MGFWarning, match="1 'o' context"):
         load(tmp_path, GREY + SQUARE + "o box\nf a b c d\n")
@@ -348,7 +361,6 @@ def test_unclosed_context_warns(tmp_path):
     ("v x = y z", "v", "expected"),
     ("m nothing", "m", "material 'nothing' is not defined"),
     ("c nothing", "c", "colour 'nothing' is not defined"),
-    ("cxy 0.7 0.5", "cxy", "x + y <= 1"),
     ("cmix 1 R", "cmix", "colour 'R' is not defined"),
     ("cct -5", "cct", "> 0 K"),
     ("rd 1.5", "rd", "in [0, 1]"),
