@@ -32,12 +32,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import geometry
+from .cameras import camera_rays, path_cameras
 from .errors import SceneError
 from .hierarchy import roots_from_scene
-from .importance_sources import camera_rays, path_cameras, volume_rays
+from .importance_sources import volume_rays
 from .prepare import prepare_scene
-from .scene import Camera, CameraPath, ObjectImportance, ViewVolume
-from .solve import materials
+from .scene import Camera, CameraPath, ObjectImportance, ViewVolume, materials
 from .visibility import Occluders
 
 # Bounces before Russian roulette starts; after it a path survives with

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -11,15 +11,15 @@ from tqdm import tqdm
 from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
 from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
-from .errors import BudgetError, NonFiniteError, SceneError
-from .final_gather import gather_at, indirect_at, representatives, smooth_over_surfaces
-from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
-from .importance_sources import combine_sources, object_importance, pixel_means, sensor_hits
-from .scene import Camera, CameraPath, ObjectImportance, Scene
+from .errors import BudgetError, SceneError
+from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene, warm_start
+from .importance_sources import combine_sources
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
-from .solution import Solution, rgb
+from .scene import Scene, materials
+from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
+from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
 from .visibility import Occluders, enclosed
@@ -28,8 +28,25 @@ METHODS = ("uniform", "hr", "importance")
 
 
 @dataclass
+class Progress:
+    """What a solve has done so far: the counts stats.json reports."""
+
+    links_evaluated: int = 0
+    iterations: int = 0
+    residual: float = 0.0
+    importance_residual: float = 0.0
+    passes: int = 0
+    budget_reached: bool = False
+
+
+@dataclass
 class SolverState:
-    """What changes during a solve (the config does not)."""
+    """What changes during a solve (the config does not).
+
+    The scene and its geometry, the links and what each pass keeps for the
+    next (cluster transfers, enclosure, contacts, element values), the
+    sensors (``sensors.Sensors``) and the counts (``Progress``).
+    """
 
     config: SolverConfig
     scene: Scene
@@ -40,40 +57,15 @@ class SolverState:
     rho: np.ndarray
     E: np.ndarray
     timer: PhaseTimer
-    sources: tuple = ()
-    hits: list | None = None
-    pass_importance: tuple | None = None
-    links_evaluated: int = 0
+    sensors: Sensors
+    progress: Progress = field(default_factory=Progress)
     links: Links | None = None
     clusters: ClusterTransfer | None = None
     enclosed_elements: np.ndarray | None = None
     B_elements: np.ndarray | None = None
     I_elements: np.ndarray | None = None
-    iterations: int = 0
-    residual: float = 0.0
-    importance_residual: float = 0.0
-    passes: int = 0
-    budget_reached: bool = False
-    at_min_area: int = 0
     contacts: ContactSegments | None = None
     contact: np.ndarray | None = None
-
-
-def materials(scene, grey_channels=True):
-    """Reflectance and emission per surface: two (s, c) float64 arrays.
-
-    c is 1 when every reflectance and emission is grey (and ``grey_channels``):
-    the three channels would be three copies of one solve.
-    """
-    rho = np.array([s.rho for s in scene.surfaces], dtype=np.float64)
-    E = np.array([s.E for s in scene.surfaces], dtype=np.float64)
-    bad = ~(np.isfinite(rho).all(axis=1) & np.isfinite(E).all(axis=1))
-    if bad.any():
-        # a Surface built in code skips the loader's checks; NaN would spread to every leaf
-        raise NonFiniteError(f"surface {scene.surfaces[int(np.argmax(bad))].name!r} has a "
-                             "non-finite reflectance or emission")
-    grey = np.all(rho == rho[:, :1]) and np.all(E == E[:, :1])
-    return (rho[:, :1], E[:, :1]) if grey and grey_channels else (rho, E)
 
 
 def link_budget(config):
@@ -88,16 +80,6 @@ def all_pairs(ids):
     r, s = np.meshgrid(ids, ids, indexing="ij")
     off = r != s
     return r[off], s[off]
-
-
-def _warm_start(h, previous, leaves):
-    """Leaf start values from the last pass: new children take their parent's value.
-
-    A pass splits only elements that existed before it, so one level suffices.
-    """
-    if previous is None:
-        return None
-    return np.concatenate([previous, previous[h.parent[len(previous):]]])[leaves]
 
 
 def leaf_enclosure(state):
@@ -136,59 +118,12 @@ def solve_radiosity(state, rtol=None):
     E_leaf = state.E[state.h.surface[T.leaves]]
     with state.timer("solve"):
         B, iterations, residual = solve_fixed_point(
-            T.bounce, E_leaf, _warm_start(state.h, state.B_elements, T.leaves),
+            T.bounce, E_leaf, warm_start(state.h, state.B_elements, T.leaves),
             rtol or state.config.solve_rtol, state.config.max_iterations)
-    state.iterations += iterations
-    state.residual = residual
+    state.progress.iterations += iterations
+    state.progress.residual = residual
     state.B_elements = T.pull(B)
     return T, B
-
-
-def direct_fields(state):
-    """Direct importance S of each source on the current leaves: list of (n_l,) float64.
-
-    Sensor rays are traced once (the first call) and their hits re-located
-    in the refined leaves on later calls.
-    """
-    with state.timer("importance"):
-        if state.hits is None:
-            config = state.config
-            # the pixels' jitter is a stream of its own: a volume's viewers do not depend on it
-            rng, pixel_rng = (np.random.default_rng(s) for s in (config.seed, [config.seed, 1]))
-            state.hits = [None if isinstance(src, ObjectImportance) else
-                          sensor_hits(src, state.scene, state.h, state.tris, state.occluders, rng,
-                                      config.subpixels, pixel_rng)
-                          for src in state.sources]
-        return [object_importance(src, state.scene, state.h) if hits is None else
-                combine_sources([frame.density(state.h) for frame in hits], state.scene.combine)
-                for src, hits in zip(state.sources, state.hits)]
-
-
-def solve_importance(state, T, S, warm=True, rtol=None):
-    """Solve the adjoint I = S + bounce_adjoint(I) on the same links.
-
-    Parameters
-    ----------
-    state : SolverState
-    T : Transport
-    S : (n_l,) float64
-        Direct importance, 1/(sr m^2).
-    warm : bool
-        Start from the previous pass's combined importance.
-
-    Returns
-    -------
-    (n_l, c) float64
-    """
-    S3 = np.repeat(S[:, None], state.rho.shape[1], axis=1)
-    x0 = _warm_start(state.h, state.I_elements, T.leaves) if warm else None
-    with state.timer("solve"):
-        I, iterations, residual = solve_fixed_point(
-            T.bounce_adjoint, S3, x0, rtol or state.config.solve_rtol,
-            state.config.max_iterations)
-    state.iterations += iterations
-    state.importance_residual = residual
-    return I
 
 
 def initial_links(state):
@@ -210,7 +145,7 @@ def initial_links(state):
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
                           f"of {link_budget(config)} (raise --max-links or lower --level)")
     with state.timer("links"), _bar(config, len(receiver), "linking") as bar:
-        state.links_evaluated += len(receiver)
+        state.progress.links_evaluated += len(receiver)
         state.links = evaluate_batches(h, receiver, source, state.occluders, state.rng,
                                        config, bar)
 
@@ -236,7 +171,7 @@ def pass_error(state, T, B):
         S = combine_sources(direct_fields(state), state.scene.combine)
         I = solve_importance(state, T, S, rtol=_pass_rtol(config))
         state.I_elements = T.pull(I)
-        state.pass_importance = S, I
+        state.sensors.pass_importance = S, I
         importance, oracle = state.I_elements, config.oracle
         threshold = tol * float((T.leaf_area * S) @ B.mean(axis=1))
     error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
@@ -257,21 +192,20 @@ def refine_loop(state, min_area, on_pass=None):
             error, threshold, element_error = pass_error(state, T, B)
             if on_pass is not None:
                 snapshot = Solution.from_state(state.scene, config, state, T, B, peak_memory_mb())
-                if state.pass_importance is not None:
-                    attach_importance(snapshot, state, T, *state.pass_importance)
+                if state.sensors.pass_importance is not None:
+                    attach_importance(snapshot, state, T, *state.sensors.pass_importance)
                 on_pass(snapshot)
             with state.timer("links"):
                 state.links, report = refine(state.h, state.links, error, threshold,
                                              state.occluders, state.rng, config, min_area,
                                              link_budget(config), element_error)
                 state.contact = extend_crossed(state.h, state.contact, state.contacts)
-            state.passes += 1
-            state.links_evaluated += report.evaluated
-            state.at_min_area = report.at_min_area
+            state.progress.passes += 1
+            state.progress.links_evaluated += report.evaluated
             bar.update(1)
             bar.set_postfix(links=len(state.links), elements=len(state.h))
             if report.budget_reached:
-                state.budget_reached = True
+                state.progress.budget_reached = True
                 print(f"hradviz: link budget of {link_budget(config)} reached: refinement "
                       "stopped before the tolerance was met", file=sys.stderr)
                 break
@@ -336,8 +270,8 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
             occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
     state = SolverState(config, prepared, h, triangles, occluders,
                         np.random.default_rng(config.seed), rho, E, timer,
-                        sources=select_sources(prepared, config))
-    if method == "importance" and not state.sources:
+                        Sensors(select_sources(prepared, config)))
+    if method == "importance" and not state.sensors.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
                          field="importance")
     min_area = (config.min_area if config.min_area is not None
@@ -353,13 +287,14 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     # Solution.transport keeps the operator solved with
     T, B = solve_radiosity(state)
     solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
-    if state.sources:
+    if state.sensors.sources:
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
     solution.stats.update(roots=int(len(state.h.roots)), clusters=int(state.h.is_cluster.sum()),
                           **array_bytes(state, T))
     solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
                           rays=occluders.rays, sensor_rays=occluders.sensor_rays,
-                          rays_per_link=round(occluders.rays / max(state.links_evaluated, 1), 2))
+                          rays_per_link=round(occluders.rays
+                                              / max(state.progress.links_evaluated, 1), 2))
     return solution
 
 
@@ -404,114 +339,3 @@ def select_sources(scene, config):
     return tuple(by_name[n] for n in config.importance)
 
 
-def add_sensors(solution, state, T, B):
-    """Per source: <S, B>, <I, E>, the link error estimate and, for cameras, the image mean.
-
-    Also the cell fields ``importance`` (combined), ``direct_importance`` and
-    ``error`` (the link error each leaf receives, shared by area among the
-    leaves under a link's receiver).
-    """
-    fields = direct_fields(state)
-    E_leaf = state.E[state.h.surface[T.leaves]]
-    sensors, importance = {}, []
-    for src, S, hits in zip(state.sources, fields, state.hits):
-        I = solve_importance(state, T, S, warm=False)
-        importance.append(I)
-        per_channel = link_error_channels(state, T, I)
-        sensors[src.name] = {
-            "type": type(src).__name__, "direct": rgb((T.leaf_area * S) @ B).tolist(),
-            "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
-            "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
-        if isinstance(src, CameraPath):
-            # <S, B> of a path is of its frames' combined S; what the path shows is the
-            # mean over its frames of each frame's mean radiance
-            frames = [(T.leaf_area * frame.density(state.h)) @ B for frame in hits]
-            sensors[src.name]["frames_mean"] = rgb(np.mean(frames, axis=0)).tolist()
-        if isinstance(src, Camera):
-            # the pixel rays are the camera's importance rays, already traced
-            s = state.config.subpixels
-            width, height = src.resolution
-            image = pixel_means(rgb(hits[0].radiance(state.h, T.leaves, B)), src, s)
-            sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
-            if state.config.final_gather:
-                cells = gathered_image(state, T, B, hits[0], (height * s, width * s))
-                image = pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), src, s)
-                sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
-            solution.images[src.name] = image
-    S_all = combine_sources(fields, state.scene.combine)
-    I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
-    attach_importance(solution, state, T, S_all, I_all)
-    solution.stats["sensors"] = sensors
-    for name, mean in zip(solution.stats["surfaces"],
-                          solution.surface_mean(solution.fields["importance"])):
-        solution.stats["surfaces"][name]["importance"] = mean.tolist()
-
-
-def gathered_image(state, T, B, hits, shape):
-    """(H, W, c) float64, W/(m^2 sr): a camera's radiance by final gather, per ray cell.
-
-    The emitted light comes over the links (``final_gather.gather_at``), the
-    light the leaves reflect by rays into them (``final_gather.indirect_at``,
-    smoothed over each surface), unless ``config.indirect_rays`` is 0; both
-    at one cell of each pixel that sees one face only, at every cell of the
-    others (``final_gather.representatives``).
-    """
-    config, h = state.config, state.h
-    with state.timer("gather"):
-        row = np.searchsorted(T.leaves, hits.node)
-        rng = np.random.default_rng(config.seed)
-        E = state.E[h.surface[T.leaves]]
-        s = config.subpixels
-        seen = np.full(hits.n_rays, -1, np.int64)
-        seen[hits.ray] = np.arange(len(hits.ray))
-        root = np.where(seen >= 0, h.root[hits.node[np.maximum(seen, 0)]], -1)
-        stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s, rng)[hits.ray]]
-        at, take = np.unique(stand, return_inverse=True)
-        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node[at],
-                      hits.points[at], state.occluders, rng, config.gather_rays)[take]
-        if config.indirect_rays:
-            normal = h.normal[hits.node]
-            reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
-                                    hits.points[at], normal[at], rng, config.indirect_rays)
-            H += on_pixels(hits, reflected[take], shape, h.surface[hits.node], normal)
-        image = np.zeros((hits.n_rays, B.shape[1]))
-        image[hits.ray] = (E[row] + T.rho[row] * H) / np.pi
-        return image.reshape(*shape, -1)
-
-
-def on_pixels(hits, H, shape, surface, normal):
-    """``H`` (k, c) at a camera's hit points, smoothed over each surface in its image."""
-    def image(values, empty):
-        out = np.full((hits.n_rays, *values.shape[1:]), empty, values.dtype)
-        out[hits.ray] = values
-        return out.reshape(*shape, *values.shape[1:])
-    smooth = smooth_over_surfaces(image(H, 0.0), image(surface, -1), image(normal, 0.0),
-                                  max(1, round(TOLERANCES.gather_blur * shape[1])))
-    return smooth.reshape(-1, H.shape[1])[hits.ray]
-
-
-def attach_importance(solution, state, T, S, I):
-    """The cell fields ``importance``, ``direct_importance`` and ``error`` of a solution.
-
-    ``error`` is the link error each leaf receives, shared by area among the
-    leaves under a link's receiver; ``solution.link_error`` keeps it per link.
-
-    Parameters
-    ----------
-    solution : Solution
-    state : SolverState
-    T : Transport
-    S : (n_l,) float64, 1/(sr m^2)
-    I : (n_l, c) float64, 1/(sr m^2)
-    """
-    error = link_error_channels(state, T, I).mean(axis=1)
-    density = np.bincount(state.links.receiver, error, minlength=len(state.h)) / state.h.area
-    solution.fields.update(importance=rgb(I), direct_importance=S,
-                           error=T.P @ density * T.leaf_area)
-    solution.link_error = error
-
-
-def link_error_channels(state, T, I):
-    """(L, c) float64: e_ij = A_i I_i rho_i dF_ij B_j per channel, with the config's oracle."""
-    return link_error(state.h, state.links, T, state.B_elements, T.pull(I),
-                      oracle=state.config.oracle)

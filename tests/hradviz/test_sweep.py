@@ -130,7 +130,7 @@ def squares_camera_truth():
     import numpy as np
 
     from solver.form_factors import point_to_polygon
-    from solver.importance_sources import camera_rays
+    from solver.cameras import camera_rays
     from solver.scene import Camera
 
     cam = Camera("cam", np.array([0.5, 0.5, 0.6]), np.array([0.5, 0.5, 0.0]),

@@ -6,9 +6,9 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import analytic, make_surface, path_tracing
-from solver.form_factors import point_to_polygon
-from solver.importance_sources import camera_rays
+from solver.cameras import camera_rays
 from solver.errors import SceneError
+from solver.form_factors import point_to_polygon
 from solver.path_tracing import trace_object, trace_sensor, trace_source
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 

@@ -1,0 +1,140 @@
+"""Camera geometry: a pinhole camera's frame and pixel rays, and the cameras of a path.
+
+The sensors (``importance_sources``), the path tracer and the plotting all
+take a camera's basis from ``camera_frame``, so the picture, the frustum
+drawn and the importance rays agree.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .scene import Camera
+
+
+def camera_frame(camera):
+    """Eye, unit forward, right and up vectors of a camera.
+
+    Parameters
+    ----------
+    camera : Camera
+
+    Returns
+    -------
+    eye, forward, right, up : (3,) float64
+        The eye in m; ``right`` = forward x camera.up and ``up`` = right x forward,
+        both unit: a right-handed frame looking down ``forward``.
+    """
+    eye = np.asarray(camera.eye, float)
+    forward = np.asarray(camera.target, float) - eye
+    forward /= np.linalg.norm(forward)
+    right = np.cross(forward, np.asarray(camera.up, float))
+    right /= np.linalg.norm(right)
+    return eye, forward, right, np.cross(right, forward)
+
+
+def camera_rays(camera, subpixels=1, jitter=None):
+    """Primary rays of a pinhole camera through its pixels, or a grid of cells in each.
+
+    Parameters
+    ----------
+    camera : Camera
+        ``fov`` is the vertical field of view in degrees; aspect = width / height.
+    subpixels : int
+        Each pixel is cut into a subpixels x subpixels grid of cells, one ray
+        each: the rays of a camera of ``subpixels`` times the resolution.
+    jitter : (2, ..., H, W) float64 in [0, 1), optional
+        Where in each cell its ray passes (x to the right, y down), H and W
+        the cells' rows and columns; leading axes give several rays per cell.
+        None: through the cell's centre. Uniform jitter in every cell is
+        stratified sampling of each pixel's area.
+
+    Returns
+    -------
+    origins : (N, 3) float64, m
+        On the near plane (the eye when ``near`` is 0); N = cells times the
+        jitter's leading sizes.
+    directions : (N, 3) float64
+        Unit directions in row-major cell order, cell (0, 0) top left and
+        rows top to bottom, so that per-ray values reshape to (..., H, W);
+        the leading axes of ``jitter`` come first.
+    """
+    width, height = camera.resolution
+    W, H = width * subpixels, height * subpixels
+    eye, forward, right, up = camera_frame(camera)
+    half = np.tan(np.radians(camera.fov) / 2)
+    jx, jy = (0.5, 0.5) if jitter is None else jitter
+    # rows are the slow index: y varies over rows, x within a row
+    x = (2 * (np.arange(W) + jx) / W - 1) * half * width / height * np.ones((H, 1))
+    y = (1 - 2 * (np.arange(H)[:, None] + jy) / H) * half * np.ones(W)
+    d = forward + x[..., None] * right + y[..., None] * up
+    d = d.reshape(-1, 3)
+    d /= np.linalg.norm(d, axis=1)[:, None]
+    near = camera.near / (d @ forward)
+    return eye + near[:, None] * d, d
+
+
+def pixel_means(values, camera, subpixels):
+    """Per-pixel means of per-cell values: the box filter over each pixel's cells.
+
+    Parameters
+    ----------
+    values : (H * W, c) float64
+        One value per cell of ``camera_rays(camera, subpixels)``, in its order.
+    camera : Camera
+    subpixels : int
+
+    Returns
+    -------
+    (height, width, c) float64
+    """
+    width, height = camera.resolution
+    s = subpixels
+    return values.reshape(height, s, width, s, -1).mean(axis=(1, 3))
+
+
+def pixel_jitter(camera, subpixels, rng):
+    """(2, H, W) float64: a uniform place in each cell of ``camera_rays(camera, subpixels)``."""
+    width, height = camera.resolution
+    return rng.random((2, height * subpixels, width * subpixels))
+
+
+def _hermite(points, s):
+    """Catmull-Rom spline through ``points`` (k, 3) at keyframe parameters ``s`` (f,).
+
+    Hermite form with np.gradient tangents (central inside, one-sided at the
+    ends, i.e. uniform Catmull-Rom): at integer ``s`` the basis is exactly
+    (1, 0, 0, 0) or (0, 0, 1, 0), so keyframes are reproduced bit for bit.
+    """
+    if len(points) == 1:
+        return np.repeat(points, len(s), axis=0)
+    tangent = np.gradient(points, axis=0)
+    seg = np.minimum(np.floor(s).astype(np.int64), len(points) - 2)
+    t = (s - seg)[:, None]
+    h00, h10 = 2 * t**3 - 3 * t**2 + 1, t**3 - 2 * t**2 + t
+    h01, h11 = -2 * t**3 + 3 * t**2, t**3 - t**2
+    return (h00 * points[seg] + h10 * tangent[seg]
+            + h01 * points[seg + 1] + h11 * tangent[seg + 1])
+
+
+def path_cameras(path):
+    """The ``frames`` cameras of an animation path.
+
+    Parameters
+    ----------
+    path : CameraPath
+        Keyframe eyes and targets (k, 3) float64, m.
+
+    Returns
+    -------
+    list of Camera
+        Eyes and targets on uniform Catmull-Rom splines through the keyframes,
+        frame 0 at the first keyframe and the last frame at the last, frames
+        spread evenly in keyframe parameter; named ``f"{path.name}[{i}]"``.
+    """
+    eyes, targets = np.asarray(path.eyes, float), np.asarray(path.targets, float)
+    k, frames = len(eyes), path.frames
+    # integer numerator first: frames that fall on a keyframe get an exact integer s
+    s = (np.arange(frames) * (k - 1)) / max(frames - 1, 1)
+    e, t = _hermite(eyes, s), _hermite(targets, s)
+    return [Camera(f"{path.name}[{i}]", e[i], t[i], path.up, path.fov, path.resolution)
+            for i in range(frames)]
