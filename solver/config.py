@@ -13,6 +13,11 @@ class Tolerances:
     planarity : float
         Largest distance of a polygon vertex from its best-fit plane, as a
         fraction of the polygon's diameter.
+    split_planarity : float
+        An inline polygon bent by more than ``planarity`` but at most this
+        (the same fraction) is split into triangles with a warning, as
+        published scenes need (the Cornell box's red wall is 0.1% of its
+        diameter off its plane); beyond it the polygon is an error.
     min_face_area : float
         Smallest face area kept, as a fraction of the scene's bounding-box
         diagonal squared.
@@ -100,6 +105,7 @@ class Tolerances:
     """
 
     planarity: float = 1e-4
+    split_planarity: float = 0.01
     min_face_area: float = 1e-12
     merge_distance: float = 1e-7
     ray_offset: float = 1e-5

@@ -2,7 +2,21 @@
 from __future__ import annotations
 
 
-class SceneError(ValueError):
+class _Located:
+    """A message about a place in a scene file, on one line: file, table, field, what."""
+
+    def __init__(self, path, message, where=None, field=None):
+        self.path, self.where, self.field = str(path) or "<code>", where, field
+        self.message = message
+        parts = [self.path]
+        if where is not None:
+            parts.append(where)
+        if field is not None:
+            parts.append(f"field {field!r}")
+        super().__init__(": ".join(parts + [message]))
+
+
+class SceneError(_Located, ValueError):
     """A scene file that cannot be used as written.
 
     The message is one line naming the file, the table (surface or importance
@@ -34,15 +48,10 @@ class SceneError(ValueError):
     'must be in [0, 1)'
     """
 
-    def __init__(self, path, message, where=None, field=None):
-        self.path, self.where, self.field = str(path) or "<code>", where, field
-        self.message = message
-        parts = [self.path]
-        if where is not None:
-            parts.append(where)
-        if field is not None:
-            parts.append(f"field {field!r}")
-        super().__init__(": ".join(parts + [message]))
+
+class SceneWarning(_Located, UserWarning):
+    """A scene file the loader used after repairing it (a slightly bent polygon split into
+    triangles); one line, worded as ``SceneError``, with the same attributes."""
 
 
 class NonFiniteError(FloatingPointError):

@@ -70,7 +70,7 @@ def bounding_diagonal(vertex_arrays):
     return float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
 
 
-def polygon_faces(vertices, polygons, min_area, strict, error):
+def polygon_faces(vertices, polygons, min_area, strict, error, split=None):
     """Faces of polygons: triangles and planar convex quads as they are, the rest ear-clipped.
 
     Parameters
@@ -81,12 +81,16 @@ def polygon_faces(vertices, polygons, min_area, strict, error):
     min_area : float, m^2
         Polygons of this area or less are degenerate.
     strict : bool
-        True (inline polygons): a degenerate or non-planar polygon is an error.
+        True (inline polygons): a degenerate polygon is an error, and so is a
+        non-planar one, except one within ``TOLERANCES.split_planarity``,
+        which is triangulated and reported to ``split``.
         False (faces of mesh files): a non-planar polygon is triangulated and a
         degenerate one is kept as a fan of (near) zero-area triangles, which
         :func:`solver.prepare.prepare_scene` removes and reports.
     error : callable (int, str) -> Exception
         Builds the exception to raise for polygon number ``int``.
+    split : callable (int, str) -> None, optional
+        Told of each polygon a strict read splits into triangles, with why.
 
     Returns
     -------
@@ -100,7 +104,7 @@ def polygon_faces(vertices, polygons, min_area, strict, error):
         From ``error``, in either mode, for a polygon of fewer than 3 vertices or
         one that crosses itself (in the plane of its normal).
     """
-    blocks = [_faces_of_size(vertices, polygons, n, min_area, strict, error)
+    blocks = [_faces_of_size(vertices, polygons, n, min_area, strict, error, split)
               for n in np.unique(polygons.sizes)]
     owners = np.concatenate([np.empty(0, np.int64)] + [owner for owner, _ in blocks])
     faces = np.concatenate([np.empty((0, 4), np.int64)] + [face for _, face in blocks])
@@ -147,7 +151,7 @@ class _Shape:
                    (turn > 0).all(axis=1))
 
 
-def _faces_of_size(vertices, polygons, n, min_area, strict, error):
+def _faces_of_size(vertices, polygons, n, min_area, strict, error, split):
     """Faces (k, 4) int64 of the polygons of ``n`` vertices, and the polygon (k,) of each."""
     rows, index = polygons.of_size(n)
     if n < 3:
@@ -160,9 +164,17 @@ def _faces_of_size(vertices, polygons, n, min_area, strict, error):
         raise error(rows[j], f"has zero area ({shape.area[j]:.3g} m^2; faces need more than "
                              f"{min_area:.3g} m^2 in this scene)")
     if strict and not flat.all():
-        j = np.argmin(flat)
-        raise error(rows[j], f"is not planar: a vertex is {shape.bend[j]:.3g} of its diameter "
-                             f"off its plane (tolerance {TOLERANCES.planarity:g})")
+        bent = shape.bend > TOLERANCES.split_planarity
+        if bent.any():
+            j = np.argmax(bent)
+            raise error(rows[j], f"is not planar: a vertex is {shape.bend[j]:.3g} of its "
+                                 f"diameter off its plane (tolerance {TOLERANCES.planarity:g}; "
+                                 f"up to {TOLERANCES.split_planarity:g} it would be split into "
+                                 "triangles)")
+        for j in np.flatnonzero(~flat):
+            split(rows[j], f"is not planar (a vertex is {shape.bend[j]:.3g} of its diameter "
+                           f"off its plane, more than {TOLERANCES.planarity:g}): split into "
+                           "triangles")
     kept = (n == 3) | ((n == 4) & shape.convex & flat)
     fan = tiny & ~kept
     blocks = [_fan(rows[fan], index[fan])]

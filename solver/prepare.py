@@ -52,6 +52,9 @@ class SurfaceReport:
         Vertices removed because no face used them (any more).
     remesh : float or None, m
         The target edge length, when the surface was remeshed.
+    split : tuple of int
+        The scene's polygons the loader split into triangles for being
+        slightly bent (``Surface.split``).
     """
 
     name: str
@@ -65,6 +68,7 @@ class SurfaceReport:
     folded_faces: int = 0
     unreferenced_vertices: int = 0
     remesh: float | None = None
+    split: tuple[int, ...] = ()
 
     def __str__(self):
         changes = [f"{verb} {_plural(count, what)}" for verb, count, what in (
@@ -73,6 +77,9 @@ class SurfaceReport:
             ("removed", self.null_faces, "null face"),
             ("unfolded", self.folded_faces, "folded triangle"),
             ("removed", self.unreferenced_vertices, "unreferenced vertex")) if count]
+        if self.split:
+            changes.insert(0, f"split non-planar polygon{'s' if len(self.split) > 1 else ''} "
+                              f"{', '.join(map(str, self.split))} into triangles")
         if self.remesh is not None:
             changes.append(f"remeshed to {self.remesh:g} m edges")
         return (f"{self.name}: faces {self.faces_before} -> {self.faces_after}, vertices "
@@ -146,7 +153,7 @@ def prepare_surface(surface, diagonal, tolerances=TOLERANCES, path=IN_CODE):
         raise _nothing_left(path, surface)
     counts["null_faces"] += int(tiny.sum())
     report = SurfaceReport(surface.name, len(surface.faces), len(faces), len(surface.vertices),
-                           len(vertices), remesh=surface.remesh, **counts)
+                           len(vertices), remesh=surface.remesh, split=surface.split, **counts)
     return replace(surface, vertices=vertices, faces=faces), report
 
 

@@ -32,6 +32,9 @@ class Surface:
         (``faces[:, 3] == faces[:, 2]``), quads are planar and convex.
     remesh : float or None, m
         Target edge length of an isotropic remesh requested in the scene.
+    split : tuple of int
+        The polygons (numbered as in the scene file) the loader split into
+        triangles because they were slightly bent (``Tolerances.split_planarity``).
     """
 
     name: str
@@ -41,6 +44,7 @@ class Surface:
     vertices: np.ndarray
     faces: np.ndarray
     remesh: float | None = None
+    split: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)

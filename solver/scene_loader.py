@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Callable
@@ -43,7 +44,7 @@ from vtkmodules.util.numpy_support import vtk_to_numpy
 from vtkmodules.vtkCommonCore import vtkObject
 
 from .config import TOLERANCES
-from .errors import SceneError
+from .errors import SceneError, SceneWarning
 from .mgf import load_mgf, mgf_geometry
 from .polygons import Polygons, bounding_diagonal, polygon_faces
 from .scene import Camera, CameraPath, ObjectImportance, Scene, Surface, ViewVolume
@@ -265,10 +266,23 @@ class _Draft:
         return SceneError(self.path, f"{self.label(index)} {message}", self.where, self.field)
 
     def build(self, min_area):
-        """The validated Surface; ``min_area`` (m^2) is the zero-area threshold."""
-        faces = polygon_faces(self.vertices, self.polygons, min_area, self.strict, self.error)
+        """The validated Surface; ``min_area`` (m^2) is the zero-area threshold.
+
+        Each polygon split into triangles for being bent is a ``SceneWarning``
+        naming the file, the surface and the polygon, and is listed in the
+        Surface's ``split``.
+        """
+        split = []
+
+        def warn(index, message):
+            split.append(int(index))
+            warnings.warn(SceneWarning(self.path, f"{self.label(index)} {message}", self.where,
+                                       self.field), stacklevel=6)
+        faces = polygon_faces(self.vertices, self.polygons, min_area, self.strict, self.error,
+                              warn)
         return Surface(name=self.name, rho=self.rho, E=self.E, two_sided=self.two_sided,
-                       vertices=self.vertices, faces=faces, remesh=self.remesh)
+                       vertices=self.vertices, faces=faces, remesh=self.remesh,
+                       split=tuple(split))
 
 
 def _build(drafts, others=()):

@@ -1,9 +1,12 @@
 """``hradviz prepare SCENE``: one line per surface, exit status 0; bad input: status 2."""
 from __future__ import annotations
 
+import warnings
+
 import pytest
 
 from hradviz.cli import main
+from solver.errors import SceneWarning
 
 SCENE = """
 [scene]
@@ -49,3 +52,20 @@ def test_bad_scene_is_one_line_on_stderr_and_status_2(tmp_path, capsys, name, te
     out, err = capsys.readouterr()
     assert out == "" and err.count("\n") == 1 and "Traceback" not in err
     assert err.startswith(f"hradviz prepare: error: {path}: ") and expected in err
+
+
+def test_prepare_lists_a_polygon_split_for_being_bent(tmp_path, capsys):
+    # the published Cornell box's red wall, 0.1% of its diameter off its plane
+    path = tmp_path / "wall.toml"
+    path.write_text(SCENE.replace("[[0, 0, 1], [100, 0, 1], [100, 100, 1], [0, 100, 1]]",
+                                  "[[55.28, 0, 0], [54.96, 0, 55.92], [55.6, 54.88, 55.92], "
+                                  "[55.6, 54.88, 0]]").replace("remesh = 50\n", ""))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", SceneWarning)  # recorded (or shown by the CLI)
+        assert main(["prepare", str(path)]) == 0
+    out, err = capsys.readouterr()
+    floor, tile = out.splitlines()
+    assert tile == ("tile: faces 2 -> 2, vertices 4 -> 4: split non-planar polygon 0 into "
+                    "triangles")
+    said = err + "".join(str(w.message) for w in caught)
+    assert f"{path}: surface 'tile': field 'polygons': polygon 0 is not planar" in said

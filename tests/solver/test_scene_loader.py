@@ -16,7 +16,8 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose, assert_array_equal
 
 from hradviz.cli import main
-from solver.errors import SceneError
+from solver.errors import SceneError, SceneWarning
+from solver.prepare import prepare_scene
 from solver.mgf import RGB_LUMINANCE, load_mgf
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 from solver.scene_loader import load_scene, make_camera, make_surface
@@ -419,7 +420,8 @@ BAD_SCENES = [  # id, document (or function of the folder), where, field
     ("NaN coordinate", floor(polygons=[[[0, 0, math.nan]] + SQUARE[1:]]), FLOOR, "polygons"),
     ("infinite coordinate", floor(polygons=[[[math.inf, 0, 0]] + SQUARE[1:]]), FLOOR, "polygons"),
     ("string coordinate", floor(polygons=[[["0", 0, 0]] + SQUARE[1:]]), FLOOR, "polygons"),
-    ("non-planar quad", floor(polygons=[SQUARE[:3] + [[0, 1, 0.01]]]), FLOOR, "polygons"),
+    # a vertex 1.8% of the diameter off the plane: beyond the 1% that is split into triangles
+    ("non-planar quad", floor(polygons=[SQUARE[:3] + [[0, 1, 0.1]]]), FLOOR, "polygons"),
     ("zero-area triangle", floor(polygons=[[[0, 0, 0], [1, 0, 0], [2, 0, 0]]]), FLOOR, "polygons"),
     ("self-crossing polygon", floor(polygons=[[[0, 0, 0], [2, 0, 0], [2, 2, 0], [1, -1, 0],
                                                [0, 2, 0]]]), FLOOR, "polygons"),
@@ -702,3 +704,43 @@ def test_a_camera_near_plane_is_read_in_the_scene_unit(tmp_path):
     path = write(tmp_path, document)
     (camera,) = load_scene(path).importance
     assert camera.near == pytest.approx(0.05)  # 5 cm
+
+
+# --- Slightly bent polygons -----------------------------------------------------------------
+
+#: The published Cornell box's left (red) wall, mm: its fourth vertex is 0.1% of the wall's
+#: diameter off the plane of the other three.
+RED_WALL = [[552.8, 0.0, 0.0], [549.6, 0.0, 559.2], [556.0, 548.8, 559.2], [556.0, 548.8, 0.0]]
+
+
+def test_a_slightly_bent_polygon_is_split_with_a_warning(tmp_path):
+    document = {"scene": {"name": "wall", "unit": "mm"},
+                "surface": [{"name": "floor", "reflectance": 0.5,
+                             "polygons": [[[0, 0, 0], [0, 0, 559.2], [556, 0, 559.2],
+                                           [556, 0, 0]]]},
+                            {"name": "red_wall", "reflectance": 0.5,
+                             "polygons": [[[549.6, 10, 100], [549.6, 20, 100], [549.6, 10, 120]],
+                                          RED_WALL]}]}
+    path = write(tmp_path, document)
+    with pytest.warns(SceneWarning) as caught:
+        scene = load_scene(path)
+    (warning,) = caught
+    message = str(warning.message)
+    assert message.startswith(f"{path}: surface 'red_wall': field 'polygons': polygon 1 ")
+    assert "is not planar (a vertex is 0.00102 of its diameter" in message
+    assert "split into triangles" in message and "\n" not in message
+    wall = scene.surfaces[1]
+    assert wall.split == (1,) and scene.surfaces[0].split == ()
+    faces = wall.faces[1:]
+    assert (faces[:, 3] == faces[:, 2]).all() and len(faces) == 2, "two triangles"
+    # they are the quad's: its four corners, the area of its two halves either way within
+    # the bend (the two diagonals' splits differ by ~0.1% here)
+    corners = np.asarray(RED_WALL) / 1000
+    assert_allclose(np.sort(wall.vertices[np.unique(faces)], axis=0), np.sort(corners, axis=0))
+    a, b, c, d = corners
+    half = 0.5 * (np.linalg.norm(np.cross(b - a, c - a)) + np.linalg.norm(np.cross(c - a, d - a)))
+    t = wall.vertices[faces[:, :3]]
+    split_area = 0.5 * np.linalg.norm(np.cross(t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]), axis=1)
+    assert_allclose(split_area.sum(), half, rtol=2e-3)
+    (_, report) = prepare_scene(scene)[1]
+    assert "split non-planar polygon 1 into triangles" in str(report)
