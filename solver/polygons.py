@@ -209,6 +209,12 @@ def _clip(row, index, centred, normal, error):
 def _ear_clip(points, normal):
     """Triangulate a polygon in the plane of its normal; None if it is not simple.
 
+    A face with a hole written as a seam (MGF 2.0 allows it: the ring runs to the
+    hole along an edge, round the hole the other way, and back along the same edge)
+    is weakly simple: its seam edges coincide and the ring visits their ends twice.
+    It is clipped like any simple ring, an ear's own corners' second visits not
+    counting as vertices inside it.
+
     Parameters
     ----------
     points : (n, 3) float64, m
@@ -238,7 +244,12 @@ def _ear_clip(points, normal):
 
 
 def _simple(p):
-    """Whether a 2D ring (r, 2) has no two non-adjacent edges that cross or touch."""
+    """Whether a 2D ring (r, 2) is simple, or weakly simple by seams.
+
+    No two non-adjacent edges may cross or touch, except two that run between the
+    same two points in opposite directions (a seam) or that meet, not along a line,
+    at a point the ring visits twice (a seam's end).
+    """
     q = np.roll(p, -1, axis=0)
     edge = (q - p)[:, None]
     # [i, j]: the ends of edge j lie on both sides of (or on) the line through edge i.
@@ -249,21 +260,31 @@ def _simple(p):
     boxes_meet = ((lo[:, None] <= hi[None]) & (lo[None] <= hi[:, None])).all(axis=-1)
     step = _ring_steps(len(p))
     apart = (step > 1) & (step < len(p) - 1)
-    return not (straddles & straddles.T & boxes_meet & apart).any()
+    seam = _same(p, q) & _same(q, p)
+    collinear = (sides[0] == 0) & (sides[1] == 0)
+    at_visit = ((_same(p, p) | _same(p, q) | _same(q, p) | _same(q, q))
+                & ~collinear & ~collinear.T)
+    return not (straddles & straddles.T & boxes_meet & apart & ~seam & ~at_visit).any()
+
+
+def _same(a, b):
+    """(r, r) bool: whether point i of ``a`` (r, 2) is point j of ``b`` (r, 2)."""
+    return (a[:, None] == b[None]).all(axis=-1)
 
 
 def _best_ear(p, eps):
     """The corner of a 2D ring (r, 2) that is the best-shaped ear, or None if none is.
 
     An ear is a corner turning left (twice its area above ``eps``) whose triangle holds
-    no other vertex, even on its boundary (which keeps collinear vertices out of ears).
+    no other vertex, even on its boundary (which keeps collinear vertices out of ears);
+    a vertex at one of its corners is that corner visited again (a seam), not inside.
     """
     a, c = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
     corners = ((a, p), (p, c), (c, a))
     inside = np.logical_and.reduce(
         [_cross2((v - u)[:, None], p[None] - u[:, None]) >= -eps for u, v in corners])
     step = _ring_steps(len(p))
-    own = (step <= 1) | (step == len(p) - 1)
+    own = (step <= 1) | (step == len(p) - 1) | _same(a, p) | _same(p, p) | _same(c, p)
     twice = _cross2(p - a, c - p)
     valid = (twice > eps) & ~(inside & ~own).any(axis=1)
     if not valid.any():

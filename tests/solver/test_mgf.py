@@ -159,6 +159,43 @@ def test_polygons_are_split_keeping_their_orientation(tmp_path):
     assert (normal[:, 2] > 0).all()
 
 
+def vertices(names_and_points):
+    """MGF vertex definitions: ``v name =`` and its ``p``, for (name, (x, y, z)) pairs."""
+    return "".join(f"v {name} =\n\tp {x:g} {y:g} {z:g}\n" for name, (x, y, z) in names_and_points)
+
+
+#: A 4 x 4 floor (o0..o3) with square holes (h0..h3 at x, y 1-2, k0..k3 at 2.5-3.5), the
+#: holes wound clockwise, as the seams of MGF faces with holes run round them.
+FLOOR_HOLES = vertices([("o0", (0, 0, 0)), ("o1", (4, 0, 0)), ("o2", (4, 4, 0)),
+                        ("o3", (0, 4, 0)), ("h0", (1, 1, 0)), ("h1", (1, 2, 0)),
+                        ("h2", (2, 2, 0)), ("h3", (2, 1, 0)), ("k0", (2.5, 2.5, 0)),
+                        ("k1", (2.5, 3.5, 0)), ("k2", (3.5, 3.5, 0)), ("k3", (3.5, 2.5, 0))])
+
+
+@pytest.mark.parametrize("face, holes", [
+    ("o0 o1 o2 o3 o0 h0 h1 h2 h3 h0", [(1, 2)]),              # seam from the first corner
+    ("o1 o2 o3 o0 o1 h3 h0 h1 h2 h3", [(1, 2)]),              # from another corner, hole corner
+    ("o0 o1 o2 o3 o0 h0 h1 h2 k0 k1 k2 k3 k0 h2 h3 h0", [(1, 2), (2.5, 3.5)]),  # two holes
+])
+def test_a_face_with_holes_written_as_seams_is_triangulated(tmp_path, face, holes):
+    s = surface(load(tmp_path, GREY + FLOOR_HOLES + f"f {face}\n"), "grey")
+    assert (s.faces[:, 3] == s.faces[:, 2]).all(), "ear-clipped into triangles"
+    # the floor less its holes, every triangle facing up, none over a hole
+    assert_allclose(area(s), 16.0 - len(holes), rtol=1e-12)
+    a, normal = area_normal(corners(s))
+    assert (a > 0).all()
+    assert_allclose(normal, np.tile([0.0, 0.0, 1.0], (len(a), 1)), atol=1e-12)
+    centre = corners(s)[:, :3].mean(axis=1)
+    for lo, hi in holes:
+        assert not ((centre[:, :2] > lo) & (centre[:, :2] < hi)).all(axis=1).any()
+
+
+def test_a_face_crossing_itself_is_still_an_error(tmp_path):
+    # a bow tie: its edges cross where no vertex is, not a seam
+    with pytest.raises(SceneError, match="crosses itself"):
+        load(tmp_path, GREY + FLOOR_HOLES + "f o0 o1 o3 o2 h1\n")
+
+
 def test_line_continuation(tmp_path):
     text = GREY + SQUARE + "# a comment \\\n continued\nf a b \\\n  c d\n"
     (s,) = load(tmp_path, text).surfaces
