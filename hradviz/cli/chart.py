@@ -477,8 +477,10 @@ def aggregate(runs, key, measure):
         relative standard error of their references), ``default``, ``label``.
     """
     points = []
-    for value in dict.fromkeys(r["value"] for r in runs):
-        group = [r for r in runs if r["value"] == value]
+    # to 6 digits, as the CSV writes them: 1e-4 * sqrt(10)**2 is 0.0010000000000000002
+    same = {id(r): f"{float(r['value']):.6g}" if r["value"] is not None else None for r in runs}
+    for value in dict.fromkeys(same.values()):
+        group = [r for r in runs if same[id(r)] == value]
         x = np.array([float(r[key]) for r in group])
         y = np.array([float(r[measure]) for r in group])
         ok = np.isfinite(x) & np.isfinite(y)
