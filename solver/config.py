@@ -16,6 +16,11 @@ class Tolerances:
     planarity : float
         Largest distance of a polygon vertex from its best-fit plane, as a
         fraction of the polygon's diameter.
+    split_planarity : float
+        An inline polygon bent by more than ``planarity`` but at most this
+        (the same fraction) is split into triangles with a warning, as
+        published scenes need (the Cornell box's red wall is 0.1% of its
+        diameter off its plane); beyond it the polygon is an error.
     min_face_area : float
         Smallest face area kept, as a fraction of the scene's bounding-box
         diagonal squared.
@@ -108,6 +113,7 @@ class Tolerances:
     """
 
     planarity: float = 1e-4
+    split_planarity: float = 0.01
     min_face_area: float = 1e-12
     merge_distance: float = 1e-7
     ray_offset: float = 1e-5
@@ -210,8 +216,15 @@ class SolverConfig:
         Rays from each hit point to each source its link saw partly hidden;
         0 takes each such link's own visible fraction.
     indirect_rays : int
-        Cosine rays from each hit point into the leaves' reflected radiosity
-        (``final_gather.indirect_at``); 0 gathers that over the links too.
+        Cosine rays from each gathered point into the leaves' reflected
+        radiosity (``final_gather.indirect_at``); 0 gathers that over the
+        links too.
+    subpixels : int
+        A camera's pixels (a path's frames' too) are each seen through a
+        jittered subpixels x subpixels grid of rays, for its importance S and
+        its images, so that a small light or a thin edge gets the share of a
+        pixel it covers (one ray per pixel centre gave the Cornell light 88
+        pixels where it covers 95.7).
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -247,6 +260,7 @@ class SolverConfig:
     final_gather: bool = True
     gather_rays: int = 4
     indirect_rays: int = 16
+    subpixels: int = 2
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cameras import path_cameras  # noqa: F401 -- the name hradviz imports from here
+from .cameras import camera_rays, path_cameras, pixel_jitter  # noqa: F401 -- hradviz imports path_cameras from here
 from .errors import SceneError
 from .geometry import inward_edges
 
@@ -157,7 +157,7 @@ class Hits:
         return image
 
 
-def sensor_hits(source, scene, h, tris, occluders, rng):
+def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=None):
     """What a source senses, traced once: its frames (``source.sense``).
 
     Parameters
@@ -171,6 +171,14 @@ def sensor_hits(source, scene, h, tris, occluders, rng):
         Built from ``tris.triangles``.
     rng : numpy.random.Generator
         For sources whose rays are random (a volume's viewers).
+    subpixels : int
+        A camera's (and a path frame's) rays: ``subpixels`` x ``subpixels``
+        cells per pixel (``camera_rays``), so that S integrates each pixel's
+        area instead of sampling its centre.
+    pixel_rng : numpy.random.Generator, optional
+        Jitters each cell's ray uniformly in it (stratified sampling) when
+        there are several cells per pixel; None, or one cell per pixel:
+        through the cells' centres.
 
     Returns
     -------
@@ -186,12 +194,17 @@ def sensor_hits(source, scene, h, tris, occluders, rng):
     """
     seen = {"rays": False, "front": False, "any": False}
 
+    def pixel_rays(camera):
+        jitter = (None if pixel_rng is None or subpixels == 1 else
+                  pixel_jitter(camera, subpixels, pixel_rng))
+        return camera_rays(camera, subpixels, jitter)
+
     def trace(origins, directions):
         leaf, hit, points = _trace(h, tris, occluders, origins, directions)
         seen.update(rays=True, front=seen["front"] or bool((leaf >= 0).any()),
                     any=seen["any"] or bool(hit.any()))
         return Hits(leaf[leaf >= 0], points, len(leaf), np.flatnonzero(leaf >= 0))
-    frames = source.sense(scene, trace, rng)
+    frames = source.sense(scene, trace, rng, pixel_rays)
     if seen["rays"]:
         _check_seen(scene, source.name, source.seen_field, seen["front"], seen["any"])
     return frames

@@ -70,7 +70,7 @@ def bounding_diagonal(vertex_arrays):
     return float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
 
 
-def polygon_faces(vertices, polygons, min_area, strict, error):
+def polygon_faces(vertices, polygons, min_area, strict, error, split=None):
     """Faces of polygons: triangles and planar convex quads as they are, the rest ear-clipped.
 
     Parameters
@@ -81,12 +81,16 @@ def polygon_faces(vertices, polygons, min_area, strict, error):
     min_area : float, m^2
         Polygons of this area or less are degenerate.
     strict : bool
-        True (inline polygons): a degenerate or non-planar polygon is an error.
+        True (inline polygons): a degenerate polygon is an error, and so is a
+        non-planar one, except one within ``TOLERANCES.split_planarity``,
+        which is triangulated and reported to ``split``.
         False (faces of mesh files): a non-planar polygon is triangulated and a
         degenerate one is kept as a fan of (near) zero-area triangles, which
         :func:`solver.prepare.prepare_scene` removes and reports.
     error : callable (int, str) -> Exception
         Builds the exception to raise for polygon number ``int``.
+    split : callable (int, str) -> None, optional
+        Told of each polygon a strict read splits into triangles, with why.
 
     Returns
     -------
@@ -101,7 +105,7 @@ def polygon_faces(vertices, polygons, min_area, strict, error):
         one that crosses itself (in the plane of its normal, or a bow-tie whose loops'
         areas cancel: zero area, but not degenerate).
     """
-    blocks = [_faces_of_size(vertices, polygons, n, min_area, strict, error)
+    blocks = [_faces_of_size(vertices, polygons, n, min_area, strict, error, split)
               for n in np.unique(polygons.sizes)]
     owners = np.concatenate([np.empty(0, np.int64)] + [owner for owner, _ in blocks])
     faces = np.concatenate([np.empty((0, 4), np.int64)] + [face for _, face in blocks])
@@ -148,7 +152,7 @@ class _Shape:
                    (turn > 0).all(axis=1))
 
 
-def _faces_of_size(vertices, polygons, n, min_area, strict, error):
+def _faces_of_size(vertices, polygons, n, min_area, strict, error, split):
     """Faces (k, 4) int64 of the polygons of ``n`` vertices, and the polygon (k,) of each."""
     rows, index = polygons.of_size(n)
     if n < 3:
@@ -161,9 +165,17 @@ def _faces_of_size(vertices, polygons, n, min_area, strict, error):
         raise error(rows[j], f"has zero area ({shape.area[j]:.3g} m^2; faces need more than "
                              f"{min_area:.3g} m^2 in this scene)")
     if strict and not flat.all():
-        j = np.argmin(flat)
-        raise error(rows[j], f"is not planar: a vertex is {shape.bend[j]:.3g} of its diameter "
-                             f"off its plane (tolerance {TOLERANCES.planarity:g})")
+        bent = shape.bend > TOLERANCES.split_planarity
+        if bent.any():
+            j = np.argmax(bent)
+            raise error(rows[j], f"is not planar: a vertex is {shape.bend[j]:.3g} of its "
+                                 f"diameter off its plane (tolerance {TOLERANCES.planarity:g}; "
+                                 f"up to {TOLERANCES.split_planarity:g} it would be split into "
+                                 "triangles)")
+        for j in np.flatnonzero(~flat):
+            split(rows[j], f"is not planar (a vertex is {shape.bend[j]:.3g} of its diameter "
+                           f"off its plane, more than {TOLERANCES.planarity:g}): split into "
+                           "triangles")
     kept = (n == 3) | ((n == 4) & shape.convex & flat)
     fan = tiny & ~kept
     blocks = [_fan(rows[fan], index[fan])]
@@ -212,6 +224,12 @@ def _clip(row, index, centred, normal, error):
 def _ear_clip(points, normal):
     """Triangulate a polygon in the plane of its normal; None if it is not simple.
 
+    A face with a hole written as a seam (MGF 2.0 allows it: the ring runs to the
+    hole along an edge, round the hole the other way, and back along the same edge)
+    is weakly simple: its seam edges coincide and the ring visits their ends twice.
+    It is clipped like any simple ring, an ear's own corners' second visits not
+    counting as vertices inside it.
+
     Parameters
     ----------
     points : (n, 3) float64, m
@@ -241,7 +259,12 @@ def _ear_clip(points, normal):
 
 
 def _simple(p):
-    """Whether a 2D ring (r, 2) has no two non-adjacent edges that cross or touch."""
+    """Whether a 2D ring (r, 2) is simple, or weakly simple by seams.
+
+    No two non-adjacent edges may cross or touch, except two that run between the
+    same two points in opposite directions (a seam) or that meet, not along a line,
+    at a point the ring visits twice (a seam's end).
+    """
     q = np.roll(p, -1, axis=0)
     edge = (q - p)[:, None]
     # [i, j]: the ends of edge j lie on both sides of (or on) the line through edge i.
@@ -252,21 +275,31 @@ def _simple(p):
     boxes_meet = ((lo[:, None] <= hi[None]) & (lo[None] <= hi[:, None])).all(axis=-1)
     step = _ring_steps(len(p))
     apart = (step > 1) & (step < len(p) - 1)
-    return not (straddles & straddles.T & boxes_meet & apart).any()
+    seam = _same(p, q) & _same(q, p)
+    collinear = (sides[0] == 0) & (sides[1] == 0)
+    at_visit = ((_same(p, p) | _same(p, q) | _same(q, p) | _same(q, q))
+                & ~collinear & ~collinear.T)
+    return not (straddles & straddles.T & boxes_meet & apart & ~seam & ~at_visit).any()
+
+
+def _same(a, b):
+    """(r, r) bool: whether point i of ``a`` (r, 2) is point j of ``b`` (r, 2)."""
+    return (a[:, None] == b[None]).all(axis=-1)
 
 
 def _best_ear(p, eps):
     """The corner of a 2D ring (r, 2) that is the best-shaped ear, or None if none is.
 
     An ear is a corner turning left (twice its area above ``eps``) whose triangle holds
-    no other vertex, even on its boundary (which keeps collinear vertices out of ears).
+    no other vertex, even on its boundary (which keeps collinear vertices out of ears);
+    a vertex at one of its corners is that corner visited again (a seam), not inside.
     """
     a, c = np.roll(p, 1, axis=0), np.roll(p, -1, axis=0)
     corners = ((a, p), (p, c), (c, a))
     inside = np.logical_and.reduce(
         [_cross2((v - u)[:, None], p[None] - u[:, None]) >= -eps for u, v in corners])
     step = _ring_steps(len(p))
-    own = (step <= 1) | (step == len(p) - 1)
+    own = (step <= 1) | (step == len(p) - 1) | _same(a, p) | _same(p, p) | _same(c, p)
     twice = _cross2(p - a, c - p)
     valid = (twice > eps) & ~(inside & ~own).any(axis=1)
     if not valid.any():

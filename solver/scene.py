@@ -40,6 +40,9 @@ class Surface:
         (``faces[:, 3] == faces[:, 2]``), quads are planar and convex.
     remesh : float or None, m
         Target edge length of an isotropic remesh requested in the scene.
+    split : tuple of int
+        The polygons (numbered as in the scene file) the loader split into
+        triangles because they were slightly bent (``Tolerances.split_planarity``).
     """
 
     name: str
@@ -49,6 +52,7 @@ class Surface:
     vertices: np.ndarray
     faces: np.ndarray
     remesh: float | None = None
+    split: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -71,7 +75,7 @@ class ViewVolume(ImportanceSource):
     seen_field: ClassVar[str] = "min"
     seeded: ClassVar[bool] = True
 
-    def sense(self, scene, trace, rng):
+    def sense(self, scene, trace, rng, pixel_rays):
         """Its one frame: ``trace`` of its viewers' rays."""
         return [trace(*self.rays(rng))]
 
@@ -102,7 +106,7 @@ class ObjectImportance(ImportanceSource):
     label: ClassVar[str] = "object"
     seen_field: ClassVar[str] = "surfaces"
 
-    def sense(self, scene, trace, rng):
+    def sense(self, scene, trace, rng, pixel_rays):
         """Its one frame, uniform on its surfaces; a SceneError for a name that is no
         surface of ``scene``."""
         names = [s.name for s in scene.surfaces]

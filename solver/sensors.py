@@ -11,8 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cameras import pixel_means
 from .config import TOLERANCES
-from .final_gather import gather_at, indirect_at, smooth_over_surfaces
+from .final_gather import gather_at, indirect_at, representatives, smooth_over_surfaces
 from .hierarchy import warm_start
 from .importance_sources import combine_sources, direct_importance, sensor_hits
 from .refinement import link_error
@@ -48,9 +49,11 @@ def direct_fields(state):
     """
     with state.timer("importance"):
         if state.sensors.hits is None:
-            rng = np.random.default_rng(state.config.seed)
+            config = state.config
+            # the pixels' jitter is a stream of its own: a volume's viewers do not depend on it
+            rng, pixel_rng = (np.random.default_rng(s) for s in (config.seed, [config.seed, 1]))
             state.sensors.hits = [sensor_hits(src, state.scene, state.h, state.tris,
-                                              state.occluders, rng)
+                                              state.occluders, rng, config.subpixels, pixel_rng)
                                   for src in state.sensors.sources]
         return [direct_importance(frames, state.h, state.scene.combine)
                 for frames in state.sensors.hits]
@@ -101,13 +104,20 @@ def add_sensors(solution, state, T, B):
             "type": type(src).__name__, "direct": rgb((T.leaf_area * S) @ B).tolist(),
             "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
             "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
+        if len(hits) > 1:
+            # <S, B> of a camera path is of its frames' combined S; what the path shows is
+            # the mean over its frames of each frame's mean radiance
+            frames = [(T.leaf_area * frame.density(state.h)) @ B for frame in hits]
+            sensors[src.name]["frames_mean"] = rgb(np.mean(frames, axis=0)).tolist()
         if src.makes_image:
             # the pixel rays are the camera's importance rays, already traced
+            s = state.config.subpixels
             width, height = src.resolution
-            image = rgb(hits[0].radiance(state.h, T.leaves, B)).reshape(height, width, -1)
+            image = pixel_means(rgb(hits[0].radiance(state.h, T.leaves, B)), src, s)
             sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
             if state.config.final_gather:
-                image = rgb(gathered_image(state, T, B, hits[0], (height, width)))
+                cells = gathered_image(state, T, B, hits[0], (height * s, width * s))
+                image = pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), src, s)
                 sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
             solution.images[src.name] = image
     S_all = combine_sources(fields, state.scene.combine)
@@ -120,24 +130,32 @@ def add_sensors(solution, state, T, B):
 
 
 def gathered_image(state, T, B, hits, shape):
-    """(height, width, c) float64, W/(m^2 sr): a camera's radiance by final gather.
+    """(H, W, c) float64, W/(m^2 sr): a camera's radiance by final gather, per ray cell.
 
     The emitted light comes over the links (``final_gather.gather_at``), the
     light the leaves reflect by rays into them (``final_gather.indirect_at``,
-    smoothed over each surface), unless ``config.indirect_rays`` is 0.
+    smoothed over each surface), unless ``config.indirect_rays`` is 0; both
+    at one cell of each pixel that sees one face only, at every cell of the
+    others (``final_gather.representatives``).
     """
     config, h = state.config, state.h
     with state.timer("gather"):
         row = np.searchsorted(T.leaves, hits.node)
         rng = np.random.default_rng(config.seed)
         E = state.E[h.surface[T.leaves]]
-        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node,
-                      hits.points, state.occluders, rng, config.gather_rays)
+        s = config.subpixels
+        seen = np.full(hits.n_rays, -1, np.int64)
+        seen[hits.ray] = np.arange(len(hits.ray))
+        root = np.where(seen >= 0, h.root[hits.node[np.maximum(seen, 0)]], -1)
+        stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s, rng)[hits.ray]]
+        at, take = np.unique(stand, return_inverse=True)
+        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node[at],
+                      hits.points[at], state.occluders, rng, config.gather_rays)[take]
         if config.indirect_rays:
             normal = h.normal[hits.node]
             reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
-                                    hits.points, normal, rng, config.indirect_rays)
-            H += on_pixels(hits, reflected, shape, h.surface[hits.node], normal)
+                                    hits.points[at], normal[at], rng, config.indirect_rays)
+            H += on_pixels(hits, reflected[take], shape, h.surface[hits.node], normal)
         image = np.zeros((hits.n_rays, B.shape[1]))
         image[hits.ray] = (E[row] + T.rho[row] * H) / np.pi
         return image.reshape(*shape, -1)

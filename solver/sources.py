@@ -32,7 +32,7 @@ class ImportanceSource:
     makes_image: ClassVar[bool] = False
     seeded: ClassVar[bool] = False
 
-    def sense(self, scene, trace, rng):
+    def sense(self, scene, trace, rng, pixel_rays):
         """Its frames, each with ``density(h)``, its direct importance S on the leaves.
 
         Parameters
@@ -42,6 +42,9 @@ class ImportanceSource:
             Traces one set of its rays (``importance_sources.sensor_hits``).
         rng : numpy.random.Generator
             For random rays.
+        pixel_rays : callable (Camera) -> (origins (N, 3), directions (N, 3))
+            A camera's rays through its pixels' areas (``cameras.camera_rays``
+            with the solve's subpixels and jitter).
 
         Returns
         -------
