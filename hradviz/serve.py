@@ -17,7 +17,7 @@ import numpy as np
 
 from solver.scene import Camera, CameraPath
 
-from .plotting import EDGE_COLOR, FIELDS, _log_clim, find_camera, front_edges, new_plotter, plot
+from .plotting import EDGE_COLOR, FIELDS, log_clim, find_camera, front_edges, new_plotter, plot
 from .results import ResultError, as_result
 
 __all__ = ["Explorer", "build_app", "element_links"]
@@ -211,7 +211,7 @@ class Explorer:
         bar = dict(title=LINKS_TITLE, vertical=True, position_x=0.88, position_y=0.25,
                    width=0.08, height=0.5, fmt="%.0e", n_labels=3, color="black")
         return [pane.plotter.add_mesh(shown, scalars="error", log_scale=True,
-                                      clim=_log_clim(error), cmap=LINKS_CMAP, line_width=2,
+                                      clim=log_clim(error), cmap=LINKS_CMAP, line_width=2,
                                       lighting=False, reset_camera=False, pickable=False,
                                       nan_color=EDGE_COLOR, scalar_bar_args=bar)]
 

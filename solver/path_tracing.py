@@ -35,7 +35,6 @@ from . import geometry
 from .cameras import camera_rays, path_cameras
 from .errors import SceneError
 from .hierarchy import roots_from_scene
-from .importance_sources import volume_rays
 from .prepare import prepare_scene
 from .scene import Camera, CameraPath, ObjectImportance, ViewVolume, materials
 from .visibility import Occluders
@@ -321,7 +320,7 @@ def trace_volume(scene, volume, samples=16, seed=0, max_bounces=100):
         Paths per viewer ray.
     seed : int
         The solver's seed: the viewers are those a solve of this one source
-        with that seed draws (``volume_rays`` on ``default_rng(seed)``), so
+        with that seed draws (``ViewVolume.rays`` on ``default_rng(seed)``), so
         that the reference is of the same sensor; the paths take another
         stream of the same seed.
     max_bounces : int
@@ -337,7 +336,7 @@ def trace_volume(scene, volume, samples=16, seed=0, max_bounces=100):
     >>> trace_volume(scene, volume, samples=4, seed=1).mean  # doctest: +SKIP
     """
     tracer, rng = _Tracer.of(scene), np.random.default_rng([seed, 2])
-    origin, direction = volume_rays(volume, np.random.default_rng(seed))
+    origin, direction = volume.rays(np.random.default_rng(seed))
 
     def draw(k):
         L = tracer.along(np.repeat(origin, k, axis=0), np.repeat(direction, k, axis=0), rng,
