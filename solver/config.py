@@ -161,7 +161,9 @@ class SolverConfig:
     memory_budget_mb : float
         Default budget for the link and element arrays and their temporaries.
     seed : int
-        Seed of the visibility jitter: the same seed gives the same numbers.
+        Seed of every random draw (visibility jitter, a volume's viewers, the final
+        gather; ``numpy.random.SeedSequence(seed).spawn`` gives each its own stream):
+        the same seed gives the same numbers.
     max_iterations : int
         Cap on the transport iterations (gather + push-pull) per solve.
     solve_rtol : float

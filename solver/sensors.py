@@ -27,6 +27,9 @@ class Sensors:
     Attributes
     ----------
     sources : tuple of Camera, CameraPath, ViewVolume or ObjectImportance
+    rng, gather_rng : numpy.random.Generator
+        The streams of the sources' random rays (a volume's viewers) and of the
+        final gather, apart from each other's and the links'.
     hits : list or None
         Per source, its frames (``importance_sources.sensor_hits``), once
         ``direct_fields`` has traced them.
@@ -35,7 +38,9 @@ class Sensors:
         last refinement pass: what ``on_pass`` snapshots show.
     """
 
-    sources: tuple = ()
+    sources: tuple
+    rng: np.random.Generator
+    gather_rng: np.random.Generator
     hits: list | None = None
     pass_importance: tuple | None = None
 
@@ -48,9 +53,8 @@ def direct_fields(state):
     """
     with state.timer("importance"):
         if state.sensors.hits is None:
-            rng = np.random.default_rng(state.config.seed)
             state.sensors.hits = [sensor_hits(src, state.scene, state.h, state.tris,
-                                              state.occluders, rng)
+                                              state.occluders, state.sensors.rng)
                                   for src in state.sensors.sources]
         return [direct_importance(frames, state.h, state.scene.combine)
                 for frames in state.sensors.hits]
@@ -129,7 +133,7 @@ def gathered_image(state, T, B, hits, shape):
     config, h = state.config, state.h
     with state.timer("gather"):
         row = np.searchsorted(T.leaves, hits.node)
-        rng = np.random.default_rng(config.seed)
+        rng = state.sensors.gather_rng
         E = state.E[h.surface[T.leaves]]
         H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node,
                       hits.points, state.occluders, rng, config.gather_rays)

@@ -313,9 +313,11 @@ def prepare_state(scene, config):
         occluders = Occluders(triangles.triangles, threads=config.threads,
                               clear_roots=(unoccluded_roots(h, triangles.triangles)
                                            if config.shaft_test else None))
-    state = SolverState(config, prepared, h, triangles, occluders,
-                        np.random.default_rng(config.seed), rho, E, timer,
-                        Sensors(select_sources(prepared, config)))
+    # one seed, three independent streams: the links' jitter, the sensors' rays, the gather
+    links, sensors, gather = (np.random.default_rng(seed)
+                              for seed in np.random.SeedSequence(config.seed).spawn(3))
+    state = SolverState(config, prepared, h, triangles, occluders, links, rho, E, timer,
+                        Sensors(select_sources(prepared, config), sensors, gather))
     if config.method == "importance" and not state.sensors.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
                          field="importance")

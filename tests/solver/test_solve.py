@@ -71,3 +71,14 @@ def test_each_pass_reports_what_the_final_solution_reports():
     passes = []
     final = solve(analytic.parallel_squares(), tol=0.05, on_pass=passes.append, **QUIET)
     assert passes and all(set(p.stats) == set(final.stats) for p in passes)
+
+
+def test_one_seed_starts_independent_streams():
+    """The links' jitter, the sensors' rays and the final gather once each started a
+    generator of their own from the same seed: three copies of one stream."""
+    config = SolverConfig(seed=7, **QUIET)
+    state = prepare_state(analytic.parallel_squares(), config)
+    draws = [g.random(4) for g in (state.rng, state.sensors.rng, state.sensors.gather_rng)]
+    assert not any(np.array_equal(a, b) for i, a in enumerate(draws) for b in draws[i + 1:])
+    again = prepare_state(analytic.parallel_squares(), config)
+    assert_allclose(again.rng.random(4), draws[0], rtol=0, atol=0)
