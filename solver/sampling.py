@@ -233,3 +233,29 @@ def shrink_for_area(area, offset):
     """
     size = np.sqrt(np.maximum(area, 1e-300))
     return np.clip(np.maximum(TOLERANCES.sample_shrink, 3.0 * offset / size), 0.0, 0.5)
+
+
+def streams(seed):
+    """The independent random streams of one seed: the links' visibility jitter, the
+    sensors' random rays (a volume's viewers), the final gather and the pixels' jitter.
+
+    Spawned children of one ``SeedSequence``, so that no two start on the same
+    stream (three ``default_rng(seed)`` would be three copies of one), and the
+    path tracer can draw a volume's viewers as the solve does.
+
+    Parameters
+    ----------
+    seed : int
+
+    Returns
+    -------
+    links, sensors, gather, pixels : numpy.random.Generator
+
+    Examples
+    --------
+    >>> links, sensors, gather, pixels = streams(0)
+    >>> bool(links.random() != sensors.random())
+    True
+    """
+    return tuple(np.random.default_rng(child)
+                 for child in np.random.SeedSequence(seed).spawn(4))

@@ -28,6 +28,10 @@ class Sensors:
     Attributes
     ----------
     sources : tuple of Camera, CameraPath, ViewVolume or ObjectImportance
+    rng, gather_rng, pixel_rng : numpy.random.Generator
+        The streams of the sources' random rays (a volume's viewers), of the
+        final gather and of the pixels' jitter, apart from each other's and the
+        links' (``sampling.streams``).
     hits : list or None
         Per source, its frames (``importance_sources.sensor_hits``), once
         ``direct_fields`` has traced them.
@@ -36,7 +40,10 @@ class Sensors:
         last refinement pass: what ``on_pass`` snapshots show.
     """
 
-    sources: tuple = ()
+    sources: tuple
+    rng: np.random.Generator
+    gather_rng: np.random.Generator
+    pixel_rng: np.random.Generator
     hits: list | None = None
     pass_importance: tuple | None = None
 
@@ -49,11 +56,9 @@ def direct_fields(state):
     """
     with state.timer("importance"):
         if state.sensors.hits is None:
-            config = state.config
-            # the pixels' jitter is a stream of its own: a volume's viewers do not depend on it
-            rng, pixel_rng = (np.random.default_rng(s) for s in (config.seed, [config.seed, 1]))
             state.sensors.hits = [sensor_hits(src, state.scene, state.h, state.tris,
-                                              state.occluders, rng, config.subpixels, pixel_rng)
+                                              state.occluders, state.sensors.rng,
+                                              state.config.subpixels, state.sensors.pixel_rng)
                                   for src in state.sensors.sources]
         return [direct_importance(frames, state.h, state.scene.combine)
                 for frames in state.sensors.hits]
@@ -141,7 +146,7 @@ def gathered_image(state, T, B, hits, shape):
     config, h = state.config, state.h
     with state.timer("gather"):
         row = np.searchsorted(T.leaves, hits.node)
-        rng = np.random.default_rng(config.seed)
+        rng = state.sensors.gather_rng
         E = state.E[h.surface[T.leaves]]
         s = config.subpixels
         seen = np.full(hits.n_rays, -1, np.int64)

@@ -18,6 +18,7 @@ from .importance_sources import combine_sources
 from .links import Links, evaluate_batches
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
+from .sampling import streams
 from .scene import Camera, ObjectImportance, Scene, ViewVolume, materials
 from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
 from .solution import Solution
@@ -404,9 +405,9 @@ def prepare_state(scene, config, budget=None):
                               max_rays=budget.batch(memory.BYTES_PER_RAY),
                               clear_roots=(unoccluded_roots(h, triangles.triangles)
                                            if config.shaft_test else None))
-    state = SolverState(config, prepared, h, triangles, occluders,
-                        np.random.default_rng(config.seed), rho, E, timer, budget,
-                        Sensors(select_sources(prepared, config)))
+    links, sensors, gather, pixels = streams(config.seed)
+    state = SolverState(config, prepared, h, triangles, occluders, links, rho, E, timer, budget,
+                        Sensors(select_sources(prepared, config), sensors, gather, pixels))
     if config.method == "importance" and not state.sensors.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
                          field="importance")
