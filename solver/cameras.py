@@ -39,6 +39,10 @@ class Camera(ImportanceSource):
     seen_field: ClassVar[str] = "target"
     makes_image: ClassVar[bool] = True
 
+    def ray_budget(self):
+        """Its pixels, one frame (``ImportanceSource.ray_budget``)."""
+        return self.resolution[0] * self.resolution[1], 1, "pixels", "resolution"
+
     def sense(self, scene, trace, rng, pixel_rays):
         """Its one frame: ``trace`` of its pixel rays."""
         return [trace(*pixel_rays(self))]
@@ -63,6 +67,11 @@ class CameraPath(ImportanceSource):
     kind: ClassVar[str] = "path"
     label: ClassVar[str] = "camera path"
     seen_field: ClassVar[str] = "keyframes"
+
+    def ray_budget(self):
+        """Its pixels in each of its frames (``ImportanceSource.ray_budget``)."""
+        pixels = self.resolution[0] * self.resolution[1]
+        return pixels, self.frames, "pixels", "resolution or frames"
 
     def sense(self, scene, trace, rng, pixel_rays):
         """A frame per camera of the path, in order, traced one camera at a time (memory

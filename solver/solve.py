@@ -19,7 +19,7 @@ from .links import Links, evaluate_batches
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
 from .sampling import streams
-from .scene import Camera, ObjectImportance, Scene, ViewVolume, materials
+from .scene import Scene, materials
 from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
 from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
@@ -196,23 +196,19 @@ def check_cluster_weights(state, receiver, source):
                        f"simplify the scene (its {len(h.roots):,} faces are many small ones)")
 
 
-def check_sources(budget, sources):
-    """BudgetError before a camera's, a path's or a volume's rays are traced, if they would
-    not fit the budget (a MemoryBudget)."""
+def check_sources(budget, sources, subpixels=1):
+    """BudgetError before a source's rays are traced (``ImportanceSource.ray_budget``), if they
+    would not fit the budget (a MemoryBudget); each pixel casts ``subpixels**2`` rays."""
     for src in sources:
-        if isinstance(src, ObjectImportance):
+        count, frames, noun, setting = src.ray_budget()
+        if count == 0:
             continue
-        if isinstance(src, ViewVolume):
-            budget.check(f"the {src.samples} viewers of volume {src.name!r}",
-                         src.samples * memory.BYTES_PER_PIXEL, "lower its samples")
-            continue
-        pixels = float(src.resolution[0]) * src.resolution[1]
-        frames = getattr(src, "frames", 1)
-        kind = "camera" if isinstance(src, Camera) else "path"
-        budget.check(f"the {pixels:.4g} pixels" + (f" x {frames} frames" if frames > 1 else "")
-                     + f" of {kind} {src.name!r}",
-                     pixels * (memory.BYTES_PER_PIXEL + frames * memory.BYTES_PER_FRAME_PIXEL),
-                     "lower its resolution" + (" or frames" if frames > 1 else ""))
+        per_ray = subpixels ** 2 if noun == "pixels" else 1
+        frames_text = f" x {frames} frames" if frames > 1 else ""
+        budget.check(f"the {float(count):.4g} {noun}{frames_text} of {src.label} {src.name!r}",
+                     count * per_ray * (memory.BYTES_PER_PIXEL
+                                        + frames * memory.BYTES_PER_FRAME_PIXEL),
+                     f"lower its {setting}")
 
 
 def batch_config(config, budget):
@@ -348,7 +344,7 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
     config = batch_config(config, budget)
     if not isinstance(scene, Scene):
         raise SceneError("<code>", f"solve needs a solver.Scene, not {type(scene).__name__}")
-    check_sources(budget, select_sources(scene, config))
+    check_sources(budget, select_sources(scene, config), config.subpixels)
     state = prepare_state(scene, config, budget)
     h = state.h
     min_area = (config.min_area if config.min_area is not None

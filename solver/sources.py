@@ -32,6 +32,22 @@ class ImportanceSource:
     makes_image: ClassVar[bool] = False
     seeded: ClassVar[bool] = False
 
+    def ray_budget(self):
+        """What it traces, for the memory budget before any ray is made.
+
+        Returns
+        -------
+        count : int
+            Rays of one frame (a camera's pixels, a volume's viewers); 0 for a
+            source that casts none.
+        frames : int
+        noun : str
+            What the count counts ("pixels", "viewers").
+        setting : str
+            The field that lowers it.
+        """
+        return 0, 0, "rays", ""
+
     def sense(self, scene, trace, rng, pixel_rays):
         """Its frames, each with ``density(h)``, its direct importance S on the leaves.
 
