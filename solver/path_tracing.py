@@ -33,6 +33,9 @@ from .visibility import Occluders
 # Bounces before Russian roulette starts; after it a path survives with
 # probability min(1, max_c throughput_c), which keeps the estimator unbiased.
 _ROULETTE_AFTER = 3
+# Each root is cut into 4**_CELL_LEVEL cells for stratifying points in area
+# (``_area_points``): 64 strata on a one-quad wall.
+_CELL_LEVEL = 3
 
 
 @dataclass(frozen=True)
@@ -245,4 +248,174 @@ def _direct(occluders, emitters, normal, E, x, n, rng, shared=True):
     p_bounce = cos_x[lit] / np.pi if shared else 0.0
     H = np.zeros((len(x), E.shape[1]))
     H[lit] = E[root[lit]] / np.pi * (cos_x[lit] / (p_light + p_bounce))[:, None]
+    return H
+
+
+@dataclass(frozen=True)
+class TracedSurfaces:
+    """Path-traced mean irradiance over each surface of a scene.
+
+    Attributes
+    ----------
+    names : tuple of str
+    H : (s, c) float64, W/m^2
+        Mean irradiance over area-stratified points on each surface (both
+        sides of a two-sided one), from every direction: emitters, reflected
+        light, nothing from the sky.
+    stderr : (s, c) float64, W/m^2
+        Its standard error, over points and paths alike (``_stratified_stderr``).
+    B : (s, c) float64, W/m^2
+        ``E + rho H``: the mean radiosity the irradiance gives.
+    points : int
+        Per surface.
+    rays : int
+        Intersection and shadow rays cast.
+    """
+
+    names: tuple
+    H: np.ndarray
+    stderr: np.ndarray
+    B: np.ndarray
+    points: int
+    rays: int
+
+
+def trace_surfaces(scene, points=1024, samples=4, seed=0, max_bounces=100):
+    """Path-trace the mean irradiance over every surface, at area-sampled points.
+
+    Each point starts ``samples`` paths as if it were a vertex of
+    reflectance 1: its next-event estimate and the light its cosine-sampled
+    continuation finds are the irradiance, to within pi. Points are drawn
+    one per stratum of equal area over the surface's faces, so the plain mean
+    over points estimates the area mean.
+
+    Parameters
+    ----------
+    scene : Scene
+        Prepared here as the solver prepares it.
+    points : int
+        Points per surface (even), stratified in area (``_area_points``).
+    samples : int
+        Paths per point.
+    seed : int
+    max_bounces : int
+
+    Returns
+    -------
+    TracedSurfaces
+
+    Examples
+    --------
+    >>> from solver import load_scene
+    >>> traced = trace_surfaces(load_scene("data/cornell.toml"), points=256)  # doctest: +SKIP
+    >>> dict(zip(traced.names, traced.H[:, 0]))                               # doctest: +SKIP
+    """
+    if points < 2 or points % 2:
+        raise ValueError(f"points must be even and at least 2, not {points}")
+    prepared, _ = prepare_scene(scene)
+    h, tris = roots_from_scene(prepared)
+    occluders = Occluders(tris.triangles)
+    rho, E = (m[h.surface] for m in materials(prepared, grey_channels=False))
+    emitters = _Emitters.of(h, tris, E) if E.any() else None
+    rng = np.random.default_rng(seed)
+    root, x = _area_points(h, points, rng)
+    n = h.normal[root]
+    x, n = np.repeat(x, samples, axis=0), np.repeat(n, samples, axis=0)
+    H = irradiance_at(occluders, tris, h.normal, rho, E, emitters, x, n, rng, max_bounces)
+    # one value per point: its paths' mean, so the spread counts points and paths alike
+    per_point = H.reshape(-1, samples, H.shape[1]).mean(axis=1)
+    mean = per_point.reshape(-1, points, H.shape[1]).mean(axis=1)
+    stderr = _stratified_stderr(per_point, points)
+    rho_s, E_s = materials(prepared, grey_channels=False)
+    return TracedSurfaces(tuple(s.name for s in prepared.surfaces), mean, stderr,
+                          E_s + rho_s * mean, points, occluders.rays + occluders.sensor_rays)
+
+
+def _area_points(h, count, rng):
+    """``count`` points per surface, stratified in area over its roots' cells.
+
+    The roots are cut into ``4**_CELL_LEVEL`` cells each (``geometry.quadrature``,
+    whose order of cells follows the quadtree, so that consecutive cells are
+    neighbours), and the surface's cumulative cell area into ``count`` equal
+    strata, one point in each: consecutive points are neighbours in area.
+
+    Returns
+    -------
+    root : (s * count,) int64
+        The root each point lies on, surface by surface, stratum by stratum.
+    x : (s * count, 3) float64, m
+    """
+    roots = np.argsort(h.surface, kind="stable")
+    _, weight, cells = geometry.quadrature(h.vertices[roots], h.is_tri[roots], _CELL_LEVEL)
+    k = weight.shape[1]
+    owner = np.repeat(roots, k)
+    surface = h.surface[owner]
+    cumulative = np.cumsum((h.area[roots, None] * weight).ravel())
+    n_s = surface.max() + 1
+    start = np.searchsorted(surface, np.arange(n_s))
+    end = np.searchsorted(surface, np.arange(n_s), side="right")
+    low = np.where(start > 0, cumulative[np.maximum(start - 1, 0)], 0.0)
+    u = (np.arange(count) + rng.random((n_s, count))) / count
+    wanted = low[:, None] + u * (cumulative[end - 1] - low)[:, None]
+    cell = np.minimum(np.searchsorted(cumulative, wanted.ravel()), len(owner) - 1)
+    flat = cells.reshape(-1, 4, 3)
+    x = geometry.random_points(flat, 1, rng, index=cell)[:, 0]
+    return owner[cell], x
+
+
+def _stratified_stderr(y, count):
+    """(s, c) float64: the standard error of the mean of each surface's ``count``
+    stratified values y (s * count, c), from the differences of neighbouring
+    strata taken in pairs (collapsed strata: an upper bound on the variance)."""
+    y = y.reshape(-1, count // 2, 2, y.shape[1])
+    return np.sqrt(((y[:, :, 0] - y[:, :, 1]) ** 2).sum(axis=1)) / count
+
+
+def irradiance_at(occluders, tris, normal, rho, E, emitters, x, n, rng, max_bounces=100):
+    """(k, c) float64, W/m^2: one path-traced estimate of the irradiance at each point.
+
+    Parameters
+    ----------
+    occluders : Occluders
+    tris : SceneTriangles
+    normal : (r, 3) float64
+        The roots' normals.
+    rho, E : (r, c) float64
+        The roots' reflectance and emission, W/m^2.
+    emitters : _Emitters or None
+    x : (k, 3) float64, m
+        Points on surfaces.
+    n : (k, 3) float64
+        Their normals: the hemisphere the irradiance comes from.
+    rng : numpy.random.Generator
+    max_bounces : int
+    """
+    H = np.zeros((len(x), rho.shape[1]))
+    if emitters is not None:
+        H += _direct(occluders, emitters, normal, E, x, n, rng, shared=max_bounces > 1)
+    # a vertex of reflectance 1 reflects H / pi: what follows carries a throughput of pi
+    beta = np.full_like(H, np.pi)
+    origin, direction = x + occluders.offset * n, geometry.cosine_directions(rng, n)
+    p_bounce = np.einsum("ij,ij->i", direction, n) / np.pi
+    path = np.arange(len(x))
+    for bounce in range(1, max_bounces):
+        if not len(path):
+            break
+        v = _next_vertex(occluders, tris, normal, rho, E, origin, direction)
+        path, beta, p_bounce = path[v.ray], beta[v.ray], p_bounce[v.ray]
+        if emitters is not None:
+            p_light = emitters.density[v.root] * v.t ** 2 / v.cos
+            H[path] += beta * v.E / np.pi / (1.0 + p_light / p_bounce)[:, None]
+            H[path] += beta * v.rho / np.pi * _direct(occluders, emitters, normal, E, v.x,
+                                                        v.n, rng,
+                                                        shared=bounce < max_bounces - 1)
+        beta = beta * v.rho
+        survive = beta.max(axis=1) > 0
+        if bounce >= _ROULETTE_AFTER:
+            q = np.minimum(beta.max(axis=1) / np.pi, 1.0)
+            survive &= rng.random(len(path)) < q
+            beta = beta / np.where(q > 0, q, 1.0)[:, None]
+        path, beta, x_, n_ = path[survive], beta[survive], v.x[survive], v.n[survive]
+        origin, direction = x_ + occluders.offset * n_, geometry.cosine_directions(rng, n_)
+        p_bounce = np.einsum("ij,ij->i", direction, n_) / np.pi
     return H
