@@ -71,6 +71,9 @@ class Tolerances:
         width: 3 at 160 pixels (graz at 16 rays: the pixel noise 35% of the
         mean unsmoothed, 7% at 3 pixels), 13 at 640, where 3 left the walls
         mottled.
+    factor_level : int
+        Levels below each visibility cell of a link between faces at which
+        the closed-form point factor is integrated (``links._cell_factors``).
     cluster_separation : float
         A link with a cluster at one end is made when the ends are farther
         apart than this many times the clusters' radii (``clusters.initial_pairs``):
@@ -93,6 +96,7 @@ class Tolerances:
     parallel: float = 1e-9
     cluster_size: int = 8
     cluster_separation: float = 1.5
+    factor_level: int = 1
     gather_share: float = 1e-3
     gather_blur: float = 0.02
     weight_share: float = 1e-3

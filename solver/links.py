@@ -250,10 +250,10 @@ def _evaluate_faces(h, receiver, source, occluders, rng, config):
     if not pairs.any():
         return Links.empty()
     receiver, source = receiver[pairs], source[pairs]
-    x, w, lit, seen, straddles = _integration_domain(h, receiver, source, config.quadrature_level)
+    _, w, lit, seen, straddles = _integration_domain(h, receiver, source, config.quadrature_level)
     L, m = w.shape
     n_r, n_s = h.normal[receiver], h.normal[source]
-    F_points = np.where(w > 0, point_factors(x, n_r, seen, straddles), 0.0)
+    F_points = _cell_factors(h, receiver, source, seen, straddles, config.quadrature_level, m)
     k = max(1, config.rays_per_link // m)
     lit = lit.reshape(L, m, -1, 3)
     clear = occluders.clear_roots
@@ -346,6 +346,25 @@ def _integration_domain(h, receiver, source, quadrature_level):
     seen, straddles = clip_to_front(h.vertices[source], h.vertices[receiver, 0],
                                     h.normal[receiver])
     return x.reshape(L, m, 3), w.reshape(L, m), lit, seen, straddles
+
+
+def _cell_factors(h, receiver, source, seen, straddles, quadrature_level, m):
+    """(L, m) float64: the mean unoccluded point factor over the lit part of each cell.
+
+    The closed-form point factor costs no ray, so it is integrated over each
+    visibility cell at ``TOLERANCES.factor_level`` finer levels rather than
+    at the cell's centroid alone. Near a source's plane the factor rises
+    from zero to a peak within one cell, and the midpoint rule, on a hump,
+    overestimates: the museum's walls took 4-6% too much direct light from
+    the lights 0.1 m below the ceiling, at 16 points per link within 1%.
+    """
+    level = quadrature_level + TOLERANCES.factor_level
+    x, w, _, _, _ = _integration_domain(h, receiver, source, level)
+    F = np.where(w > 0, point_factors(x, h.normal[receiver], seen, straddles), 0.0)
+    # the finer cells of each cell are consecutive (geometry.quadrature)
+    w, F = w.reshape(len(w), m, -1), F.reshape(len(w), m, -1)
+    total = w.sum(axis=2)
+    return np.where(total > 0, (w * F).sum(axis=2) / np.where(total > 0, total, 1.0), 0.0)
 
 
 def _cast(lit, seen, n_r, n_s, k, occluders, rng, near=None):

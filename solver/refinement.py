@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clusters import split_self_links
+from .form_factors import clip_to_front, point_factors
 from .links import Links, evaluate_batches
 
 
@@ -39,7 +40,10 @@ def form_factor_error(links, oracle):
 
 
 def link_error(h, links, T, B, importance=None, oracle="bound"):
-    """e_ij = A_i I_i rho_i dF_ij B_j per link and colour channel.
+    """e_ij = A_i I_i rho_i (dF_ij B_j + dG_ij) per link and colour channel.
+
+    dG_ij is the error of gathering the source's mean radiosity where it is
+    not even (``source_variation``).
 
     For a link with a cluster at an end, A_i I_i rho_i is summed over the
     receiver's faces with the weights the transport hands them its irradiance
@@ -65,7 +69,48 @@ def link_error(h, links, T, B, importance=None, oracle="bound"):
     (L, c) float64
     """
     received, sent = _link_ends(h, links, T, B, importance)
-    return form_factor_error(links, oracle)[:, None] * received * sent
+    return received * (form_factor_error(links, oracle)[:, None] * sent
+                       + source_variation(h, links, B))
+
+
+def source_variation(h, links, B):
+    """dG_ij: how far a link's transfer is from what its receiver sees of an uneven source.
+
+    A link gathers its source's mean radiosity, as if it were even over the
+    source. Where the source has been split (by other links), its children's
+    radiosity says whether it is: the receiver's centroid weights the
+    children by its point factors to them, and the difference between that
+    weighted radiosity and the mean, times the link's visible fraction, is
+    the transfer in doubt. The form-factor oracles do not see it: the museum's
+    sculpture gathered the floor with the floor's form factor right to 0.1%
+    and 17% too little light, for the parts of the floor it sees are brighter
+    than the floor's mean. Zero for links with a cluster at an end and for
+    sources that are leaves (no children to tell).
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+    B : (n, c) float64, W/m^2
+        Radiosity of every element (pulled from the leaves).
+
+    Returns
+    -------
+    (L, c) float64, W/m^2 (a form factor times a radiosity)
+    """
+    out = np.zeros((len(links), B.shape[1]))
+    r, s = links.receiver, links.source
+    split = np.flatnonzero(~h.is_cluster[r] & ~h.is_cluster[s] & (h.first_child[s] >= 0))
+    if not len(split):
+        return out
+    r, s = r[split], s[split]
+    kids = h.first_child[s][:, None] + np.arange(4)  # faces split four ways
+    x, n = np.repeat(h.centroid[r], 4, axis=0), np.repeat(h.normal[r], 4, axis=0)
+    seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
+    F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
+    seen_mean = np.einsum("lk,lkc->lc", F, B[kids])
+    out[split] = np.abs(seen_mean - F.sum(axis=1)[:, None] * B[s]) * links.V[split, None]
+    return out
 
 
 def contact_error(h, links, T, B, contact, importance=None):
