@@ -180,6 +180,9 @@ class SolverConfig:
     indirect_rays : int
         Cosine rays from each hit point into the leaves' reflected radiosity
         (``final_gather.indirect_at``); 0 gathers that over the links too.
+    object_points : int
+        Points over an object importance source at which its ``gathered``
+        sensor is gathered (``solve.gathered_sensor``).
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -215,6 +218,7 @@ class SolverConfig:
     final_gather: bool = True
     gather_rays: int = 4
     indirect_rays: int = 16
+    object_points: int = 4096
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of

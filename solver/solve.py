@@ -12,7 +12,7 @@ from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
 from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
-from .final_gather import gather_at, indirect_at, smooth_over_surfaces
+from .final_gather import gather_at, indirect_at, object_points, smooth_over_surfaces
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
 from .importance_sources import combine_sources, object_importance, sensor_hits
 from .scene import Camera, ObjectImportance, Scene
@@ -427,6 +427,8 @@ def add_sensors(solution, state, T, B):
                 image = rgb(gathered_image(state, T, B, hits[0], (height, width)))
                 sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
             solution.images[src.name] = image
+        elif state.config.final_gather:
+            sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, src, hits)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
     attach_importance(solution, state, T, S_all, I_all)
@@ -439,25 +441,72 @@ def add_sensors(solution, state, T, B):
 def gathered_image(state, T, B, hits, shape):
     """(height, width, c) float64, W/(m^2 sr): a camera's radiance by final gather.
 
+    ``gathered_at`` the pixels' hit points, the reflected light smoothed over
+    each surface in the image (``on_pixels``).
+    """
+    h = state.h
+    with state.timer("gather"):
+        def smooth(H):
+            return on_pixels(hits, H, shape, h.surface[hits.node], h.normal[hits.node])
+        image = np.zeros((hits.n_rays, B.shape[1]))
+        image[hits.ray] = gathered_at(state, T, B, hits.node, hits.points, smooth)
+        return image.reshape(*shape, -1)
+
+
+def gathered_sensor(state, T, B, source, hits):
+    """(c,) float64, W/(m^2 sr): a path's, volume's or object's sensor by final gather.
+
+    A path's or a volume's is the mean over its rays of the radiance
+    ``gathered_at`` their hit points (misses black); an object's the mean
+    over ``config.object_points`` points stratified over its area
+    (``final_gather.object_points``). Gathered at leaf level, an object's
+    sensor takes each source's mean radiosity, where it sees the parts it
+    sees: the museum's sculpture gathered 4-5% too little (17% too little of
+    the floor's light, whose parts it sees are brighter than the floor's
+    mean, and the pedestal's light through near cluster links or no link).
+    """
+    h = state.h
+    with state.timer("gather"):
+        if isinstance(source, ObjectImportance):
+            names = [s.name for s in state.scene.surfaces]
+            on = np.isin(h.surface, [names.index(n) for n in source.surfaces])
+            roots = np.flatnonzero(on & (h.level == 0))
+            leaf, x = object_points(h, roots, state.config.object_points,
+                                    np.random.default_rng([state.config.seed, 1]))
+            return gathered_at(state, T, B, leaf, x).mean(axis=0)
+        total = sum(gathered_at(state, T, B, hit.node, hit.points).sum(axis=0) for hit in hits)
+        return total / sum(hit.n_rays for hit in hits)
+
+
+def gathered_at(state, T, B, leaf, x, smooth=None):
+    """(k, c) float64, W/(m^2 sr): the radiance of points on leaves by final gather.
+
     The emitted light comes over the links (``final_gather.gather_at``), the
     light the leaves reflect by rays into them (``final_gather.indirect_at``,
-    smoothed over each surface), unless ``config.indirect_rays`` is 0.
+    then ``smooth``, when given), unless ``config.indirect_rays`` is 0.
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+    B : (n_l, c) float64, W/m^2
+    leaf : (k,) int64
+        The leaf under each point.
+    x : (k, 3) float64, m
+    smooth : callable, optional
+        (k, c) -> (k, c): applied to the reflected irradiance.
     """
     config, h = state.config, state.h
-    with state.timer("gather"):
-        row = np.searchsorted(T.leaves, hits.node)
-        rng = np.random.default_rng(config.seed)
-        E = state.E[h.surface[T.leaves]]
-        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node,
-                      hits.points, state.occluders, rng, config.gather_rays)
-        if config.indirect_rays:
-            normal = h.normal[hits.node]
-            reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
-                                    hits.points, normal, rng, config.indirect_rays)
-            H += on_pixels(hits, reflected, shape, h.surface[hits.node], normal)
-        image = np.zeros((hits.n_rays, B.shape[1]))
-        image[hits.ray] = (E[row] + T.rho[row] * H) / np.pi
-        return image.reshape(*shape, -1)
+    row = np.searchsorted(T.leaves, leaf)
+    rng = np.random.default_rng(config.seed)
+    E = state.E[h.surface[T.leaves]]
+    H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
+                  state.occluders, rng, config.gather_rays)
+    if config.indirect_rays:
+        reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves, x,
+                                h.normal[leaf], rng, config.indirect_rays)
+        H += reflected if smooth is None else smooth(reflected)
+    return (E[row] + T.rho[row] * H) / np.pi
 
 
 def on_pixels(hits, H, shape, surface, normal):
