@@ -14,8 +14,8 @@ from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
 from .errors import BudgetError, NonFiniteError, SceneError
 from .final_gather import gather_at, indirect_at, object_points, smooth_over_surfaces
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene
-from .importance_sources import combine_sources, object_importance, sensor_hits
-from .scene import Camera, ObjectImportance, Scene
+from .importance_sources import combine_sources, locate, object_importance, sensor_hits
+from .scene import Camera, CameraPath, ObjectImportance, Scene
 from .links import Links, evaluate_batches, unoccluded_roots
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
@@ -427,7 +427,7 @@ def add_sensors(solution, state, T, B):
                 image = rgb(gathered_image(state, T, B, hits[0], (height, width)))
                 sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
             solution.images[src.name] = image
-        elif state.config.final_gather:
+        elif state.config.final_gather and not isinstance(src, CameraPath):
             sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, src, hits)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
@@ -454,16 +454,18 @@ def gathered_image(state, T, B, hits, shape):
 
 
 def gathered_sensor(state, T, B, source, hits):
-    """(c,) float64, W/(m^2 sr): a path's, volume's or object's sensor by final gather.
+    """(c,) float64, W/(m^2 sr): a volume's or an object's sensor by final gather.
 
-    A path's or a volume's is the mean over its rays of the radiance
-    ``gathered_at`` their hit points (misses black); an object's the mean
+    A volume's is the mean over its rays of the radiance ``gathered_at``
+    their hit points (misses black); an object's the mean
     over ``config.object_points`` points stratified over its area
     (``final_gather.object_points``). Gathered at leaf level, an object's
     sensor takes each source's mean radiosity, where it sees the parts it
     sees: the museum's sculpture gathered 4-5% too little (17% too little of
     the floor's light, whose parts it sees are brighter than the floor's
     mean, and the pedestal's light through near cluster links or no link).
+    A camera path has none: its frames' 172,800 points took 106 s on the
+    gallery.
     """
     h = state.h
     with state.timer("gather"):
@@ -474,8 +476,9 @@ def gathered_sensor(state, T, B, source, hits):
             leaf, x = object_points(h, roots, state.config.object_points,
                                     np.random.default_rng([state.config.seed, 1]))
             return gathered_at(state, T, B, leaf, x).mean(axis=0)
-        total = sum(gathered_at(state, T, B, hit.node, hit.points).sum(axis=0) for hit in hits)
-        return total / sum(hit.n_rays for hit in hits)
+        hit = hits[0]
+        leaf = locate(h, hit.node, hit.points)
+        return gathered_at(state, T, B, leaf, hit.points).sum(axis=0) / hit.n_rays
 
 
 def gathered_at(state, T, B, leaf, x, smooth=None):
