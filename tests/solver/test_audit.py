@@ -101,8 +101,7 @@ def test_traced_square_under_a_square_light_gathers_E_F():
 
 
 def test_surface_audit_compares_the_solution_with_the_tracer():
-    E, F = 1.0, analytic.F_PARALLEL_SQUARES
-    solution = solve(analytic.parallel_squares(E=E, rho=0.5), method="hr")
+    solution = solve(analytic.parallel_squares(E=1.0, rho=0.5), method="hr")
     audit = surface_audit(solution, points=2048, samples=1, seed=5)
     receiver = audit.names.index("receiver")
     assert_allclose(audit.solver[receiver], solution.surface_mean(solution.H)[receiver])
