@@ -31,7 +31,7 @@ import numpy as np
 from solver import load_scene, solve
 from solver.config import DEFAULT_TOL
 from solver.path_tracing import trace_surfaces
-from solver.scene import Camera, ObjectImportance
+from solver.scene import Camera, ObjectImportance, ViewVolume
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SCENES = ("cornell", "museum", "theater", "gallery")
@@ -52,9 +52,15 @@ def parse(argv):
     return parser.parse_args(argv)
 
 
-def reference(scene, source, args):
-    """The path-traced sensor of ``source``: (mean, stderr), (3,) float64 each, or None."""
-    path = args.references / f"{scene.name}_{source.name}.json"
+def reference(scene, source, args, seed):
+    """The path-traced sensor of ``source``: (mean, stderr), (3,) float64 each, or None.
+
+    A volume's viewers are drawn with the solve's seed: its references are one
+    per seed, ``<scene>_<source>_seed<k>.json``, made by ``trace_volume``.
+    """
+    name = f"{scene.name}_{source.name}" + (f"_seed{seed}" if isinstance(source, ViewVolume)
+                                             else "")
+    path = args.references / f"{name}.json"
     if path.exists():
         stored = json.loads(path.read_text())
         return np.array(stored["mean"]), np.array(stored["stderr"])
@@ -109,17 +115,17 @@ def main(argv=None):
     for name in args.scenes.split(","):
         scene = load_scene(DATA / f"{name}.toml")
         for source in scene.importance:
-            ref = reference(scene, source, args)
-            if ref is None:
-                rows.append(f"| {name} | {source.name} | - | - | - | - | - | - | "
-                            "no path-traced reference of this kind yet | - |")
-                continue
-            mean, stderr = ref
             plan = ([("importance", DEFAULT_TOL["importance"], s) for s in seeds["seeds"]]
                     + [("importance", DEFAULT_TOL["importance"] / 10, s)
                        for s in seeds["fine_seeds"]]
                     + [("hr", DEFAULT_TOL["hr"], s) for s in seeds["hr_seeds"]])
             for method, tol, seed in plan:
+                ref = reference(scene, source, args, seed)
+                if ref is None:
+                    rows.append(f"| {name} | {source.name} | {method} | {tol:g} | {seed} | - | - "
+                                "| - | no path-traced reference | - |")
+                    continue
+                mean, stderr = ref
                 value, links, seconds, gathered = run(scene, source, method, tol, seed)
                 error = np.mean(np.abs(value / mean - 1))
                 rows.append(f"| {name} | {source.name} | {method} | {tol:g} | {seed} | {links} | "

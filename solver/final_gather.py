@@ -14,9 +14,11 @@ source, times the share of rays from the point that reach it where the
 link's own rays found it partly hidden. The links, and the sources'
 radiosity, are the solution's; only the receiver end becomes a point.
 
-Links with a cluster at one end keep what they hand the leaf: they carry
-light between distant groups of faces, whose factor varies little over a
-leaf.
+Links with a cluster at one end keep what they hand the leaf, but for the
+emitted light (``gather_at(..., cluster_points=True)``): its sources are few,
+and on an object among other faces the share a cluster link hands a face is
+off where the object's faces turn, so each root of the source is gathered at
+the point like a face link's source.
 
 That is for the emitted light. The light the leaves reflect is gathered by
 rays into the leaves themselves (``indirect_at``): over the links, each
@@ -43,7 +45,7 @@ _RAY_CHUNK = 1 << 16
 _ALIKE = 0.9
 
 
-def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
+def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=False):
     """Irradiance at points on leaves, gathered over the links above each point.
 
     Parameters
@@ -63,6 +65,10 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
     rays : int
         Rays per point to each source its link saw only partly; 0 takes the
         link's own visible fraction for all of them.
+    cluster_points : bool
+        Gather the links with a cluster at an end at the points too, root by
+        root of their sources (``_clusters_at``), rather than take the share
+        they hand the leaf: for the emitted light, whose sources are few.
 
     Returns
     -------
@@ -89,7 +95,48 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
                              sent.mean(axis=1), enough[p])
         for c in range(B.shape[1]):
             H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
+    if cluster_points:
+        return H + _clusters_at(h, links.take(links.clustered(h) & sends[links.source]),
+                                pulled, row, leaf, x, occluders, rng, rays)
     return H + clustered[row]
+
+
+def _clusters_at(h, links, pulled, row, leaf, x, occluders, rng, rays):
+    """(k, c) float64, W/m^2: what links with a cluster at an end bring points, root by root.
+
+    A cluster link hands each face of a receiving cluster a share by its
+    orientation and by a few rays from its cells, and a cluster source sends
+    the projected-area mean of its roots: on an object among others the
+    share is off where the object's faces turn (hr on the museum: the
+    sculpture took 2.8% too much direct light, 92% of it over cluster
+    links). At a point, the link's transfer is the sum over the source's
+    roots of the closed-form point factor to each, times the share of
+    ``rays`` rays from the point that reach it, times what the root sends.
+    """
+    point, link = _point_links(h, links, leaf, clusters=True)
+    source = links.source[link]
+    cluster = h.is_cluster[source]
+    lo, hi = np.where(cluster[:, None], h.span[source], np.stack([source, source + 1], 1)).T
+    count = hi - lo
+    point, cluster, source = (np.repeat(a, count) for a in (point, cluster, source))
+    q = np.where(cluster, np.repeat(lo, count) + ranks(count), source)
+    sends = np.logical_or.reduce([(R[q] != 0).any(axis=1) for _, R in pulled])
+    point, q = point[sends], q[sends]
+    H = np.zeros((len(leaf), pulled[0][1].shape[1]))
+    n, k = h.normal[leaf], max(rays, 1)
+    for start in range(0, len(point), _CHUNK):
+        p, e = point[start:start + _CHUNK], q[start:start + _CHUNK]
+        seen, straddles = clip_to_front(h.vertices[e], x[p], n[p])
+        F = point_factors(x[p][:, None], n[p], seen, straddles)[:, 0]
+        lit = np.flatnonzero(F > 0)
+        visible, total = cast_from(np.repeat(x[p[lit], None].astype(np.float32), k, axis=1),
+                                   seen[lit], n[p[lit]], h.normal[e[lit]], 1, k, occluders,
+                                   rng, near_field(h, leaf[p[lit]], e[lit]))
+        F[lit] *= visible[:, 0] / total[:, 0]
+        sent = sum(scale[row[p], None] * R[e] for scale, R in pulled)
+        for c in range(H.shape[1]):
+            H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
+    return H
 
 
 def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays):
@@ -181,8 +228,9 @@ def _smooth_along(H, key, normal, radius, axis):
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)
 
 
-def _point_links(h, faces, leaf):
-    """Every (point, link) pair whose receiver is a point's leaf or a face above it.
+def _point_links(h, faces, leaf, clusters=False):
+    """Every (point, link) pair whose receiver is a point's leaf or a face above it
+    (or any element above it, clusters too, with ``clusters``).
 
     Returns
     -------
@@ -198,7 +246,8 @@ def _point_links(h, faces, leaf):
         elements.append(e)
         up = h.parent[e]
         keep = up >= 0
-        keep[keep] = ~h.is_cluster[up[keep]]
+        if not clusters:
+            keep[keep] = ~h.is_cluster[up[keep]]
         p, e = p[keep], up[keep]
     p, e = np.concatenate(points), np.concatenate(elements)
     n = count[e]

@@ -505,7 +505,8 @@ def gathered_at(state, T, B, leaf, x, smooth=None):
     rng = np.random.default_rng(config.seed)
     E = state.E[h.surface[T.leaves]]
     H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
-                  state.occluders, rng, config.gather_rays)
+                  state.occluders, rng, config.gather_rays,
+                  cluster_points=config.indirect_rays > 0)
     if config.indirect_rays:
         reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves, x,
                                 h.normal[leaf], rng, config.indirect_rays)
