@@ -41,6 +41,7 @@ def parse(argv):
     """The command line."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenes", default=",".join(SCENES))
+    parser.add_argument("--sources", help="only these importance sources (comma-separated)")
     parser.add_argument("--references", type=Path, required=True)
     parser.add_argument("--seeds", default="0,1,2")
     parser.add_argument("--fine-seeds", default="0")
@@ -115,6 +116,8 @@ def main(argv=None):
     for name in args.scenes.split(","):
         scene = load_scene(DATA / f"{name}.toml")
         for source in scene.importance:
+            if args.sources and source.name not in args.sources.split(","):
+                continue
             plan = ([("importance", DEFAULT_TOL["importance"], s) for s in seeds["seeds"]]
                     + [("importance", DEFAULT_TOL["importance"] / 10, s)
                        for s in seeds["fine_seeds"]]

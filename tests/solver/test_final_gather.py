@@ -1,6 +1,8 @@
 """The final gather at a camera's hit points, against closed forms and path tracing."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
@@ -11,7 +13,7 @@ from solver.final_gather import indirect_at, smooth_over_surfaces
 from solver.form_factors import point_to_polygon
 from solver.hierarchy import roots_from_scene
 from solver.path_tracing import trace_sensor
-from solver.scene import Camera, Scene
+from solver.scene import Camera, ObjectImportance, Scene
 from solver.visibility import Occluders
 
 # The gathered sensor must land within this many standard errors of the path
@@ -131,3 +133,15 @@ def test_smoothing_averages_within_a_surface_and_never_across():
     turned[:, :3] = [1.0, 0.0, 0.0]
     H[:, :3] = 9.0
     assert_allclose(smooth_over_surfaces(H, key, turned, 3)[:, :3, 0], 9.0)
+
+
+def test_object_sensor_gathered_is_rho_E_F_over_pi():
+    # the receiver's mean radiance is rho E F / pi, F Howell's C-11; the gather takes
+    # the light at 4,096 points stratified over it by exact point factors (no
+    # occluder: V = 1), so only the stratified mean's error remains: 0.3% is ample
+    rho, E = 0.5, 1.0
+    scene = replace(analytic.parallel_squares(E=E, rho=rho),
+                     importance=(ObjectImportance("receiver", ("receiver",)),))
+    solution = solve(scene, method="hr")
+    gathered = solution.stats["sensors"]["receiver"]["gathered"]
+    assert_allclose(gathered, rho * E * analytic.F_PARALLEL_SQUARES / np.pi, rtol=3e-3)
