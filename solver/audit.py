@@ -359,6 +359,56 @@ def _by_ray(owner, value, mask, n, rays):
                      for c in range(value.shape[1])], axis=1) / rays
 
 
+def _exact(h, links, T, X, E, tris, occluders, rays, rng):
+    """What the rays find, per start leaf and kind of the link that covers each.
+
+    Parameters
+    ----------
+    h, links, T
+        The solution's hierarchy, links and transport.
+    X : (n_l, k) float64, W/m^2
+        Leaf values to gather (B and E side by side).
+    E : (n_l, c) float64, W/m^2
+        Emission, whose light is shared with light samples (``_direct_weights``).
+    tris, occluders, rays, rng
+        As for ``_cast``.
+
+    Returns
+    -------
+    exact : (4, n_l, k) float64, W/m^2
+        Per kind (cluster, leaf, unrefined, uncovered), the irradiance found.
+    owner : (n_l * rays,) int64
+    lands, hit : (n_l * rays,) bool
+        The ray found a front; it found a triangle.
+    """
+    leaves = T.leaves
+    owner, x, d, seen, hit, point = _cast(h, tris, occluders, leaves, rays, rng)
+    lo, hi = leaf_order(h, T.P)
+    kinds = link_kind(h, links)
+
+    def booked(value, found, element):
+        link = covering_link(h, links, lo, hi, leaves[owner[found]], element[found])
+        kind = np.full(len(value), 3)
+        kind[found] = np.where(link >= 0, kinds[np.maximum(link, 0)], 3)
+        return np.stack([_by_ray(owner, value, found & (kind == k), len(leaves), rays)
+                         for k in range(4)])
+    lands = seen >= 0
+    at = np.searchsorted(leaves, seen[lands])
+    value = np.zeros((len(seen), X.shape[1]))
+    value[lands] = X[at]
+    if not E.any():
+        return booked(value, lands, seen), owner, lands, hit
+    w_ray, light, per_E = _direct_weights(h, _Lights(h, leaves, E), occluders, x,
+                                          h.normal[leaves[owner]], d, seen, point, rng)
+    E_both = np.concatenate([E, E], axis=1)
+    # the emission a ray sees is weighted; its reflected part (B - E) is not
+    value[lands] -= (1.0 - w_ray[lands, None]) * E_both[at]
+    sampled = light >= 0
+    light_value = np.zeros_like(value)
+    light_value[sampled] = per_E[sampled, None] * E_both[np.searchsorted(leaves, light[sampled])]
+    return booked(value, lands, seen) + booked(light_value, sampled, light), owner, lands, hit
+
+
 def power_ledger(solution, rays=64, seed=0, tris=None, occluders=None):
     """The power of one gather of a solution's radiosity, booked by mechanism.
 
@@ -388,38 +438,10 @@ def power_ledger(solution, rays=64, seed=0, tris=None, occluders=None):
     h, links, T = solution.hierarchy, solution.links, solution.transport
     leaves, A = T.leaves, T.leaf_area
     B, E = solution.B, solution.E
-    c = B.shape[1]
+    c, n_l = B.shape[1], len(leaves)
     X = np.concatenate([B, E], axis=1)  # the emitted part books the direct light
-    rng = np.random.default_rng(seed)
-    owner, x, d, seen, hit, point = _cast(h, tris, occluders, leaves, rays, rng)
-    lo, hi = leaf_order(h, T.P)
-    n = h.normal[leaves[owner]]
-    lands = seen >= 0
-    kinds = link_kind(h, links)
-
-    def kind_of(receiver, element):
-        link = covering_link(h, links, lo, hi, receiver, element)
-        return np.where(link >= 0, kinds[np.maximum(link, 0)], 3)
-    kind = np.full(len(seen), 3)
-    kind[lands] = kind_of(leaves[owner[lands]], seen[lands])
-    at = np.searchsorted(leaves, seen[lands])
-    value = np.zeros((len(seen), 2 * c))
-    value[lands] = X[at]
-    if E.any():
-        w_ray, light, per_E = _direct_weights(h, _Lights(h, leaves, E), occluders, x, n, d,
-                                              seen, point, rng)
-        # the emission a ray sees is weighted; its reflected part (B - E) is not
-        value[lands] -= (1.0 - w_ray[lands, None]) * np.concatenate([E[at], E[at]], axis=1)
-        sampled = light >= 0
-        light_value = np.zeros_like(value)
-        E_light = E[np.searchsorted(leaves, light[sampled])]
-        light_value[sampled] = per_E[sampled, None] * np.concatenate([E_light, E_light], axis=1)
-        light_kind = np.full(len(seen), 3)
-        light_kind[sampled] = kind_of(leaves[owner[sampled]], light[sampled])
-    n_l = len(leaves)
-    exact = np.stack([_by_ray(owner, value, lands & (kind == k), n_l, rays)
-                      + (_by_ray(owner, light_value, sampled & (light_kind == k), n_l, rays)
-                         if E.any() else 0.0) for k in range(4)])
+    exact, owner, lands, hit = _exact(h, links, T, X, E, tris, occluders, rays,
+                                      np.random.default_rng(seed))
     raw = _raw_parts(h, links, T, X)
     H = np.concatenate([solution.H, T.irradiance(E)], axis=1)
     added = np.concatenate([raw - exact[:3], -exact[3:], (H - raw.sum(axis=0))[None]])
