@@ -31,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import geometry, spherical
+from .budget import batches
 from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import ranks
@@ -83,18 +84,26 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=Fals
     # links from sources that send nothing (all but the lights, gathering E) are skipped
     sends = np.logical_or.reduce([(R != 0).any(axis=1) for _, R in pulled])
     faces = links.take(~links.clustered(h) & sends[links.source])
-    point, link = _point_links(h, faces, leaf)
-    near = np.zeros(len(faces), bool)
-    partial = np.unique(link[faces.V[link] < 1])
-    near[partial] = near_field(h, faces.receiver[partial], faces.source[partial])
+    near, known = np.zeros(len(faces), bool), np.zeros(len(faces), bool)
     H = np.zeros((len(leaf), B.shape[1]))
-    for lo in range(0, len(point), _CHUNK):
-        p, l = point[lo:lo + _CHUNK], link[lo:lo + _CHUNK]
-        sent = sum(scale[row[p], None] * R[faces.source[l]] for scale, R in pulled)
-        F = _visible_factors(h, faces, near, p, l, x, h.normal[leaf], occluders, rng, rays,
-                             sent.mean(axis=1), enough[p])
-        for c in range(B.shape[1]):
-            H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
+    count = np.bincount(faces.receiver, minlength=len(h))
+    p, e = _point_faces(h, leaf)
+    # the (point, link) pairs of points in batches the budget holds (Occluders.max_rays)
+    bounds = batches(np.bincount(p, count[e], minlength=len(leaf)), occluders.max_rays)
+    for first, end in zip(bounds[:-1], bounds[1:]):
+        point, link = _point_links(h, faces, leaf[first:end], count)
+        point += first
+        partial = np.unique(link[faces.V[link] < 1])
+        partial = partial[~known[partial]]
+        near[partial] = near_field(h, faces.receiver[partial], faces.source[partial])
+        known[partial] = True
+        for lo in range(0, len(point), _CHUNK):
+            p, l = point[lo:lo + _CHUNK], link[lo:lo + _CHUNK]
+            sent = sum(scale[row[p], None] * R[faces.source[l]] for scale, R in pulled)
+            F = _visible_factors(h, faces, near, p, l, x, h.normal[leaf], occluders, rng, rays,
+                                 sent.mean(axis=1), enough[p])
+            for c in range(B.shape[1]):
+                H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
     if cluster_points:
         return H + _clusters_at(h, links.take(links.clustered(h) & sends[links.source]),
                                 pulled, row, leaf, x, occluders, rng, rays)
@@ -113,7 +122,8 @@ def _clusters_at(h, links, pulled, row, leaf, x, occluders, rng, rays):
     roots of the closed-form point factor to each, times the share of
     ``rays`` rays from the point that reach it, times what the root sends.
     """
-    point, link = _point_links(h, links, leaf, clusters=True)
+    point, link = _point_links(h, links, leaf, np.bincount(links.receiver, minlength=len(h)),
+                               clusters=True)
     source = links.source[link]
     cluster = h.is_cluster[source]
     lo, hi = np.where(cluster[:, None], h.span[source], np.stack([source, source + 1], 1)).T
@@ -228,17 +238,9 @@ def _smooth_along(H, key, normal, radius, axis):
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)
 
 
-def _point_links(h, faces, leaf, clusters=False):
-    """Every (point, link) pair whose receiver is a point's leaf or a face above it
-    (or any element above it, clusters too, with ``clusters``).
-
-    Returns
-    -------
-    point, link : (q,) int64
-    """
-    order = np.argsort(faces.receiver, kind="stable")
-    count = np.bincount(faces.receiver, minlength=len(h))
-    start = np.concatenate([[0], np.cumsum(count)])
+def _point_faces(h, leaf, clusters=False):
+    """Every (point, element) pair of a point's leaf and the faces above it (every element
+    above it, clusters too, with ``clusters``): (q,) int64 each."""
     points, elements = [], []
     p, e = np.arange(len(leaf)), np.asarray(leaf)
     while len(p):
@@ -249,7 +251,22 @@ def _point_links(h, faces, leaf, clusters=False):
         if not clusters:
             keep[keep] = ~h.is_cluster[up[keep]]
         p, e = p[keep], up[keep]
-    p, e = np.concatenate(points), np.concatenate(elements)
+    return np.concatenate(points), np.concatenate(elements)
+
+
+def _point_links(h, faces, leaf, count, clusters=False):
+    """Every (point, link) pair whose receiver is a point's leaf or a face above it
+    (or a cluster above it, with ``clusters``).
+
+    ``count`` (n,) int64 is the number of ``faces`` links each element receives.
+
+    Returns
+    -------
+    point, link : (q,) int64
+    """
+    order = np.argsort(faces.receiver, kind="stable")
+    start = np.concatenate([[0], np.cumsum(count)])
+    p, e = _point_faces(h, leaf, clusters)
     n = count[e]
     return np.repeat(p, n), order[np.repeat(start[e], n) + ranks(n)]
 

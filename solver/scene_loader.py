@@ -26,13 +26,16 @@ Three formats, chosen by the file's extension:
 Every problem is one :class:`~solver.errors.SceneError` naming the file, the table and
 the field. Inline polygons are validated strictly (finite, planar, of non-zero area, not
 crossing themselves). Faces read from mesh files may be degenerate: they are kept, for
-:func:`solver.prepare.prepare_scene` to remove and report. No face is ever dropped here;
+:func:`solver.prepare.prepare_scene` to remove and report; but a face that crosses itself
+(a bow-tie, whose loops' areas cancel) is an error from any file. No face is ever dropped here;
 faces that are not triangles or planar convex quads are ear-clipped into triangles that
 keep the polygon's orientation.
 """
 from __future__ import annotations
 
+import datetime
 import math
+import os
 import tomllib
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -47,6 +50,7 @@ from .errors import SceneError
 from .mgf import load_mgf, mgf_geometry
 from .polygons import Polygons, bounding_diagonal, polygon_faces
 from .scene import Camera, CameraPath, ObjectImportance, Scene, Surface, ViewVolume
+from .scene import source_from_record as scene_source_from_record
 
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048}
 """Metres per scene unit."""
@@ -78,8 +82,14 @@ _KINDS = ((bool, "a boolean"), (int, "an integer"), (float, "a float"), (str, "a
 
 
 def _kind(value):
-    """The TOML name of a value's type, for messages."""
-    return next((name for kind, name in _KINDS if isinstance(value, kind)), "a date or time")
+    """The TOML name of a value's type, for messages (the Python one for values built in
+    code that TOML has no name for)."""
+    if value is None:
+        return "None"
+    if isinstance(value, (datetime.date, datetime.time)):
+        return "a date or time"
+    return next((name for kind, name in _KINDS if isinstance(value, kind)),
+                f"a {type(value).__name__}")
 
 
 def _real(value):
@@ -179,7 +189,8 @@ def _triple(value):
 
 
 _reflectance = _checked(_triple, lambda c: (c >= 0) & (c < 1), "each component must be in [0, 1)")
-_emission = _checked(_triple, lambda c: c >= 0, "each component must be >= 0 (W/m^2)")
+_emission = _checked(_triple, lambda c: (c >= 0) & (c <= TOLERANCES.max_emission),
+                     f"each component must be in [0, {TOLERANCES.max_emission:g}] (W/m^2)")
 _scale = _checked(_triple, lambda s: s != 0, "each component must be nonzero")
 _positive = _checked(_real, lambda x: x > 0, "must be > 0")
 _direction = _checked(_vector, lambda v: np.any(v != 0), "must be nonzero")
@@ -280,7 +291,7 @@ def _build(drafts, others=()):
     return tuple(draft.build(TOLERANCES.min_face_area * diagonal ** 2) for draft in drafts)
 
 
-def _surface_draft(table, unit):
+def _surface_draft(table, unit, memory_budget_mb=None):
     """Read one ``[[surface]]`` table; geometry is converted to metres by ``unit``."""
     name = table.get("name", _text)
     table = replace(table, where=f"surface {name!r}")
@@ -292,7 +303,7 @@ def _surface_draft(table, unit):
     if field == "polygons":
         vertices, polygons = _inline(table.get("polygons", _polygon_list))
     else:
-        vertices, polygons = _mesh_file(table)
+        vertices, polygons = _mesh_file(table, memory_budget_mb)
     linear, shift, mirrored = _placement(table.table("transform"))
     with np.errstate(over="ignore", invalid="ignore"):
         vertices = (vertices @ linear.T + shift) * unit
@@ -346,12 +357,12 @@ def _rotation(axis, angle):
     return rotation
 
 
-def _mesh_file(table):
+def _mesh_file(table, memory_budget_mb):
     """Vertices (m, 3) float64 (scene units) and Polygons of the file named by ``mesh``."""
     name = table.get("mesh", _text)
     file = _beside(table, "mesh", name, MESH_FORMATS)
     if file.suffix.lower() == ".mgf":  # all its faces; its materials are not used
-        return mgf_geometry(file)
+        return mgf_geometry(file, memory_budget_mb)
     data = _read_polydata(file)
     if data is None or data.GetNumberOfPolys() == 0:
         raise table.error("mesh", f"{name!r} cannot be read as a mesh, or has no faces")
@@ -435,13 +446,24 @@ def make_surface(name, polygons, rho, E=0.0, two_sided=False, remesh=None):
     >>> floor.faces.tolist(), floor.rho.tolist()
     ([[0, 2, 3, 1]], [0.5, 0.5, 0.5])
     """
-    data = {"name": name, "polygons": [np.asarray(p, dtype=float).tolist() for p in polygons],
-            "reflectance": np.asarray(rho, dtype=float).tolist(),
-            "emission": np.asarray(E, dtype=float).tolist(), "two_sided": two_sided}
+    data = {"name": name, "polygons": _as_toml(polygons), "reflectance": _as_toml(rho),
+            "emission": _as_toml(E), "two_sided": two_sided}
     if remesh is not None:
         data["remesh"] = remesh
     draft = _surface_draft(_Table(IN_CODE, "surface", data), unit=1.0)
     return _build([draft])[0]
+
+
+def _as_toml(value):
+    """Values given in code as TOML would give them (arrays and tuples as lists, numpy
+    scalars as Python ones), for the TOML parsers to check and word their errors."""
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, (list, tuple)):
+        return [_as_toml(v) for v in value]
+    return value
 
 
 # --- Importance sources -------------------------------------------------------------------
@@ -504,10 +526,8 @@ def make_camera(name, eye, target, up, fov, resolution, near=0.0):
     >>> make_camera("c", (0, 0, 1), (0, 0, 0), (0, 1, 0), 45, (16, 9)).resolution
     (16, 9)
     """
-    data = {"name": name, "eye": np.asarray(eye, float).tolist(),
-            "target": np.asarray(target, float).tolist(), "up": np.asarray(up, float).tolist(),
-            "fov": np.asarray(fov).item(), "resolution": np.asarray(resolution).tolist(),
-            "near": np.asarray(near).item()}
+    data = {"name": name, "eye": _as_toml(eye), "target": _as_toml(target), "up": _as_toml(up),
+            "fov": _as_toml(fov), "resolution": _as_toml(resolution), "near": _as_toml(near)}
     table = _Table(IN_CODE, "importance", data)
     name = table.get("name", _text)
     return _camera(replace(table, where=f"importance {name!r}"), name, 1.0, ())
@@ -568,6 +588,61 @@ def _importance(path, index, data, unit, surfaces):
     return read(table, name, unit, surfaces)
 
 
+#: Per importance source type: the parser of each field of its ``source_record``, with a
+#: default where the record may lack it (absent, or JSON null where the field may be None).
+_RECORD_FIELDS = {
+    "camera": {"eye": _vector, "target": _vector, "up": _direction, "fov": _fov,
+               "resolution": _resolution, "near": (_distance, 0.0)},
+    "path": {"eyes": _items(_vector, "keyframe", least=2),
+             "targets": _items(_vector, "keyframe", least=2), "up": _direction, "fov": _fov,
+             "resolution": _resolution, "frames": _frames},
+    "volume": {"lo": _vector, "hi": _vector, "direction": (_direction, None),
+               "half_angle": (_half_angle, None), "samples": _samples},
+    "object": {"surfaces": _items(_text, "item", least=1)},
+}
+
+
+def source_from_record(path, index, record):
+    """The importance source of a ``scene.source_record`` read back (from stats.json),
+    each field checked by the parser its TOML field has.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file the record is from, for errors.
+    index : int
+        Its position there.
+    record : object
+        The record as JSON gave it.
+
+    Returns
+    -------
+    Camera, CameraPath, ViewVolume or ObjectImportance
+
+    Raises
+    ------
+    SceneError
+        Naming ``path``, the source and the field.
+    """
+    if not isinstance(record, dict):
+        raise SceneError(path, f"must be a table, not {_kind(record)}",
+                         f"importance_sources[{index}]")
+    table = _Table(path, f"importance_sources[{index}]", record)
+    kind = table.get("type", _choice(*_RECORD_FIELDS))
+    name = table.get("name", _text)
+    table = replace(table, where=f"importance {name!r}")
+    values = {}
+    for key, parse in _RECORD_FIELDS[kind].items():
+        parse, default = parse if isinstance(parse, tuple) else (parse, _REQUIRED)
+        nullable = default is not _REQUIRED and record.get(key, 0) is None
+        values[key] = default if nullable else table.get(key, parse, default)
+    if kind == "camera":
+        _check_view(table, table, values["eye"], values["target"], values["up"])
+    if kind == "path" and len(values["eyes"]) != len(values["targets"]):
+        raise table.error("targets", "must have as many items as 'eyes'")
+    return scene_source_from_record({**record, **values})
+
+
 def _check_unique(path, names, kind, included=None):
     """Raise a SceneError naming the first name used twice, or (``included``: name -> the
     file of each included surface) used by an included surface."""
@@ -586,12 +661,15 @@ def _check_unique(path, names, kind, included=None):
 # --- Scene files ----------------------------------------------------------------------------
 
 
-def load_scene(path):
+def load_scene(path, memory_budget_mb=None):
     """Read and validate a scene file (``.toml``, ``.obj`` with its MTL, or ``.mgf``).
 
     Parameters
     ----------
     path : str or os.PathLike
+    memory_budget_mb : float, optional
+        MiB an MGF file (or one a TOML scene includes) may take as it is read
+        (``solver.mgf.load_mgf``); None: a share of the available memory.
 
     Returns
     -------
@@ -604,33 +682,36 @@ def load_scene(path):
     SceneError
         One line naming the file, the surface or importance source, and the field.
     """
-    path = Path(path)
-    readers = {".toml": _toml_scene, ".obj": _obj_scene, ".mgf": _mgf_scene}
-    reader = readers.get(path.suffix.lower())
-    if reader is None:
+    if not isinstance(path, (str, bytes)) and not hasattr(path, "__fspath__"):
+        raise SceneError(IN_CODE, f"the scene file must be a path (str or os.PathLike), "
+                                  f"not {type(path).__name__}")
+    path = Path(os.fsdecode(path))
+    readers = {".toml": _toml_scene, ".mgf": _mgf_scene, ".obj": None}
+    if path.suffix.lower() not in readers:
         raise SceneError(path, f"unknown scene format {path.suffix!r}; "
                                "expected .toml, .obj or .mgf")
     if not _is_file(path):
         raise SceneError(path, "no such file")
-    return reader(path)
+    reader = readers[path.suffix.lower()]
+    # an OBJ's faces are one line each: its size bounds what it holds
+    return _obj_scene(path) if reader is None else reader(path, memory_budget_mb)
 
 
-def _mgf_scene(path):
+def _mgf_scene(path, memory_budget_mb):
+    return load_mgf(path, memory_budget_mb=memory_budget_mb)
 
-    return load_mgf(path)
 
-
-def _toml_scene(path):
+def _toml_scene(path, memory_budget_mb):
     top = _toml_document(path)
     top.only("scene", "include", "surface", "importance")
     header = top.table("scene", where="[scene]")
     header.only("name", "unit", "combine", "mgf_sides")
     name = header.get("name", _text)
     unit = UNITS[header.get("unit", _choice(*UNITS), "m")]
-    included, origin = _included(top, header.get("mgf_sides", _sides, 1))
+    included, origin = _included(top, header.get("mgf_sides", _sides, 1), memory_budget_mb)
     surfaces = top.get("surface", _items(_table, "surface", least=1),
                        [] if included else _REQUIRED)
-    drafts = [_surface_draft(_Table(path, f"surface #{i}", data), unit)
+    drafts = [_surface_draft(_Table(path, f"surface #{i}", data), unit, memory_budget_mb)
               for i, data in enumerate(surfaces)]
     _check_unique(path, [draft.name for draft in drafts], "surface", origin)
     names = set(origin) | {draft.name for draft in drafts}
@@ -652,7 +733,7 @@ def _toml_document(path):
         raise SceneError(path, f"not UTF-8 text: {error}") from None
 
 
-def _included(top, mgf_sides):
+def _included(top, mgf_sides, memory_budget_mb):
     """The surfaces of the scene files ``include`` names, in order, and the name -> file
     (as ``include`` gives it) of each of them; MGF files take ``mgf_sides`` where a
     material says nothing (RenderPark drew the Graz office two-sided)."""
@@ -660,8 +741,8 @@ def _included(top, mgf_sides):
     surfaces, origin = [], {}
     for name in top.get("include", _file_names, []):
         file = _beside(top, "include", name, INCLUDE_FORMATS)
-        scene = (load_mgf(file, default_sides=mgf_sides) if file.suffix.lower() == ".mgf"
-                 else load_scene(file))
+        scene = (load_mgf(file, default_sides=mgf_sides, memory_budget_mb=memory_budget_mb)
+                 if file.suffix.lower() == ".mgf" else load_scene(file))
         for surface in scene.surfaces:
             if surface.name in origin:
                 raise top.error("include", f"{name!r} and {origin[surface.name]!r} both have a "

@@ -10,22 +10,20 @@ from tqdm import tqdm
 
 from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
-from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig
-from .errors import BudgetError, SceneError
+from . import budget as memory
+from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig, check_config
+from .errors import BudgetError, ConfigError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene, warm_start
 from .importance_sources import combine_sources
-from .links import Links, evaluate_batches, unoccluded_roots
+from .links import Links, evaluate_batches
 from .prepare import prepare_scene
 from .refinement import contact_error, link_error, refine
-from .scene import Scene, materials
+from .scene import Camera, ObjectImportance, Scene, ViewVolume, materials
 from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
 from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
-from .visibility import Occluders, enclosed
-
-METHODS = ("uniform", "hr", "importance")
-
+from .visibility import Occluders, enclosed, unoccluded_roots
 
 @dataclass
 class Progress:
@@ -57,6 +55,7 @@ class SolverState:
     rho: np.ndarray
     E: np.ndarray
     timer: PhaseTimer
+    memory: memory.MemoryBudget
     sensors: Sensors
     progress: Progress = field(default_factory=Progress)
     links: Links | None = None
@@ -68,11 +67,13 @@ class SolverState:
     contact: np.ndarray | None = None
 
 
-def link_budget(config):
-    """The largest number of links refinement may create."""
+def link_budget(config, budget=None):
+    """The largest number of links refinement may create: ``config.max_links``, else
+    what the memory budget (a MemoryBudget; None: the config's) holds at BYTES_PER_LINK."""
     if config.max_links is not None:
         return int(config.max_links)
-    return int(config.memory_budget_mb * 2**20 / BYTES_PER_LINK)
+    budget = budget or memory.MemoryBudget(config.memory_budget_mb)
+    return int(budget.limit / BYTES_PER_LINK)
 
 
 def all_pairs(ids):
@@ -119,7 +120,7 @@ def solve_radiosity(state, rtol=None):
     with state.timer("solve"):
         B, iterations, residual = solve_fixed_point(
             T.bounce, E_leaf, warm_start(state.h, state.B_elements, T.leaves),
-            rtol or state.config.solve_rtol, state.config.max_iterations)
+            state.config.solve_rtol if rtol is None else rtol, state.config.max_iterations)
     state.progress.iterations += iterations
     state.progress.residual = residual
     state.B_elements = T.pull(B)
@@ -133,21 +134,100 @@ def initial_links(state):
     split until well separated (``clusters.initial_pairs``); else root pairs.
     """
     h, config = state.h, state.config
+    budget = link_budget(config, state.memory)
     if config.method == "uniform":
+        check_uniform(state, budget)
         for _ in range(config.level):
             h.split(h.leaves)
     if h.is_cluster.any():
         receiver, source = initial_pairs(h, TOLERANCES.cluster_separation,
-                                         config.cluster_small * state.occluders.diagonal)
+                                         config.cluster_small * state.occluders.diagonal,
+                                         min(budget, state.memory.limit // memory.BYTES_PER_PAIR))
     else:
+        check_pairs(state, len(h.leaves), budget)
         receiver, source = all_pairs(h.leaves)
-    if len(receiver) > link_budget(config):
+    if len(receiver) > budget:
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
-                          f"of {link_budget(config)} (raise --max-links or lower --level)")
+                          f"of {budget} (raise --max-links or lower --level)")
+    check_cluster_weights(state, receiver, source)
     with state.timer("links"), _bar(config, len(receiver), "linking") as bar:
         state.progress.links_evaluated += len(receiver)
         state.links = evaluate_batches(h, receiver, source, state.occluders, state.rng,
                                        config, bar)
+
+
+def check_uniform(state, budget):
+    """BudgetError before ``uniform`` splits every root ``level`` times, if the leaves or
+    their pairs would not fit (every split makes four children)."""
+    level, roots = state.config.level, len(state.h)
+    # in floats: 4**30 leaves of 4**30 pairs each overflow int64; and 4.0**600 a float,
+    # where 4**64 leaves are past any budget already
+    leaves = float(roots) * 4.0 ** min(level, 64)
+    more = "more than " if level > 64 else ""
+    state.memory.check(f"--level {level}'s {more}{leaves:.3g} elements", leaves * 4 / 3 *
+                       memory.BYTES_PER_ELEMENT, "lower --level")
+    check_pairs(state, leaves, budget)
+
+
+def check_pairs(state, leaves, budget):
+    """BudgetError before every pair of ``leaves`` elements is listed and linked, if the
+    pairs exceed the link budget or their lists the memory budget."""
+    pairs = float(leaves) * (leaves - 1)
+    change = ("lower --level" if state.config.method == "uniform" else
+              "use --clusters on (or auto)")
+    if pairs > budget:
+        raise BudgetError(f"{pairs:.4g} initial links (every pair of {leaves:.0f} elements) "
+                          f"exceed the link budget of {budget}: {change}, or raise "
+                          "--max-links or --memory-budget")
+    state.memory.check(f"the {pairs:.4g} initial link candidates", pairs *
+                       (memory.BYTES_PER_PAIR + BYTES_PER_LINK), change)
+
+
+def check_cluster_weights(state, receiver, source):
+    """BudgetError before the weights of the links with a cluster at one end are made
+    (``transport.ClusterTransfer``), if their entries, one per root of each cluster end,
+    would not fit."""
+    h = state.h
+    size = np.where(h.is_cluster, h.span[:, 1] - h.span[:, 0], 0)
+    entries = float(size[receiver].sum() + size[source].sum())
+    state.memory.check(f"the initial cluster links' {entries:.3g} face weights",
+                       entries * memory.BYTES_PER_WEIGHT,
+                       f"simplify the scene (its {len(h.roots):,} faces are many small ones)")
+
+
+def check_sources(budget, sources):
+    """BudgetError before a camera's, a path's or a volume's rays are traced, if they would
+    not fit the budget (a MemoryBudget)."""
+    for src in sources:
+        if isinstance(src, ObjectImportance):
+            continue
+        if isinstance(src, ViewVolume):
+            budget.check(f"the {src.samples} viewers of volume {src.name!r}",
+                         src.samples * memory.BYTES_PER_PIXEL, "lower its samples")
+            continue
+        pixels = float(src.resolution[0]) * src.resolution[1]
+        frames = getattr(src, "frames", 1)
+        kind = "camera" if isinstance(src, Camera) else "path"
+        budget.check(f"the {pixels:.4g} pixels" + (f" x {frames} frames" if frames > 1 else "")
+                     + f" of {kind} {src.name!r}",
+                     pixels * (memory.BYTES_PER_PIXEL + frames * memory.BYTES_PER_FRAME_PIXEL),
+                     "lower its resolution" + (" or frames" if frames > 1 else ""))
+
+
+def batch_config(config, budget):
+    """``config`` with ``link_chunk`` no larger than the budget (a MemoryBudget) allows:
+    each link of a batch casts up to ``rays_per_link * partial_rays`` rays and has
+    ``4**quadrature_level`` receiver points. BudgetError if one link's rays, or one
+    pixel's in the final gather, would not fit a batch of their own."""
+    rays = config.rays_per_link * config.partial_rays + 4 ** config.quadrature_level
+    for what, count, change in (
+            ("one link's rays", max(rays, config.cluster_points), "lower --rays-per-link"),
+            ("one pixel's final-gather rays", config.indirect_rays + config.gather_rays,
+             "lower --indirect-rays and --gather-rays")):
+        budget.check(f"{what} ({count:,})", count * memory.BYTES_PER_RAY / memory.BATCH_SHARE,
+                     change)
+    return replace(config, link_chunk=min(config.link_chunk,
+                                          budget.batch(rays * memory.BYTES_PER_RAY)))
 
 
 def pass_error(state, T, B):
@@ -186,12 +266,14 @@ def refine_loop(state, min_area, on_pass=None):
     it is refined (for animations of the refinement).
     """
     config = state.config
-    with _bar(config, config.max_passes, "refining") as bar:
+    # no total: refinement ends when no link is over the tolerance, seldom at max_passes
+    with _bar(config, None, "refining") as bar:
         for _ in range(config.max_passes):
             T, B = solve_radiosity(state, _pass_rtol(config))
             error, threshold, element_error = pass_error(state, T, B)
             if on_pass is not None:
-                snapshot = Solution.from_state(state.scene, config, state, T, B, peak_memory_mb())
+                snapshot = Solution.from_state(state.scene, config, state, T, B)
+                snapshot.stats.update(solve_stats(state, T))
                 if state.sensors.pass_importance is not None:
                     attach_importance(snapshot, state, T, *state.sensors.pass_importance)
                 on_pass(snapshot)
@@ -203,7 +285,10 @@ def refine_loop(state, min_area, on_pass=None):
             state.progress.passes += 1
             state.progress.links_evaluated += report.evaluated
             bar.update(1)
-            bar.set_postfix(links=len(state.links), elements=len(state.h))
+            # the worst link against the tolerance, and the leaves the summary will count
+            worst = error.max(initial=0.0) / threshold
+            bar.set_postfix(over_tol=report.refined, worst=f"{worst:.3g}x tol",
+                            leaves=int((state.h.first_child < 0).sum()), links=len(state.links))
             if report.budget_reached:
                 state.progress.budget_reached = True
                 print(f"hradviz: link budget of {link_budget(config)} reached: refinement "
@@ -225,18 +310,20 @@ def _bar(config, total, what):
                 leave=False)
 
 
-def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
+def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
     """Solve a scene for radiosity.
 
     Parameters
     ----------
     scene : Scene
         From ``load_scene`` or built in code.
-    method : {"uniform", "hr", "importance"}
+    method : {"uniform", "hr", "importance"}, optional
+        None for ``config.method`` ("hr" without a config).
     tol : float, optional
-        Refinement tolerance (see ``SolverConfig.tol``); None for the default.
+        Refinement tolerance (see ``SolverConfig.tol``); None for ``config.tol``
+        (without a config, the method's default).
     config : SolverConfig, optional
-        Base settings; ``method``, ``tol`` and ``settings`` override them.
+        Base settings; ``method``, ``tol`` and ``settings``, when given, override them.
     on_pass : callable, optional
         Called with the Solution of every refinement pass (radiosity, and for
         the importance method its importance, direct importance and error).
@@ -253,9 +340,57 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
     >>> solution = solve(load_scene("data/cornell.toml"), method="hr")  # doctest: +SKIP
     >>> solution.save("out/cornell")  # doctest: +SKIP
     """
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}: choose one of {', '.join(METHODS)}")
-    config = replace(config or SolverConfig(), method=method, tol=tol, **settings)
+    given = {name: value for name, value in (("method", method), ("tol", tol))
+             if value is not None}
+    config = configure(config, **given, **settings)
+    budget = memory.MemoryBudget(config.memory_budget_mb)
+    config = batch_config(config, budget)
+    if not isinstance(scene, Scene):
+        raise SceneError("<code>", f"solve needs a solver.Scene, not {type(scene).__name__}")
+    check_sources(budget, select_sources(scene, config))
+    state = prepare_state(scene, config, budget)
+    h = state.h
+    min_area = (config.min_area if config.min_area is not None
+                else config.min_area_fraction * float(h.area.sum()))
+    initial_links(state)
+    if config.method != "uniform":
+        with state.timer("prepare"):
+            state.contacts = contact_segments(h, state.tris.triangles,
+                                              TOLERANCES.contact * state.occluders.diagonal,
+                                              state.tris.twins(len(h.roots)))
+            state.contact = crossed(h, np.arange(len(h)), state.contacts)
+        refine_loop(state, min_area, on_pass)
+    # Solution.transport keeps the operator solved with
+    T, B = solve_radiosity(state)
+    solution = Solution.from_state(state.scene, config, state, T, B)
+    if state.sensors.sources:
+        add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
+    solution.stats.update(solve_stats(state, T))
+    return solution
+
+
+def prepare_state(scene, config, budget=None):
+    """The state a solve starts from: the prepared scene, its root (or cluster)
+    hierarchy, the occluders, the materials and the importance sources.
+
+    Parameters
+    ----------
+    scene : Scene
+    config : SolverConfig
+    budget : MemoryBudget, optional
+        What the solve may allocate (``solver.budget``); None: ``config.memory_budget_mb``.
+
+    Returns
+    -------
+    SolverState
+        No links yet (``initial_links`` makes them).
+
+    Raises
+    ------
+    SceneError
+        Method "importance" with no importance source.
+    """
+    budget = budget or memory.MemoryBudget(config.memory_budget_mb)
     timer = PhaseTimer()
     with timer("prepare"):
         prepared, _ = prepare_scene(scene)
@@ -265,37 +400,68 @@ def solve(scene, method="hr", tol=None, config=None, on_pass=None, **settings):
             # emitters in a tree of their own (clusters.cluster_roots says why)
             h, triangles = cluster_roots(h, triangles, TOLERANCES.cluster_size,
                                          group=(E[h.surface] > 0).any(axis=1))
-        occluders = Occluders(triangles.triangles, threads=config.threads)
-        if config.shaft_test:
-            occluders.clear_roots = unoccluded_roots(h, triangles.triangles)
+        occluders = Occluders(triangles.triangles, threads=config.threads,
+                              max_rays=budget.batch(memory.BYTES_PER_RAY),
+                              clear_roots=(unoccluded_roots(h, triangles.triangles)
+                                           if config.shaft_test else None))
     state = SolverState(config, prepared, h, triangles, occluders,
-                        np.random.default_rng(config.seed), rho, E, timer,
+                        np.random.default_rng(config.seed), rho, E, timer, budget,
                         Sensors(select_sources(prepared, config)))
-    if method == "importance" and not state.sensors.sources:
+    if config.method == "importance" and not state.sensors.sources:
         raise SceneError(scene.path, "method 'importance' needs an [[importance]] source",
                          field="importance")
-    min_area = (config.min_area if config.min_area is not None
-                else config.min_area_fraction * float(h.area.sum()))
-    initial_links(state)
-    if method != "uniform":
-        with state.timer("prepare"):
-            state.contacts = contact_segments(h, triangles.triangles,
-                                              TOLERANCES.contact * occluders.diagonal,
-                                              triangles.twins(len(h.roots)))
-            state.contact = crossed(h, np.arange(len(h)), state.contacts)
-        refine_loop(state, min_area, on_pass)
-    # Solution.transport keeps the operator solved with
-    T, B = solve_radiosity(state)
-    solution = Solution.from_state(prepared, config, state, T, B, peak_memory_mb())
-    if state.sensors.sources:
-        add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
-    solution.stats.update(roots=int(len(state.h.roots)), clusters=int(state.h.is_cluster.sum()),
-                          **array_bytes(state, T))
-    solution.stats.update(time_s=timer.report(), peak_memory_mb=round(peak_memory_mb(), 1),
-                          rays=occluders.rays, sensor_rays=occluders.sensor_rays,
-                          rays_per_link=round(occluders.rays
-                                              / max(state.progress.links_evaluated, 1), 2))
-    return solution
+    return state
+
+
+def solve_stats(state, T):
+    """What stats.json reports of the solve itself: its counts, rays, time and memory.
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+        The operator of the links now.
+
+    Returns
+    -------
+    dict
+        ``links``, ``rays`` (visibility), ``sensor_rays``, ``rays_per_link``,
+        ``passes``, ``iterations``, ``residual``, ``importance_residual``,
+        ``budget_reached``, ``roots``, ``clusters``, ``time_s`` (per phase),
+        ``memory_budget_mb``, ``peak_temporaries_mb`` (``solver.budget``),
+        ``peak_memory_mb`` and ``array_bytes``'s ``memory_bytes`` and
+        ``bytes_per_link``.
+    """
+    progress, occluders, h = state.progress, state.occluders, state.h
+    return {"links": len(state.links), "rays": occluders.rays,
+            "sensor_rays": occluders.sensor_rays,
+            "rays_per_link": round(occluders.rays / max(progress.links_evaluated, 1), 2),
+            "passes": progress.passes, "iterations": progress.iterations,
+            "residual": progress.residual, "importance_residual": progress.importance_residual,
+            "budget_reached": progress.budget_reached, "roots": int(len(h.roots)),
+            "clusters": int(h.is_cluster.sum()), "time_s": state.timer.report(),
+            "memory_budget_mb": round(state.memory.limit / 2**20, 1),
+            "peak_temporaries_mb": round(state.memory.peak_mb, 3),
+            "peak_memory_mb": round(peak_memory_mb(), 1), **array_bytes(state, T)}
+
+
+def configure(config=None, **settings):
+    """``config`` (None: the defaults) with ``settings`` replaced, checked.
+
+    Raises
+    ------
+    ConfigError
+        An unknown setting, or one out of its range (``config.check_config``).
+    """
+    known = {f.name for f in fields(SolverConfig)}
+    unknown = sorted(set(settings) - known)
+    if unknown:
+        raise ConfigError(unknown[0], "is not a solver setting (see SolverConfig)")
+    if config is not None and not isinstance(config, SolverConfig):
+        raise ConfigError("config", f"must be a SolverConfig, not {type(config).__name__}")
+    config = replace(config or SolverConfig(), **settings)
+    check_config(config)
+    return config
 
 
 def array_bytes(state, T):

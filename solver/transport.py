@@ -30,6 +30,7 @@ import scipy.sparse.linalg as spla
 
 from .clusters import orientation_weights
 from .config import TOLERANCES
+from .errors import NonFiniteError
 from .hierarchy import find
 from .visibility import root_cells, visible_weights
 
@@ -408,6 +409,11 @@ def solve_fixed_point(bounce, b, x0, rtol, max_iterations):
     iterations : int
     residual : float
         The relative residual reached, recomputed from ``x``.
+
+    Raises
+    ------
+    NonFiniteError
+        The residual is NaN or infinite: ``x`` is no solution.
     """
     shape, norm_b = b.shape, np.linalg.norm(b)
     if norm_b == 0:
@@ -427,4 +433,7 @@ def solve_fixed_point(bounce, b, x0, rtol, max_iterations):
                       maxiter=max(1, max_iterations // (restart + 1)))
     x = x.reshape(shape)
     residual = np.linalg.norm(x - b - bounce(x)) / norm_b
+    if not np.isfinite(residual):
+        raise NonFiniteError(f"the linear solve diverged (residual {residual}): emission or "
+                             "reflectance out of the range in which it stays finite")
     return x, count[0], float(residual)

@@ -17,7 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hradviz.cli.render import add_view_options
+from hradviz.errors import UsageError
+
+from .options import add_view_options, parse_size, positive
 
 #: Movie formats ``--out`` may name.
 FORMATS = (".gif", ".mp4")
@@ -30,7 +32,6 @@ def add_parser(subparsers):
     from hradviz.plotting import FIELDS
     from solver.config import SolverConfig
 
-    from .solve import positive
 
     fields = list(FIELDS)
     parser = subparsers.add_parser(
@@ -62,8 +63,6 @@ def add_parser(subparsers):
 
 def movie_path(text):
     """The output Path, its suffix checked; UsageError for anything but .gif and .mp4."""
-    from hradviz.cli import UsageError
-
     out = Path(text)
     if out.suffix.lower() not in FORMATS:
         raise UsageError(f"{out}: unknown movie format {out.suffix or '(no suffix)'!r} "
@@ -75,8 +74,6 @@ def movie_path(text):
 
 def ffmpeg_exe():
     """The ffmpeg executable imageio-ffmpeg provides; UsageError when there is none."""
-    from hradviz.cli import UsageError
-
     try:
         import imageio_ffmpeg
         return imageio_ffmpeg.get_ffmpeg_exe()
@@ -87,7 +84,6 @@ def ffmpeg_exe():
 
 def check_field(field, method):
     """UsageError for a field that cannot be drawn pass by pass with ``method``."""
-    from hradviz.cli import UsageError
     from hradviz.plotting import FIELDS
 
     if field not in FIELDS:
@@ -105,10 +101,9 @@ def scene_cameras(scene, camera, path):
     UsageError
         An unknown camera or camera path; the message lists the scene's.
     """
-    from hradviz.cli import UsageError
     from hradviz.plotting import camera_names, find_camera
     from hradviz.results import Result, ResultError
-    from solver.importance_sources import path_cameras
+    from solver.cameras import path_cameras
     from solver.scene import CameraPath
 
     probe = Result(None, None, sources=list(scene.importance))
@@ -132,24 +127,33 @@ def scene_cameras(scene, camera, path):
 
 def common_clim(results, field):
     """One colour range for a log-scaled field over every frame (None for other fields)."""
-    from hradviz.plotting import FIELDS, _log_clim, field_values
+    from hradviz.plotting import FIELDS, log_clim, field_values
 
     if FIELDS[field].kind != "log":
         return None
-    return _log_clim(np.concatenate([field_values(r, field) for r in results]))
+    return log_clim(np.concatenate([field_values(r, field) for r in results]))
 
 
 def draw(result, field, camera, size, exposure, clim, title, overlays=True):
-    """One frame: ``plot`` off screen with the element mesh; (h, w, 3) uint8."""
+    """One frame: the leaves with their mesh, its title in a band above; (h, w, 3) uint8.
+
+    ``size`` is the whole frame's; the band takes its top.
+    """
+    from hradviz.figures import render_view, titled
     from hradviz.plotting import FIELDS, new_plotter, plot
 
-    plotter = new_plotter(size, off_screen=True)
+    band = titled(np.zeros((16, size[0], 3), np.uint8), title).shape[0] - 16
+    view_size = (size[0], max(16, size[1] - band))
+    if clim is None:
+        return titled(render_view(result, field, camera, view_size, edges=True,
+                                  overlays=overlays, exposure=exposure), title)
+    plotter = new_plotter(view_size, off_screen=True)
     try:
         plot(result, field=field, camera=camera if camera is not None else "isometric",
-             edges=True, overlays=overlays, exposure=exposure, plotter=plotter, title=title)
-        if clim is not None:
-            plotter.update_scalar_bar_range(clim, name=FIELDS[field].title)
-        return plotter.screenshot(return_img=True)
+             edges=True, overlays=overlays, plotter=plotter, scalar_bar=True)
+        # one colour range over every frame
+        plotter.update_scalar_bar_range(clim, name=FIELDS[field].title)
+        return titled(plotter.screenshot(return_img=True), title)
     finally:
         plotter.close()
 
@@ -190,14 +194,12 @@ def run(args):
     """Solve with an on_pass hook, draw the frames, write the movie; returns the exit status."""
     from tqdm import tqdm
 
-    from hradviz.cli import UsageError
     from hradviz.plotting import result_exposure
     from hradviz.results import Result
     from solver.scene_loader import load_scene
     from solver.solution import write_atomically
     from solver.solve import solve
 
-    from .render import parse_size
 
     out = movie_path(args.out)
     size = parse_size(args.size)

@@ -29,6 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hradviz.errors import UsageError
+
 from .solve import add_camera, add_camera_options, camera_arguments, option_camera
 
 #: The CSV columns, in order.
@@ -41,9 +43,6 @@ MARKERS = {"uniform": "s", "hr": "o", "importance": "^"}
 #: The reference's tolerance is the hr default divided by this, unless told otherwise.
 REFERENCE_FACTOR = 30.0
 CHART_SUFFIXES = (".png", ".pdf", ".svg")
-#: How each importance source type is named in the chart's title.
-SENSOR_KINDS = {"Camera": "camera", "CameraPath": "camera path", "ViewVolume": "audience volume",
-                "ObjectImportance": "object"}
 
 
 def add_parser(subparsers):
@@ -127,8 +126,6 @@ def _positive_float(text):
 
 def parse_list(text, kind, what):
     """``"a,b,c"`` -> [kind(a), ...]; UsageError naming ``what`` otherwise."""
-    from hradviz.cli import UsageError
-
     try:
         values = [kind(part) for part in text.split(",") if part.strip()]
     except ValueError:
@@ -152,8 +149,6 @@ def tolerance_series(default, steps=2, ratio=math.sqrt(10.0)):
 def sweep_parameters(args, methods):
     """Method -> list of levels (uniform) or tolerances (hr, importance), coarse to fine."""
     from solver.config import DEFAULT_TOL
-
-    from hradviz.cli import UsageError
 
     levels = parse_list(args.levels, int, "--levels")
     if any(level < 0 for level in levels):
@@ -519,9 +514,8 @@ def run(args):
     """Sweep, compare with the reference, print the table, write the CSV and the chart."""
     from solver.config import DEFAULT_TOL
     from solver.scene_loader import load_scene
-    from solver.solve import METHODS
+    from solver.config import METHODS
 
-    from hradviz.cli import UsageError
     from hradviz.sweep import Job, SweepError, run_jobs
 
     out = Path(args.out)
@@ -542,8 +536,7 @@ def run(args):
     if args.sensor not in sources:
         raise UsageError(f"{args.scene}: no importance source named {args.sensor!r} (the "
                          f"scene has {', '.join(sources) or 'none'})")
-    is_camera = type(sources[args.sensor]).__name__ == "Camera"
-    per_seed = type(sources[args.sensor]).__name__ == "ViewVolume"
+    is_camera, per_seed = sources[args.sensor].makes_image, sources[args.sensor].seeded
     parameters = sweep_parameters(args, methods)
     work = (Path(args.work) if args.work else
             Path("out") / f"chart_{Path(args.scene).stem}_{args.sensor}")
@@ -603,7 +596,7 @@ def run(args):
     failed = sum(1 for r in results if r["error"])
     print(table(results, is_camera))
     polygons = sum(len(s.faces) for s in scene.surfaces)
-    kind = SENSOR_KINDS.get(type(sources[args.sensor]).__name__, "sensor")
+    kind = sources[args.sensor].label
     caption = [
         f"{scene.name}: error at {kind} '{args.sensor}' against cost",
         f"Scene: {polygons:,} input polygons on {len(scene.surfaces)} surfaces. "

@@ -1,15 +1,19 @@
 """``hradviz solve SCENE --out DIR``: solve a scene and write solution.vtp and stats.json."""
 from __future__ import annotations
 
-import argparse
 from dataclasses import replace
 
 import numpy as np
 
-from solver.config import SolverConfig
+from solver import budget
+from solver.config import METHODS, SolverConfig
 from solver.errors import SceneError
 from solver.scene_loader import load_scene, make_camera
-from solver.solve import METHODS, solve
+from solver.solve import solve
+
+from hradviz.errors import UsageError
+
+from .options import positive
 
 #: The camera options' destinations, in the order ``camera_arguments`` writes them.
 #: --clusters: SolverConfig.clusters for each choice
@@ -19,16 +23,6 @@ CAMERA_OPTIONS = ("eye", "target", "up", "fov", "resolution", "near", "camera_na
 #: scenes), 45 degrees of vertical field of view, 16:9 pixels.
 CAMERA_DEFAULTS = {"up": (0.0, 0.0, 1.0), "fov": 45.0, "resolution": (160, 90), "near": 0.0,
                    "camera_name": "cli_camera"}
-
-
-def positive(kind, least):
-    """An argparse type: a number of ``kind`` no smaller than ``least``."""
-    def parse(text):
-        value = kind(text)
-        if not value >= least:
-            raise argparse.ArgumentTypeError(f"must be >= {least}, got {text}")
-        return value
-    return parse
 
 
 def add_parser(subparsers):
@@ -51,7 +45,12 @@ def add_parser(subparsers):
                         help="smallest element area split, m^2")
     parser.add_argument("--rays-per-link", type=positive(int, 1),
                         default=SolverConfig.rays_per_link)
-    parser.add_argument("--seed", type=int, default=SolverConfig.seed)
+    parser.add_argument("--seed", type=positive(int, 0), default=SolverConfig.seed)
+    parser.add_argument("--memory-budget", type=positive(float, 1.0), default=None,
+                        metavar="MB",
+                        help="MiB the solve may use for its arrays and temporaries; a scene "
+                             "that needs more fails before it starts, saying what to change "
+                             f"(default: {budget.DEFAULT_SHARE:.0%} of the available memory)")
     parser.add_argument("--importance", nargs="+", metavar="NAME", default=None,
                         help="importance sources to use (default: all in the scene, and the "
                              "camera of --eye and --target)")
@@ -121,8 +120,6 @@ def option_camera(args):
         One line naming the option: only one of --eye and --target, another camera
         option without them, or a value a TOML camera could not have either.
     """
-    from hradviz.cli import UsageError
-
     given = [dest for dest in CAMERA_OPTIONS if getattr(args, dest) is not None]
     if (args.eye is None) != (args.target is None):
         raise UsageError(f"{_option('target' if args.target is None else 'eye')} is missing: "
@@ -146,8 +143,6 @@ def option_camera(args):
 def add_camera(scene, camera):
     """``scene`` with ``camera`` (from ``option_camera``; None: none) as its last importance
     source; UsageError if the scene already has a source of that name."""
-    from hradviz.cli import UsageError
-
     if camera is None:
         return scene
     if camera.name in {source.name for source in scene.importance}:
@@ -172,13 +167,13 @@ def camera_arguments(args):
 def run(args):
     """Solve, save, print a summary; returns the exit status."""
     camera = option_camera(args)
-    scene = add_camera(load_scene(args.scene), camera)
+    scene = add_camera(load_scene(args.scene, memory_budget_mb=args.memory_budget), camera)
     solution = solve(scene, method=args.method, tol=args.tol, level=args.level,
                      max_links=args.max_links, min_area=args.min_area,
                      rays_per_link=args.rays_per_link, seed=args.seed,
                      progress=not args.quiet, clusters=CLUSTERS[args.clusters],
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
-                     indirect_rays=args.indirect_rays,
+                     indirect_rays=args.indirect_rays, memory_budget_mb=args.memory_budget,
                      importance=None if args.importance is None else tuple(args.importance))
     files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))
