@@ -84,6 +84,9 @@ class Tolerances:
         width: 3 at 160 pixels (graz at 16 rays: the pixel noise 35% of the
         mean unsmoothed, 7% at 3 pixels), 13 at 640, where 3 left the walls
         mottled.
+    factor_level : int
+        Levels below each visibility cell of a link between faces at which
+        the closed-form point factor is integrated (``links._cell_factors``).
     cluster_separation : float
         A link with a cluster at one end is made when the ends are farther
         apart than this many times the clusters' radii (``clusters.initial_pairs``):
@@ -129,6 +132,7 @@ class Tolerances:
     parallel: float = 1e-9
     cluster_size: int = 8
     cluster_separation: float = 1.5
+    factor_level: int = 1
     gather_share: float = 1e-3
     gather_blur: float = 0.02
     weight_share: float = 1e-3
@@ -227,6 +231,9 @@ class SolverConfig:
         its images, so that a small light or a thin edge gets the share of a
         pixel it covers (one ray per pixel centre gave the Cornell light 88
         pixels where it covers 95.7).
+    object_points : int
+        Points over an object importance source at which its ``gathered``
+        sensor is gathered (``sensors.gathered_sensor``).
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -263,6 +270,7 @@ class SolverConfig:
     gather_rays: int = 4
     indirect_rays: int = 16
     subpixels: int = 2
+    object_points: int = 4096
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of

@@ -14,9 +14,11 @@ source, times the share of rays from the point that reach it where the
 link's own rays found it partly hidden. The links, and the sources'
 radiosity, are the solution's; only the receiver end becomes a point.
 
-Links with a cluster at one end keep what they hand the leaf: they carry
-light between distant groups of faces, whose factor varies little over a
-leaf.
+Links with a cluster at one end keep what they hand the leaf, but for the
+emitted light (``gather_at(..., cluster_points=True)``): its sources are few,
+and on an object among other faces the share a cluster link hands a face is
+off where the object's faces turn, so each root of the source is gathered at
+the point like a face link's source.
 
 That is for the emitted light. The light the leaves reflect is gathered by
 rays into the leaves themselves (``indirect_at``): over the links, each
@@ -33,7 +35,7 @@ from .budget import batches
 from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import ranks
-from .importance_sources import hit_leaves
+from .importance_sources import hit_leaves, locate
 from .sampling import cast_from, near_field
 
 # (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
@@ -44,7 +46,7 @@ _RAY_CHUNK = 1 << 16
 _ALIKE = 0.9
 
 
-def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
+def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=False):
     """Irradiance at points on leaves, gathered over the links above each point.
 
     Parameters
@@ -64,6 +66,10 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
     rays : int
         Rays per point to each source its link saw only partly; 0 takes the
         link's own visible fraction for all of them.
+    cluster_points : bool
+        Gather the links with a cluster at an end at the points too, root by
+        root of their sources (``_clusters_at``), rather than take the share
+        they hand the leaf: for the emitted light, whose sources are few.
 
     Returns
     -------
@@ -98,7 +104,49 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays):
                                  sent.mean(axis=1), enough[p])
             for c in range(B.shape[1]):
                 H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
+    if cluster_points:
+        return H + _clusters_at(h, links.take(links.clustered(h) & sends[links.source]),
+                                pulled, row, leaf, x, occluders, rng, rays)
     return H + clustered[row]
+
+
+def _clusters_at(h, links, pulled, row, leaf, x, occluders, rng, rays):
+    """(k, c) float64, W/m^2: what links with a cluster at an end bring points, root by root.
+
+    A cluster link hands each face of a receiving cluster a share by its
+    orientation and by a few rays from its cells, and a cluster source sends
+    the projected-area mean of its roots: on an object among others the
+    share is off where the object's faces turn (hr on the museum: the
+    sculpture took 2.8% too much direct light, 92% of it over cluster
+    links). At a point, the link's transfer is the sum over the source's
+    roots of the closed-form point factor to each, times the share of
+    ``rays`` rays from the point that reach it, times what the root sends.
+    """
+    point, link = _point_links(h, links, leaf, np.bincount(links.receiver, minlength=len(h)),
+                               clusters=True)
+    source = links.source[link]
+    cluster = h.is_cluster[source]
+    lo, hi = np.where(cluster[:, None], h.span[source], np.stack([source, source + 1], 1)).T
+    count = hi - lo
+    point, cluster, source = (np.repeat(a, count) for a in (point, cluster, source))
+    q = np.where(cluster, np.repeat(lo, count) + ranks(count), source)
+    sends = np.logical_or.reduce([(R[q] != 0).any(axis=1) for _, R in pulled])
+    point, q = point[sends], q[sends]
+    H = np.zeros((len(leaf), pulled[0][1].shape[1]))
+    n, k = h.normal[leaf], max(rays, 1)
+    for start in range(0, len(point), _CHUNK):
+        p, e = point[start:start + _CHUNK], q[start:start + _CHUNK]
+        seen, straddles = clip_to_front(h.vertices[e], x[p], n[p])
+        F = point_factors(x[p][:, None], n[p], seen, straddles)[:, 0]
+        lit = np.flatnonzero(F > 0)
+        visible, total = cast_from(np.repeat(x[p[lit], None].astype(np.float32), k, axis=1),
+                                   seen[lit], n[p[lit]], h.normal[e[lit]], 1, k, occluders,
+                                   rng, near_field(h, leaf[p[lit]], e[lit]))
+        F[lit] *= visible[:, 0] / total[:, 0]
+        sent = sum(scale[row[p], None] * R[e] for scale, R in pulled)
+        for c in range(H.shape[1]):
+            H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
+    return H
 
 
 def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays):
@@ -228,8 +276,9 @@ def _smooth_along(H, key, normal, radius, axis):
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)
 
 
-def _point_faces(h, leaf):
-    """Every (point, element) pair of a point's leaf and the faces above it: (q,) int64 each."""
+def _point_faces(h, leaf, clusters=False):
+    """Every (point, element) pair of a point's leaf and the faces above it (every element
+    above it, clusters too, with ``clusters``): (q,) int64 each."""
     points, elements = [], []
     p, e = np.arange(len(leaf)), np.asarray(leaf)
     while len(p):
@@ -237,13 +286,15 @@ def _point_faces(h, leaf):
         elements.append(e)
         up = h.parent[e]
         keep = up >= 0
-        keep[keep] = ~h.is_cluster[up[keep]]
+        if not clusters:
+            keep[keep] = ~h.is_cluster[up[keep]]
         p, e = p[keep], up[keep]
     return np.concatenate(points), np.concatenate(elements)
 
 
-def _point_links(h, faces, leaf, count):
-    """Every (point, link) pair whose receiver is a point's leaf or a face above it.
+def _point_links(h, faces, leaf, count, clusters=False):
+    """Every (point, link) pair whose receiver is a point's leaf or a face above it
+    (or a cluster above it, with ``clusters``).
 
     ``count`` (n,) int64 is the number of ``faces`` links each element receives.
 
@@ -253,7 +304,7 @@ def _point_links(h, faces, leaf, count):
     """
     order = np.argsort(faces.receiver, kind="stable")
     start = np.concatenate([[0], np.cumsum(count)])
-    p, e = _point_faces(h, leaf)
+    p, e = _point_faces(h, leaf, clusters)
     n = count[e]
     return np.repeat(p, n), order[np.repeat(start[e], n) + ranks(n)]
 
@@ -281,3 +332,30 @@ def _visible_factors(h, faces, near, p, l, x, n, occluders, rng, rays, weight, e
                                    near[l[partial]])
         F[partial] *= visible[:, 0] / total[:, 0]
     return F
+
+
+def object_points(h, roots, count, rng):
+    """Points stratified in area over some roots, and the leaf under each.
+
+    An object's sensor is its mean radiance; a final gather estimates it at
+    points spread over the object, one per stratum of equal area (the
+    cumulative area of the roots, in their order).
+
+    Parameters
+    ----------
+    h : Hierarchy
+    roots : (r,) int64
+        The object's roots.
+    count : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    leaf : (count,) int64
+    x : (count, 3) float64, m
+    """
+    cumulative = np.cumsum(h.area[roots])
+    wanted = (np.arange(count) + rng.random(count)) / count * cumulative[-1]
+    root = roots[np.minimum(np.searchsorted(cumulative, wanted), len(roots) - 1)]
+    x = geometry.random_points(h.vertices, 1, rng, TOLERANCES.sample_shrink, index=root)[:, 0]
+    return locate(h, root, x), x

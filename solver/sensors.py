@@ -13,10 +13,12 @@ import numpy as np
 
 from .cameras import pixel_means
 from .config import TOLERANCES
-from .final_gather import gather_at, indirect_at, representatives, smooth_over_surfaces
+from .final_gather import (gather_at, indirect_at, object_points, representatives,
+                           smooth_over_surfaces)
 from .hierarchy import warm_start
-from .importance_sources import combine_sources, direct_importance, sensor_hits
+from .importance_sources import combine_sources, direct_importance, locate, sensor_hits
 from .refinement import link_error
+from .scene import ObjectImportance
 from .solution import rgb
 from .transport import solve_fixed_point
 
@@ -125,6 +127,9 @@ def add_sensors(solution, state, T, B):
                 image = pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), src, s)
                 sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
             solution.images[src.name] = image
+        elif state.config.final_gather and len(hits) == 1:
+            # not a camera path: its frames' 172,800 points took 106 s on the gallery
+            sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, src, hits)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
     attach_importance(solution, state, T, S_all, I_all)
@@ -137,33 +142,86 @@ def add_sensors(solution, state, T, B):
 def gathered_image(state, T, B, hits, shape):
     """(H, W, c) float64, W/(m^2 sr): a camera's radiance by final gather, per ray cell.
 
-    The emitted light comes over the links (``final_gather.gather_at``), the
-    light the leaves reflect by rays into them (``final_gather.indirect_at``,
-    smoothed over each surface), unless ``config.indirect_rays`` is 0; both
-    at one cell of each pixel that sees one face only, at every cell of the
-    others (``final_gather.representatives``).
+    ``gathered_at`` one cell of each pixel that sees one face only and at every
+    cell of the others (``final_gather.representatives``), the reflected light
+    smoothed over each surface in the image (``on_pixels``).
     """
-    config, h = state.config, state.h
+    h, s = state.h, state.config.subpixels
     with state.timer("gather"):
-        row = np.searchsorted(T.leaves, hits.node)
-        rng = state.sensors.gather_rng
-        E = state.E[h.surface[T.leaves]]
-        s = config.subpixels
         seen = np.full(hits.n_rays, -1, np.int64)
         seen[hits.ray] = np.arange(len(hits.ray))
         root = np.where(seen >= 0, h.root[hits.node[np.maximum(seen, 0)]], -1)
-        stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s, rng)[hits.ray]]
+        stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s,
+                                     state.sensors.gather_rng)[hits.ray]]
         at, take = np.unique(stand, return_inverse=True)
-        H = gather_at(h, state.links, T, E if config.indirect_rays else B, hits.node[at],
-                      hits.points[at], state.occluders, rng, config.gather_rays)[take]
-        if config.indirect_rays:
-            normal = h.normal[hits.node]
-            reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
-                                    hits.points[at], normal[at], rng, config.indirect_rays)
-            H += on_pixels(hits, reflected[take], shape, h.surface[hits.node], normal)
+
+        def smooth(H):
+            # smoothed over every seen cell, read back at the cells gathered
+            return on_pixels(hits, H[take], shape, h.surface[hits.node],
+                             h.normal[hits.node])[at]
         image = np.zeros((hits.n_rays, B.shape[1]))
-        image[hits.ray] = (E[row] + T.rho[row] * H) / np.pi
+        image[hits.ray] = gathered_at(state, T, B, hits.node[at], hits.points[at], smooth)[take]
         return image.reshape(*shape, -1)
+
+
+def gathered_sensor(state, T, B, source, hits):
+    """(c,) float64, W/(m^2 sr): a volume's or an object's sensor by final gather.
+
+    A volume's is the mean over its rays of the radiance ``gathered_at``
+    their hit points (misses black); an object's the mean
+    over ``config.object_points`` points stratified over its area
+    (``final_gather.object_points``). Gathered at leaf level, an object's
+    sensor takes each source's mean radiosity, where it sees the parts it
+    sees: the museum's sculpture gathered 4-5% too little (17% too little of
+    the floor's light, whose parts it sees are brighter than the floor's
+    mean, and the pedestal's light through near cluster links or no link).
+    A camera path has none: its frames' 172,800 points took 106 s on the
+    gallery.
+    """
+    h = state.h
+    with state.timer("gather"):
+        if isinstance(source, ObjectImportance):
+            names = [s.name for s in state.scene.surfaces]
+            on = np.isin(h.surface, [names.index(n) for n in source.surfaces])
+            roots = np.flatnonzero(on & (h.level == 0))
+            leaf, x = object_points(h, roots, state.config.object_points,
+                                    state.sensors.gather_rng)
+            return gathered_at(state, T, B, leaf, x).mean(axis=0)
+        hit = hits[0]
+        leaf = locate(h, hit.node, hit.points)
+        return gathered_at(state, T, B, leaf, hit.points).sum(axis=0) / hit.n_rays
+
+
+def gathered_at(state, T, B, leaf, x, smooth=None):
+    """(k, c) float64, W/(m^2 sr): the radiance of points on leaves by final gather.
+
+    The emitted light comes over the links (``final_gather.gather_at``), the
+    light the leaves reflect by rays into them (``final_gather.indirect_at``,
+    then ``smooth``, when given), unless ``config.indirect_rays`` is 0.
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+    B : (n_l, c) float64, W/m^2
+    leaf : (k,) int64
+        The leaf under each point.
+    x : (k, 3) float64, m
+    smooth : callable, optional
+        (k, c) -> (k, c): applied to the reflected irradiance.
+    """
+    config, h = state.config, state.h
+    row = np.searchsorted(T.leaves, leaf)
+    rng = state.sensors.gather_rng
+    E = state.E[h.surface[T.leaves]]
+    H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
+                  state.occluders, rng, config.gather_rays,
+                  cluster_points=config.indirect_rays > 0)
+    if config.indirect_rays:
+        reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves, x,
+                                h.normal[leaf], rng, config.indirect_rays)
+        H += reflected if smooth is None else smooth(reflected)
+    return (E[row] + T.rho[row] * H) / np.pi
 
 
 def on_pixels(hits, H, shape, surface, normal):
