@@ -248,8 +248,9 @@ class Explorer:
     def pick(self, pane_index, x, y):
         """The leaf under pixel (x, y) of a pane (VTK display coordinates, y up), or -1.
 
-        The picture itself is picked (a hardware selection): a leaf culled from
-        this side, such as the near wall of the outside view, is not hit.
+        The picture itself is picked (a hardware selection, so a leaf culled from
+        this side, such as the near wall of the outside view, is not hit), then the
+        leaf nearest the picked point.
         """
         from vtkmodules.vtkRenderingCore import vtkHardwarePicker
 
@@ -258,7 +259,9 @@ class Explorer:
         picker.Pick(float(x), float(y), 0.0, pane.plotter.renderer)
         if picker.GetActor() is not pane.field_actor:  # an overlay, or nothing
             return -1
-        return int(picker.GetCellId())
+        # the leaf under the picked point: the picture may be drawn on another mesh (a
+        # smooth field's conforming triangulation), whose cell ids are not the leaves'
+        return int(pane.result.mesh.find_closest_cell(picker.GetPickPosition()))
 
     def on_click(self, pane_index, event):
         """A click on a view: with ``links`` on, pick the leaf under it in every pane (they

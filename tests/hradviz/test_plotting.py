@@ -237,9 +237,11 @@ def test_gathered_radiance_has_no_clipped_channel(cornell_result):
     white = image == 255
     # the lamp's pixels (0.6% of the image) are the white point; the old clipped 8-11%
     assert white.any(axis=2).mean() < 0.01
-    # nothing else clips: a channel reaches 255 only within the 8-bit step of the largest
-    # value (the curve's slope there is ~1/(1 + w), so 255 spans a few percent below w)
-    assert (gathered[white] >= 0.8 * gathered.max(axis=(0, 1))[np.nonzero(white)[2]]).all()
+    # nothing else clips: a channel reaches 255 only where the lamp covers part of the pixel
+    # (its antialiased edge pixels hold a quarter of its radiance or more, which the curve
+    # puts within the top 8-bit step), at least ten times the brightest lit surface
+    surfaces = np.percentile(gathered, 99, axis=(0, 1))
+    assert (gathered[white] > 10 * surfaces[np.nonzero(white)[2]]).all()
 
 
 # --------------------------------------------------------------------------- pictures
