@@ -39,9 +39,10 @@ class Camera(ImportanceSource):
     seen_field: ClassVar[str] = "target"
     makes_image: ClassVar[bool] = True
 
-    def ray_budget(self):
+    def ray_budget(self, subpixels):
         """Its pixels, one frame (``ImportanceSource.ray_budget``)."""
-        return self.resolution[0] * self.resolution[1], 1, "pixels", "resolution"
+        pixels = self.resolution[0] * self.resolution[1]
+        return pixels, pixels * subpixels ** 2, 1, "pixels", "resolution"
 
     def sense(self, scene, trace, rng, pixel_rays):
         """Its one frame: ``trace`` of its pixel rays."""
@@ -68,10 +69,10 @@ class CameraPath(ImportanceSource):
     label: ClassVar[str] = "camera path"
     seen_field: ClassVar[str] = "keyframes"
 
-    def ray_budget(self):
+    def ray_budget(self, subpixels):
         """Its pixels in each of its frames (``ImportanceSource.ray_budget``)."""
         pixels = self.resolution[0] * self.resolution[1]
-        return pixels, self.frames, "pixels", "resolution or frames"
+        return pixels, pixels * subpixels ** 2, self.frames, "pixels", "resolution or frames"
 
     def sense(self, scene, trace, rng, pixel_rays):
         """A frame per camera of the path, in order, traced one camera at a time (memory

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cameras import camera_rays, path_cameras, pixel_jitter  # noqa: F401 -- hradviz imports path_cameras from here
+from .cameras import camera_rays, pixel_jitter
 from .errors import SceneError
 from .geometry import inward_edges
 

@@ -75,9 +75,9 @@ class ViewVolume(ImportanceSource):
     seen_field: ClassVar[str] = "min"
     seeded: ClassVar[bool] = True
 
-    def ray_budget(self):
-        """Its viewers, one frame (``ImportanceSource.ray_budget``)."""
-        return self.samples, 1, "viewers", "samples"
+    def ray_budget(self, subpixels):
+        """Its viewers, one ray each, one frame (``ImportanceSource.ray_budget``)."""
+        return self.samples, self.samples, 1, "viewers", "samples"
 
     def sense(self, scene, trace, rng, pixel_rays):
         """Its one frame: ``trace`` of its viewers' rays."""

@@ -198,16 +198,14 @@ def check_cluster_weights(state, receiver, source):
 
 def check_sources(budget, sources, subpixels=1):
     """BudgetError before a source's rays are traced (``ImportanceSource.ray_budget``), if they
-    would not fit the budget (a MemoryBudget); each pixel casts ``subpixels**2`` rays."""
+    would not fit the budget (a MemoryBudget)."""
     for src in sources:
-        count, frames, noun, setting = src.ray_budget()
+        count, rays, frames, noun, setting = src.ray_budget(subpixels)
         if count == 0:
             continue
-        per_ray = subpixels ** 2 if noun == "pixels" else 1
         frames_text = f" x {frames} frames" if frames > 1 else ""
         budget.check(f"the {float(count):.4g} {noun}{frames_text} of {src.label} {src.name!r}",
-                     count * per_ray * (memory.BYTES_PER_PIXEL
-                                        + frames * memory.BYTES_PER_FRAME_PIXEL),
+                     rays * (memory.BYTES_PER_PIXEL + frames * memory.BYTES_PER_FRAME_PIXEL),
                      f"lower its {setting}")
 
 

@@ -32,21 +32,28 @@ class ImportanceSource:
     makes_image: ClassVar[bool] = False
     seeded: ClassVar[bool] = False
 
-    def ray_budget(self):
+    def ray_budget(self, subpixels):
         """What it traces, for the memory budget before any ray is made.
+
+        Parameters
+        ----------
+        subpixels : int
+            A camera's rays per pixel are ``subpixels**2`` (``cameras.camera_rays``).
 
         Returns
         -------
         count : int
-            Rays of one frame (a camera's pixels, a volume's viewers); 0 for a
-            source that casts none.
+            What one frame is made of (a camera's pixels, a volume's viewers);
+            0 for a source that casts no rays.
+        rays : int
+            The rays of one frame.
         frames : int
         noun : str
             What the count counts ("pixels", "viewers").
         setting : str
             The field that lowers it.
         """
-        return 0, 0, "rays", ""
+        return 0, 0, 0, "rays", ""
 
     def sense(self, scene, trace, rng, pixel_rays):
         """Its frames, each with ``density(h)``, its direct importance S on the leaves.
