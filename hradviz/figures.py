@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from solver.scene import Camera
+from solver.timing import progress_bar
 
 from .errors import ResultError
 from .plotting import (EDGE_COLOR, FIELDS, LINK_COLOR, _same_view, add_overlays, check_exposure,
@@ -37,6 +38,12 @@ RASTER = (".png", ".jpg", ".jpeg", ".tif", ".tiff")
 VECTOR = (".pdf", ".svg", ".eps", ".ps")
 #: Pixels per inch of the figures: a W x H pixel figure is W/DPI x H/DPI inches.
 DPI = 100
+#: Title font size per pixel of a panel's width, and the range it is kept in, points: the
+#: text of a 320-pixel figure is 7.6 pixels high, that of a 1200-pixel one 16.7.
+FONT_PER_PIXEL = 1 / 30
+FONT_RANGE = (5.5, 12.0)
+#: The smallest size of the other text (colour bars, notes, the legend), points.
+SMALLEST = 5.0
 #: Words for the error bands of ``plotting.error_bands``.
 BAND_LABELS = ("50%", "40%", "9%", "1%")
 
@@ -211,25 +218,69 @@ def _aspect(result, view, default=None):
     return 1.0 if default is None else default
 
 
+def _px(points):
+    """Pixels of ``points`` (a font size) at the figures' DPI."""
+    return points * DPI / 72
+
+
+def _text_width(text, points):
+    """Width in pixels of one line of ``text`` at ``points`` (matplotlib's default font)."""
+    from matplotlib.font_manager import FontProperties
+    from matplotlib.textpath import TextToPath
+
+    width, _, _ = TextToPath().get_text_width_height_descent(
+        text, FontProperties(size=points), ismath=False)
+    return _px(width)
+
+
+def _wrapped(text, points, room):
+    """``text`` on one line if it fits ``room`` pixels at ``points``, else broken at the space
+    that leaves the longer line shortest (two lines)."""
+    if _text_width(text, points) <= room or " " not in text:
+        return text
+    words = text.split(" ")
+    cuts = [(" ".join(words[:k]), " ".join(words[k:])) for k in range(1, len(words))]
+    first, rest = min(cuts, key=lambda c: max(_text_width(line, points) for line in c))
+    return f"{first}\n{rest}"
+
+
+def _bar_label(field):
+    """The text under a field's colour bar."""
+    spec = FIELDS[field]
+    return spec.title + ("; grey: none" if spec.kind in ("log", "share") else "")
+
+
 class _Layout:
-    """Pixel boxes of a grid of panels: a title band, the 3D view, a colour bar band.
+    """Pixel boxes of a grid of panels: a title band, the 3D view, a colour bar band, and a
+    footer under the grid.
+
+    Every band is measured in the font sizes (``_fonts``), which follow the
+    panels' width, so the text keeps its share of a small figure and nothing
+    collides.
 
     Attributes
     ----------
     width, height : int
         The figure, pixels.
-    font : float
-        Font size, points.
+    font, small : float
+        Font sizes of the titles and of the rest, points.
     view : (int, int)
         Width and height of each 3D view, pixels.
+    cell : (float, float)
+        Width and height of each panel, pixels.
+    footer : float
+        Height of the footer, pixels.
     """
 
-    def __init__(self, size, aspect, rows, cols, footer, exact=False):
+    def __init__(self, size, aspect, rows, cols, footer_lines=0, bar_lines=1, exact=False):
         width, limit = size
-        self.font = float(np.clip(width / cols / 42, 3.5, 12.0))
-        px = self.font * DPI / 72
-        self.title, self.bar, self.pad = 2.0 * px, 4.0 * px, 0.6 * px
-        self.footer = 3.2 * px if footer else 0.0
+        self.font, self.small = _fonts(width, cols)
+        px, sx = _px(self.font), _px(self.small)
+        self.title, self.pad = 2.0 * px, 0.6 * px
+        # gaps, the bar (0.9), its ticks and their labels (powers of ten stand high), the
+        # label's lines
+        self.bar = 0.45 * px + (3.0 + 1.25 * bar_lines) * sx
+        self.footer = (0.6 + 1.45 * footer_lines) * sx if footer_lines else 0.0
         cell = width / cols - 2 * self.pad
         view_h = min(cell / aspect, (limit - self.footer) / rows - self.title - self.bar)
         view_h = max(view_h, 16.0)
@@ -250,14 +301,38 @@ class _Layout:
             left, y, w, h = x0, top + self.view[1], self.view[0], self.view[1]
         else:
             left, w = x0 + 0.1 * self.view[0], 0.8 * self.view[0]
-            h = 0.22 * self.bar
-            y = top + self.view[1] + 0.12 * self.bar + h
+            h = 0.9 * _px(self.small)
+            y = top + self.view[1] + 0.15 * _px(self.font) + h
         return [left / self.width, 1 - y / self.height, w / self.width, h / self.height]
 
     def title_at(self, row, col):
         """(x, y) figure fractions of a panel title's bottom centre."""
         x = (col + 0.5) * self.cell[0] / self.width
         return x, 1 - (row * self.cell[1] + 0.8 * self.title) / self.height
+
+    def room(self):
+        """Pixels of width a panel's text may take."""
+        return _room(self.width, round(self.width / self.cell[0]))
+
+
+def _fonts(width, cols):
+    """Font sizes of the titles and of the other text, points, in a figure ``width`` pixels
+    wide with ``cols`` panels in a row: (float, float)."""
+    font = float(np.clip(width / cols * FONT_PER_PIXEL, *FONT_RANGE))
+    return font, max(0.85 * font, SMALLEST)
+
+
+def _room(width, cols):
+    """Pixels of width a panel's text may take (its width less its margins)."""
+    font, _ = _fonts(width, cols)
+    return width / cols - 1.2 * _px(font)
+
+
+def _bar_lines(fields, width, cols):
+    """How many lines the longest colour-bar label of ``fields`` takes: 1 or 2."""
+    _, small = _fonts(width, cols)
+    return max([_wrapped(_bar_label(f), small, _room(width, cols)).count("\n") + 1
+                for f in fields], default=1)
 
 
 def _new_figure(layout):
@@ -274,7 +349,7 @@ def _colour_bar(fig, layout, row, col, field, values):
     spec = FIELDS[field]
     lo, hi = field_clim(field, values)
     cax = fig.add_axes(layout.box(row, col, "bar"))
-    small = 0.85 * layout.font
+    small = layout.small
     if spec.kind == "log":
         mappable = mpl.cm.ScalarMappable(LogNorm(lo, hi), mpl.colormaps[spec.cmap])
         bar = fig.colorbar(mappable, cax=cax, orientation="horizontal")
@@ -289,9 +364,10 @@ def _colour_bar(fig, layout, row, col, field, values):
             bar.set_ticklabels(BAND_LABELS)
         elif count > 9:
             bar.set_ticks(ticks[::2])
-    bar.ax.tick_params(labelsize=small, length=2, pad=1)
-    label = spec.title + ("; grey: none" if spec.kind in ("log", "share") else "")
-    bar.set_label(label, fontsize=small, labelpad=1)
+    # tick marks and gaps in proportion to the text, so a small figure keeps its spacing
+    bar.ax.tick_params(labelsize=small, length=0.25 * small, pad=0.2 * small)
+    bar.set_label(_wrapped(_bar_label(field), small, layout.room()), fontsize=small,
+                  labelpad=0.2 * small, linespacing=1.0)
     return bar
 
 
@@ -314,7 +390,7 @@ def _note(fig, layout, row, col, text):
     """A line of small text in the panel's bar band (where a colour bar would be)."""
     left, bottom, width, height = layout.box(row, col, "bar")
     fig.text(left + width / 2, bottom + height / 2, text, ha="center", va="center",
-             fontsize=0.85 * layout.font)
+             fontsize=layout.small)
 
 
 def _panel(fig, layout, row, col, image, title):
@@ -327,34 +403,55 @@ def _panel(fig, layout, row, col, image, title):
     return ax
 
 
-def _footer(fig, layout, result, view, overlays, links):
-    """The legend of what the overlays are and the scale of the scene, under the panels."""
-    from matplotlib.lines import Line2D
+class _Footer:
+    """What goes under the panels: the legend of the overlays and links, and the scale.
 
-    handles = []
-    if overlays:
-        handles = [Line2D([], [], color=colour, lw=1, label=f"{kind} {name!r}")
-                   for name, kind, colour, _ in overlay_meshes(result, view)]
-    if links:
-        handles.append(Line2D([], [], color=LINK_COLOR, lw=1,
-                              label=f"the {links} links of largest error"))
-    legend_y, scale_y = 0.7 * layout.footer / layout.height, 0.25 * layout.footer / layout.height
-    if handles:
-        fig.legend(handles=handles, loc="center left", bbox_to_anchor=(0.0, legend_y),
-                   frameon=False, fontsize=0.85 * layout.font, ncol=len(handles),
-                   handlelength=1.5, borderaxespad=0.2, columnspacing=1.0)
-    bounds = np.asarray(result.mesh.bounds).reshape(3, 2)
-    extent = " x ".join(f"{v:.3g}" for v in bounds[:, 1] - bounds[:, 0])
-    where = (f"seen from {view.name!r} ({view.fov:.3g}° vertical)" if isinstance(view, Camera)
-             else "outside view")
-    fig.text(0.01, scale_y, f"{where}; the scene is {extent} m", ha="left", va="center",
-             fontsize=0.85 * layout.font)
+    Its legend has as many columns as its widest entry allows in the figure's
+    width, and the scale wraps onto a second line when it is too long;
+    ``lines`` is what the layout makes room for.
+    """
+
+    def __init__(self, result, view, overlays, links, width, cols):
+        _, self.small = _fonts(width, cols)
+        shown = overlay_meshes(result, view) if overlays else []
+        self.entries = [(f"{kind} {name!r}", colour) for name, kind, colour, _ in shown]
+        if links:
+            self.entries.append((f"the {links} links of largest error", LINK_COLOR))
+        bounds = np.asarray(result.mesh.bounds).reshape(3, 2)
+        extent = " x ".join(f"{v:.3g}" for v in bounds[:, 1] - bounds[:, 0])
+        where = (f"seen from {view.name!r} ({view.fov:.3g}° vertical)"
+                 if isinstance(view, Camera) else "outside view")
+        space = width - 2 * _px(self.small)
+        self.scale = _wrapped(f"{where}; the scene is {extent} m", self.small, space)
+        # an entry: the line (1.5 em), the gap to its text (0.8 em), the text, the column gap
+        widest = max([_text_width(label, self.small) for label, _ in self.entries], default=1)
+        self.columns = int(np.clip(space // (widest + 3.3 * _px(self.small)), 1,
+                                   max(len(self.entries), 1)))
+        self.rows = -(-len(self.entries) // self.columns)
+        self.lines = self.rows + self.scale.count("\n") + 1
+
+    def draw(self, fig, layout):
+        """The legend at the top of the layout's footer, the scale under it."""
+        from matplotlib.lines import Line2D
+
+        line = _px(self.small) / layout.height
+        top = layout.footer / layout.height - 0.3 * line
+        if self.entries:
+            handles = [Line2D([], [], color=colour, lw=1, label=label)
+                       for label, colour in self.entries]
+            fig.legend(handles=handles, loc="upper left",
+                       bbox_to_anchor=(_px(self.small) / layout.width, top),
+                       frameon=False, fontsize=self.small, ncol=self.columns,
+                       handlelength=1.5, handletextpad=0.8, columnspacing=1.0,
+                       labelspacing=0.3, borderpad=0.0, borderaxespad=0.0)
+        fig.text(_px(self.small) / layout.width, top - 1.45 * self.rows * line, self.scale,
+                 ha="left", va="top", fontsize=self.small, linespacing=1.1)
 
 
 # --------------------------------------------------------------------------- figures
 
 def figure(result, size=(1200, 1200), camera=None, exposure=None, overlays=True,
-           links=TOP_LINKS, aspect=None):
+           links=TOP_LINKS, aspect=None, progress=False):
     """A 2x2 figure for a paper: radiance, importance, refinement mesh, link error.
 
     Every panel is seen from the same view; the radiance is the solver's final
@@ -382,6 +479,8 @@ def figure(result, size=(1200, 1200), camera=None, exposure=None, overlays=True,
     aspect : float, optional
         Width / height of the views unless the view is a camera the solver
         gathered (default: a camera's resolution, an outside view 1).
+    progress : bool
+        A "drawing" bar on stderr counting the four views as they are drawn.
 
     Returns
     -------
@@ -396,35 +495,48 @@ def figure(result, size=(1200, 1200), camera=None, exposure=None, overlays=True,
     result = as_result(result)
     view = find_camera(result, camera)
     gain = view_exposure(result, view, exposure)
-    layout = _Layout(size, _aspect(result, view, aspect), 2, 2, footer=True)
+    fields = _figure_fields(result, links)
+    drawn = next((count for *_, count in fields if count), 0)
+    footer = _Footer(result, view, overlays,
+                     drawn if drawn and top_links(result, drawn) is not None else 0, size[0], 2)
+    layout = _Layout(size, _aspect(result, view, aspect), 2, 2, footer.lines,
+                     _bar_lines([f for f, *_ in fields], size[0], 2))
     fig = _new_figure(layout)
+    with progress_bar(progress, 4, "drawing", "view") as bar:
+        _draw_figure(fig, layout, result, view, gain, overlays, fields, bar)
+    footer.draw(fig, layout)
+    return fig
+
+
+def _figure_fields(result, links):
+    """The right column of ``figure``: (field, row, col, title, links drawn) per panel."""
+    if result.has_importance:
+        return (("importance", 0, 1, "importance", 0),
+                ("error_share", 1, 1, "link error at the sensor", links))
+    method = result.stats.get("method", "no importance sources")
+    return (("level", 0, 1, f"refinement level (no importance: {method})", 0),
+            ("area", 1, 1, "element area (no link error)", 0))
+
+
+def _draw_figure(fig, layout, result, view, gain, overlays, fields, bar):
+    """The four panels of ``figure``, counting each view on ``bar``."""
     radiance, how = radiance_view(result, view, layout.view, gain, overlays=overlays)
+    bar.update(1)
     _panel(fig, layout, 0, 0, radiance, f"radiance ({how})")
     _note(fig, layout, 0, 0, f"exposure {gain:.3g} m² sr/W")
-    leaves = result.mesh.n_cells
     mesh_image = render_view(result, "radiosity", view, layout.view, edges=True, smooth=False,
                              overlays=overlays, exposure=gain)
-    if result.has_importance:
-        fields = (("importance", 0, 1, "importance", 0),
-                  ("error_share", 1, 1, "link error at the sensor", links))
-        mesh_title = f"refinement: {leaves} leaves"
-    else:
-        method = result.stats.get("method", "no importance sources")
-        fields = (("level", 0, 1, "refinement level (no importance)", 0),
-                  ("area", 1, 1, "element area (no link error)", 0))
-        fig.texts[0].set_text(f"radiance ({how}; no importance fields: {method})")
-        mesh_title = f"irradiance and mesh: {leaves} leaves"
-    _panel(fig, layout, 1, 0, mesh_image, mesh_title)
-    links_drawn = 0
+    bar.update(1)
+    leaves = result.mesh.n_cells
+    _panel(fig, layout, 1, 0, mesh_image, f"refinement: {leaves} leaves"
+           if result.has_importance else f"irradiance and mesh: {leaves} leaves")
     for field, row, col, title, count in fields:
         image = render_view(result, field, view, layout.view, overlays=overlays, links=count)
+        bar.update(1)
         _panel(fig, layout, row, col, image, title)
         _colour_bar(fig, layout, row, col, field, field_values(result, field))
-        links_drawn = count if count and top_links(result, count) is not None else links_drawn
     n_links = result.stats.get("links")
     _note(fig, layout, 1, 0, "leaves, flat" + (f"; {n_links:,} links" if n_links else ""))
-    _footer(fig, layout, result, view, overlays, links_drawn)
-    return fig
 
 
 def picture(result, field="radiosity", camera=None, size=(800, 800), edges=False, flat=False,
@@ -459,7 +571,9 @@ def picture(result, field="radiosity", camera=None, size=(800, 800), edges=False
     """
     result = as_result(result)
     view = find_camera(result, camera)
-    layout = _Layout(size, _aspect(result, view, size[0] / size[1]), 1, 1, footer=overlays,
+    footer = _Footer(result, view, overlays, 0, size[0], 1) if overlays else None
+    layout = _Layout(size, _aspect(result, view, size[0] / size[1]), 1, 1,
+                     footer.lines if overlays else 0, _bar_lines([field], size[0], 1),
                      exact=True)
     fig = _new_figure(layout)
     if FIELDS[field].kind == "rgb":
@@ -474,7 +588,7 @@ def picture(result, field="radiosity", camera=None, size=(800, 800), edges=False
         _panel(fig, layout, 0, 0, image, title or FIELDS[field].title)
         _colour_bar(fig, layout, 0, 0, field, values)
     if overlays:
-        _footer(fig, layout, result, view, overlays, 0)
+        footer.draw(fig, layout)
     return fig
 
 

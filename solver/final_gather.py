@@ -46,7 +46,8 @@ _RAY_CHUNK = 1 << 16
 _ALIKE = 0.9
 
 
-def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=False):
+def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=False,
+              progress=None):
     """Irradiance at points on leaves, gathered over the links above each point.
 
     Parameters
@@ -70,6 +71,8 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=Fals
         Gather the links with a cluster at an end at the points too, root by
         root of their sources (``_clusters_at``), rather than take the share
         they hand the leaf: for the emitted light, whose sources are few.
+    progress : callable, optional
+        Called with the number of points done after each batch (they add up to k).
 
     Returns
     -------
@@ -104,6 +107,8 @@ def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=Fals
                                  sent.mean(axis=1), enough[p])
             for c in range(B.shape[1]):
                 H[:, c] += np.bincount(p, F * sent[:, c], minlength=len(leaf))
+        if progress is not None:
+            progress(end - first)
     if cluster_points:
         return H + _clusters_at(h, links.take(links.clustered(h) & sends[links.source]),
                                 pulled, row, leaf, x, occluders, rng, rays)
@@ -149,7 +154,7 @@ def _clusters_at(h, links, pulled, row, leaf, x, occluders, rng, rays):
     return H
 
 
-def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays):
+def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays, progress=None):
     """Irradiance at points from the reflected radiosity of the leaves their rays see.
 
     The links hand a point each source's mean radiosity, seen through the
@@ -178,6 +183,8 @@ def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays):
         Their normals.
     rng : numpy.random.Generator
     rays : int
+    progress : callable, optional
+        Called with the number of points done after each batch (they add up to k).
 
     Returns
     -------
@@ -192,6 +199,8 @@ def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays):
                           + occluders.offset * normal, d)
         value = np.where((seen >= 0)[:, None], R[np.searchsorted(leaves, seen)], 0.0)
         H[c] = value.reshape(len(c), rays, -1).mean(axis=1)
+        if progress is not None:
+            progress(len(c))
     return H
 
 

@@ -20,6 +20,7 @@ from .importance_sources import combine_sources, direct_importance, locate, sens
 from .refinement import link_error
 from .scene import ObjectImportance
 from .solution import rgb
+from .timing import progress_bar
 from .transport import solve_fixed_point
 
 
@@ -209,18 +210,28 @@ def gathered_at(state, T, B, leaf, x, smooth=None):
     x : (k, 3) float64, m
     smooth : callable, optional
         (k, c) -> (k, c): applied to the reflected irradiance.
+
+    Returns
+    -------
+    (k, c) float64, W/(m^2 sr)
+        Shown as it goes by a "final gather" bar (``config.progress``) counting
+        each point once per stage (the links, then the reflected light's rays).
     """
     config, h = state.config, state.h
     row = np.searchsorted(T.leaves, leaf)
     rng = state.sensors.gather_rng
     E = state.E[h.surface[T.leaves]]
-    H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
-                  state.occluders, rng, config.gather_rays,
-                  cluster_points=config.indirect_rays > 0)
-    if config.indirect_rays:
-        reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves, x,
-                                h.normal[leaf], rng, config.indirect_rays)
-        H += reflected if smooth is None else smooth(reflected)
+    # each point once over the links, and once more by rays for the reflected light
+    stages = 2 if config.indirect_rays else 1
+    with progress_bar(config.progress, stages * len(x), "final gather", "point") as bar:
+        H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
+                      state.occluders, rng, config.gather_rays,
+                      cluster_points=config.indirect_rays > 0, progress=bar.update)
+        if config.indirect_rays:
+            reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves, x,
+                                    h.normal[leaf], rng, config.indirect_rays,
+                                    progress=bar.update)
+            H += reflected if smooth is None else smooth(reflected)
     return (E[row] + T.rho[row] * H) / np.pi
 
 

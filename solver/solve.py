@@ -6,7 +6,6 @@ from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import scipy.sparse as sp
-from tqdm import tqdm
 
 from .clusters import cluster_roots, initial_pairs
 from .contacts import ContactSegments, contact_segments, crossed, extend_crossed
@@ -22,7 +21,7 @@ from .sampling import streams
 from .scene import Scene, materials
 from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
 from .solution import Solution
-from .timing import PhaseTimer, peak_memory_mb
+from .timing import PhaseTimer, peak_memory_mb, progress_bar
 from .transport import ClusterTransfer, Transport, solve_fixed_point
 from .visibility import Occluders, enclosed, unoccluded_roots
 
@@ -151,7 +150,8 @@ def initial_links(state):
         raise BudgetError(f"{len(receiver)} initial link candidates exceed the link budget "
                           f"of {budget} (raise --max-links or lower --level)")
     check_cluster_weights(state, receiver, source)
-    with state.timer("links"), _bar(config, len(receiver), "linking") as bar:
+    linking = progress_bar(config.progress, len(receiver), "linking", "link")
+    with state.timer("links"), linking as bar:
         state.progress.links_evaluated += len(receiver)
         state.links = evaluate_batches(h, receiver, source, state.occluders, state.rng,
                                        config, bar)
@@ -262,7 +262,7 @@ def refine_loop(state, min_area, on_pass=None):
     """
     config = state.config
     # no total: refinement ends when no link is over the tolerance, seldom at max_passes
-    with _bar(config, None, "refining") as bar:
+    with progress_bar(config.progress, None, "refining", "pass") as bar:
         for _ in range(config.max_passes):
             T, B = solve_radiosity(state, _pass_rtol(config))
             error, threshold, element_error = pass_error(state, T, B)
@@ -297,12 +297,6 @@ def _pass_rtol(config):
     """Residual of the solves inside refinement passes: the link errors they feed
     need a few digits, the final solve all of ``solve_rtol``."""
     return max(config.solve_rtol, TOLERANCES.pass_rtol)
-
-
-def _bar(config, total, what):
-    """A tqdm progress bar on stderr, or a silent one."""
-    return tqdm(total=total, desc=what, file=sys.stderr, disable=not config.progress,
-                leave=False)
 
 
 def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):

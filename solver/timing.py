@@ -1,7 +1,8 @@
-"""Wall time per phase and peak memory, for stats.json and the benchmarks."""
+"""Wall time per phase and peak memory, for stats.json and the benchmarks; progress bars."""
 from __future__ import annotations
 
 import resource
+import sys
 import time
 from collections import defaultdict
 from contextlib import contextmanager
@@ -35,6 +36,35 @@ class PhaseTimer:
         """{"total": s, phase: s, ...} rounded to milliseconds."""
         out = {"total": time.perf_counter() - self.start, **self.seconds}
         return {k: round(v, 3) for k, v in out.items()}
+
+
+def progress_bar(enabled, total, what, unit="it"):
+    """A tqdm progress bar on stderr, or a silent one (``enabled`` False).
+
+    Parameters
+    ----------
+    enabled : bool
+    total : int or None
+        What a full bar counts (None: no total, a counter).
+    what : str
+        Its label.
+    unit : str
+        What it counts.
+
+    Returns
+    -------
+    tqdm.tqdm
+        Erased when closed (``leave=False``): the summaries printed after it stay.
+
+    Examples
+    --------
+    >>> with progress_bar(False, 3, "drawing", "view") as bar:
+    ...     bar.update(3)
+    """
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=what, unit=unit, file=sys.stderr, disable=not enabled,
+                leave=False)
 
 
 def peak_memory_mb():

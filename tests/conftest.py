@@ -1,6 +1,8 @@
 """Fixtures shared by the solver and command-line tests."""
 from __future__ import annotations
 
+import re
+
 import pytest
 
 from tests.scenes import BOX_MGF
@@ -12,3 +14,21 @@ def box_mgf(tmp_path):
     path = tmp_path / "box.mgf"
     path.write_text(BOX_MGF)
     return path
+
+
+@pytest.fixture
+def bar_counts(monkeypatch, capsys):
+    """Every count a tqdm bar printed on stderr: a function of its label returning a list of
+    (n, total) int pairs, in order (all of stderr so far, which it consumes).
+
+    tqdm reads TQDM_* defaults from the environment: every update is printed (no
+    minimum interval, one step at least), so the last pair is the bar's final count.
+    """
+    monkeypatch.setenv("TQDM_MININTERVAL", "0")
+    monkeypatch.setenv("TQDM_MINITERS", "1")
+
+    def counts(label):
+        found = re.findall(rf"{re.escape(label)}:[^|]*\|[^|]*\| *(\d+)/(\d+)",
+                           capsys.readouterr().err)
+        return [(int(n), int(total)) for n, total in found]
+    return counts

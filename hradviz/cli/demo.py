@@ -157,15 +157,17 @@ def view_of(view):
 
 # --------------------------------------------------------------------------- pictures
 
-def draw_demo(demo, result, folder, size):
+def draw_demo(demo, result, folder, size, progress=False):
     """figure.png, figure.pdf, radiance.png and importance.png of one solved demo; their paths.
 
     ``size`` bounds each picture; an outside view's height is its width over
-    ``demo.aspect``, a camera's follows its resolution.
+    ``demo.aspect``, a camera's follows its resolution. ``progress``: the
+    figure's "drawing" bar.
     """
     from hradviz.figures import figure, save_figure, write_picture
 
-    fig = figure(result, size=size, camera=view_of(demo.figure_view), aspect=demo.aspect)
+    fig = figure(result, size=size, camera=view_of(demo.figure_view), aspect=demo.aspect,
+                 progress=progress)
     written = [save_figure(fig, folder / "figure.png"), save_figure(fig, folder / "figure.pdf")]
     picture_size = (size[0], max(16, round(size[1] / demo.aspect)))
     written.append(write_picture(result, "radiosity", folder / "radiance.png",
@@ -213,7 +215,8 @@ def run(args):
         print(summary(solution.stats))
         print(f"{demo.name}: drawing figure.png, figure.pdf, radiance.png, importance.png",
               flush=True)
-        files += draw_demo(demo, Result.from_solution(solution), folder, size)
+        files += draw_demo(demo, Result.from_solution(solution), folder, size,
+                           progress=not args.quiet)
         for written in files:
             print(f"wrote {written}")
         print(f"{demo.name}: {time.perf_counter() - start:.1f} s", flush=True)

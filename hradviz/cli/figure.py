@@ -26,6 +26,7 @@ def add_parser(subparsers):
                         help="do not draw the importance sources")
     parser.add_argument("--links", type=int, default=TOP_LINKS, metavar="N",
                         help=f"draw the N links of largest error (default {TOP_LINKS}; 0: none)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=run)
 
 
@@ -42,6 +43,6 @@ def run(args):
     out = check_output(args.out)
     result = load_result(args.dir)
     fig = figure(result, size=size, camera=args.camera, exposure=exposure,
-                 overlays=args.overlays, links=args.links)
+                 overlays=args.overlays, links=args.links, progress=not args.quiet)
     print(f"wrote {save_figure(fig, out)}")
     return 0

@@ -19,7 +19,7 @@ from numpy.testing import assert_array_equal
 from PIL import Image
 
 import solver
-from hradviz import figure, load_result, plot
+from hradviz import figure, figures, load_result, plot
 from hradviz.cli import main
 from hradviz.errors import ResultError
 from hradviz.plotting import conforming_triangulation, new_plotter
@@ -190,21 +190,44 @@ def test_figure_layout_matches_its_baseline(cornell_result):
     check_baseline(image, "cornell_figure")
 
 
-def test_no_text_or_colour_bar_over_a_3d_view(cornell_result, tiny):
+def margin_texts(fig):
+    """Every text a figure draws outside its views: titles and notes, colour-bar labels and
+    the tick labels inside each bar's range, the legend's entries."""
+    texts = [t for t in fig.texts if t.get_text()]
+    for ax in fig.axes:
+        if ax.images:
+            continue
+        lo, hi = sorted(ax.get_xlim())
+        texts.append(ax.xaxis.label)
+        texts += [t for t in ax.get_xticklabels()
+                  if t.get_text() and lo * (1 - 1e-9) <= t.get_position()[0] <= hi * (1 + 1e-9)]
+    return texts + [t for legend in fig.legends for t in legend.get_texts()]
+
+
+@pytest.mark.parametrize("width", [320, 800, 1200])
+def test_no_text_overlaps_another_or_a_view(cornell_result, tiny, width):
+    # at the demo's sizes (--quick 320, 1200) and between: every text box clear of every
+    # other, of the views and of the colour bars, inside the figure, and readable
     for result in (cornell_result, tiny):
-        fig = figure(result, size=(400, 400))
+        fig = figure(result, size=(width, width))
         renderer = drawn(fig).get_renderer()
         views = [ax for ax in fig.axes if ax.images]
-        others = [ax for ax in fig.axes if not ax.images]
-        assert len(views) == 4 and len(others) == 2, "four views, two colour bars"
-        boxes = [ax.get_window_extent() for ax in views]
-        for k, a in enumerate(boxes):
-            assert not any(a.overlaps(b) for b in boxes[k + 1:]), "views overlap"
-        margins = ([t.get_window_extent(renderer) for t in fig.texts if t.get_text()]
-                   + [ax.get_tightbbox(renderer) for ax in others]
-                   + [legend.get_window_extent(renderer) for legend in fig.legends])
-        for box in margins:
-            assert not any(box.overlaps(view) for view in boxes), box
+        bars = [ax for ax in fig.axes if not ax.images]
+        assert len(views) == 4 and len(bars) == 2, "four views, two colour bars"
+        obstacles = [ax.get_window_extent() for ax in views + bars]
+        for k, a in enumerate(obstacles):
+            assert not any(a.overlaps(b) for b in obstacles[k + 1:]), "views overlap"
+        texts = margin_texts(fig)
+        boxes = [t.get_window_extent(renderer) for t in texts]
+        frame = fig.bbox
+        for k, (text, box) in enumerate(zip(texts, boxes)):
+            what = f"{text.get_text()!r} at {width} px"
+            assert not any(box.overlaps(view) for view in obstacles), what
+            assert not any(box.overlaps(other) for other in boxes[k + 1:]), what
+            assert frame.x0 <= box.x0 and box.x1 <= frame.x1, what
+            assert frame.y0 <= box.y0 and box.y1 <= frame.y1, what
+            # 7 pixels high at 320 px: the smallest size that reads on a screen
+            assert text.get_fontsize() * figures.DPI / 72 >= 6.9, what
 
 
 def test_the_figure_radiance_is_the_final_gather(cornell_result):
@@ -301,6 +324,19 @@ def test_unknown_camera_and_field_are_clear_errors(cornell_result, tiny):
     # a path frame is a camera too
     frame = shot(plot(only(tiny, "walk"), camera="walk[3]", size=SIZE))
     assert frame.std() > 15
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_the_figure_command_counts_its_four_views(cornell, tmp_path, bar_counts, quiet):
+    out = tmp_path / "figure.png"
+    assert main(["figure", str(cornell), "--out", str(out), "--size", "200x200"]
+                + (["--quiet"] if quiet else [])) == 0
+    assert out.is_file()
+    counts = bar_counts("drawing")
+    if quiet:
+        assert counts == []
+    else:
+        assert counts[0] == (0, 4) and counts[-1] == (4, 4)
 
 
 def test_figure_without_importance_says_so(tmp_path):

@@ -204,3 +204,23 @@ def test_object_sensor_gathered_is_rho_E_F_over_pi():
     solution = solve(scene, method="hr")
     gathered = solution.stats["sensors"]["receiver"]["gathered"]
     assert_allclose(gathered, rho * E * analytic.F_PARALLEL_SQUARES / np.pi, rtol=3e-3)
+
+
+@pytest.mark.parametrize("indirect_rays, stages", [(16, 2), (0, 1)])
+def test_the_gather_bar_counts_each_point_once_per_stage(bar_counts, indirect_rays, stages):
+    # an object's sensor is gathered at exactly object_points points: once over the links
+    # and, with indirect rays, once more for the reflected light
+    scene = replace(analytic.parallel_squares(E=1.0, rho=0.5),
+                    importance=(ObjectImportance("receiver", ("receiver",)),))
+    solve(scene, method="hr", object_points=256, indirect_rays=indirect_rays, progress=True)
+    counts = bar_counts("final gather")
+    assert counts[-1] == (256 * stages, 256 * stages)
+    assert {total for _, total in counts} == {256 * stages}
+    assert all(a <= b for (a, _), (b, _) in zip(counts, counts[1:])), "it only counts up"
+
+
+def test_the_gather_bar_is_silent_without_progress(bar_counts):
+    scene = replace(analytic.parallel_squares(E=1.0, rho=0.5),
+                    importance=(ObjectImportance("receiver", ("receiver",)),))
+    solve(scene, method="hr", object_points=256, progress=False)
+    assert bar_counts("final gather") == []
