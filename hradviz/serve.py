@@ -17,10 +17,12 @@ import numpy as np
 
 from solver.scene import Camera, CameraPath
 
-from .plotting import EDGE_COLOR, FIELDS, log_clim, find_camera, front_edges, new_plotter, plot
+from .plotting import (EDGE_COLOR, FIELDS, field_values, find_camera, front_edges, log_clim,
+                       new_plotter, plot)
 from .results import ResultError, as_result
 
-__all__ = ["Explorer", "build_app", "element_links"]
+__all__ = ["Explorer", "build_app", "describe_leaf", "element_links", "leaf_links",
+           "pick_leaf"]
 
 #: The name of the outside view in the camera list (as ``plot(camera="isometric")``).
 OUTSIDE = "isometric"
@@ -72,6 +74,92 @@ def element_links(result, cell):
     inside = ((ends[:, None, :] - corners[None]) * inward[None]).sum(axis=2) >= -reach
     on = inside.all(axis=1) & (np.abs((ends - corners[0]) @ normal) <= reach)
     return np.flatnonzero(on.reshape(-1, 2).any(axis=1))
+
+
+def leaf_links(result, cell):
+    """The links of links.vtp ending on a leaf, as lines with their ``error``; None if none.
+
+    Parameters
+    ----------
+    result : Result
+        With ``links``.
+    cell : int
+        Index of the leaf in ``result.mesh``.
+
+    Returns
+    -------
+    pyvista.UnstructuredGrid or None
+        ``element_links``' lines; cell array ``error`` (k,) float64, W/(m² sr),
+        NaN where a link has none (drawn in the NaN colour on a log scale).
+    """
+    keep = element_links(result, cell)
+    if len(keep) == 0:
+        return None
+    shown = result.links.extract_cells(keep)
+    error = np.asarray(shown.cell_data["error"], np.float64)
+    shown.cell_data["error"] = np.where(error > 0, error, np.nan)
+    return shown
+
+
+def pick_leaf(renderer, actor, mesh, x, y):
+    """The leaf under pixel (x, y) of a renderer (VTK display coordinates, y up), or -1.
+
+    The picture itself is picked (a hardware selection, so a leaf culled from
+    this side, such as the near wall of the outside view, is not hit); unless
+    what is drawn there is ``actor`` (the field's leaves), nothing is. Then the
+    leaf of ``mesh`` nearest the picked point: the picture may be drawn on
+    another mesh (a smooth field's conforming triangulation), whose cell ids are
+    not the leaves'.
+
+    Parameters
+    ----------
+    renderer : pyvista.Renderer
+    actor : pyvista.Actor
+    mesh : pyvista.PolyData
+        The leaves.
+    x, y : float
+        Pixel, from the window's lower left corner.
+
+    Returns
+    -------
+    int
+    """
+    from vtkmodules.vtkRenderingCore import vtkHardwarePicker
+
+    picker = vtkHardwarePicker()
+    picker.Pick(float(x), float(y), 0.0, renderer)
+    if picker.GetActor() is not actor:  # an overlay, or nothing
+        return -1
+    return int(mesh.find_closest_cell(picker.GetPickPosition()))
+
+
+def describe_leaf(result, cell, values=False):
+    """A line on one leaf: its index, its surface, how many links end on it.
+
+    Parameters
+    ----------
+    result : Result
+    cell : int
+        Index of the leaf in ``result.mesh``.
+    values : bool
+        Also every field the result has at the leaf (their titles give the units).
+
+    Returns
+    -------
+    str
+    """
+    surface = result.surface_names[int(result.mesh.cell_data["surface"][cell])]
+    text = f"leaf {cell} ({surface})"
+    if result.links is not None:
+        text += f", {len(element_links(result, cell))} links ending on it"
+    if not values:
+        return text
+    shown = [name for name, spec in FIELDS.items()
+             if spec.array in result.mesh.cell_data and spec.kind != "share"]
+    return text + "".join(f"\n{FIELDS[name].title}: "
+                          + " ".join(f"{v:.3g}" for v in np.atleast_1d(
+                              field_values(result, name)[cell]))
+                          for name in shown)
 
 
 def _camera_choices(result):
@@ -201,19 +289,16 @@ class Explorer:
 
     def _draw_links(self, pane, cell):
         """The links ending on leaf ``cell``, coloured by their error; the actors added."""
-        links = pane.result.links
-        keep = element_links(pane.result, cell)
-        if len(keep) == 0:
+        shown = leaf_links(pane.result, cell)
+        if shown is None:
             return []
-        shown = links.extract_cells(keep)
-        error = np.asarray(shown.cell_data["error"], np.float64)
-        shown.cell_data["error"] = np.where(error > 0, error, np.nan)
         bar = dict(title=LINKS_TITLE, vertical=True, position_x=0.88, position_y=0.25,
                    width=0.08, height=0.5, fmt="%.0e", n_labels=3, color="black")
         return [pane.plotter.add_mesh(shown, scalars="error", log_scale=True,
-                                      clim=log_clim(error), cmap=LINKS_CMAP, line_width=2,
-                                      lighting=False, reset_camera=False, pickable=False,
-                                      nan_color=EDGE_COLOR, scalar_bar_args=bar)]
+                                      clim=log_clim(shown.cell_data["error"]), cmap=LINKS_CMAP,
+                                      line_width=2, lighting=False, reset_camera=False,
+                                      pickable=False, nan_color=EDGE_COLOR,
+                                      scalar_bar_args=bar)]
 
     def redraw(self, moved_camera=False):
         """``draw`` and push the new pictures to the page."""
@@ -246,22 +331,10 @@ class Explorer:
     # ------------------------------------------------------------------ picking
 
     def pick(self, pane_index, x, y):
-        """The leaf under pixel (x, y) of a pane (VTK display coordinates, y up), or -1.
-
-        The picture itself is picked (a hardware selection, so a leaf culled from
-        this side, such as the near wall of the outside view, is not hit), then the
-        leaf nearest the picked point.
-        """
-        from vtkmodules.vtkRenderingCore import vtkHardwarePicker
-
+        """The leaf under pixel (x, y) of a pane (VTK display coordinates, y up), or -1
+        (``pick_leaf``)."""
         pane = self.panes[pane_index]
-        picker = vtkHardwarePicker()
-        picker.Pick(float(x), float(y), 0.0, pane.plotter.renderer)
-        if picker.GetActor() is not pane.field_actor:  # an overlay, or nothing
-            return -1
-        # the leaf under the picked point: the picture may be drawn on another mesh (a
-        # smooth field's conforming triangulation), whose cell ids are not the leaves'
-        return int(pane.result.mesh.find_closest_cell(picker.GetPickPosition()))
+        return pick_leaf(pane.plotter.renderer, pane.field_actor, pane.result.mesh, x, y)
 
     def on_click(self, pane_index, event):
         """A click on a view: with ``links`` on, pick the leaf under it in every pane (they
@@ -291,10 +364,7 @@ class Explorer:
             elif pane.result.links is None:
                 words.append(f"{pane.title}: no links.vtp (an importance or hr solve writes it)")
             else:
-                result = pane.result
-                surface = result.surface_names[int(result.mesh.cell_data["surface"][cell])]
-                words.append(f"{pane.title}: leaf {cell} ({surface}), "
-                             f"{len(element_links(pane.result, cell))} links ending on it")
+                words.append(f"{pane.title}: {describe_leaf(pane.result, cell)}")
         return "; ".join(words)
 
     # ------------------------------------------------------------------ page

@@ -2,12 +2,14 @@
 
 Keys: ``f`` cycles the fields, ``e`` toggles the element mesh, ``l`` the links
 (the ``VIEW_LINKS`` of links.vtp with the largest error at the sensor, coloured
-by it on a log scale), ``i`` the importance-source overlays, ``s`` saves a
-screenshot, ``h`` prints the keys (``q`` closes the window, as in every pyvista
-window). The keys, the state and the colour bars are in a margin under the
-view. Opened at a camera the solver gathered, the first picture is its
-final-gather image; the first drag or key turns to the leaves in 3D. ``build_viewer`` does all
-the work and can run off screen (the tests drive it through its state object);
+by it on a log scale), ``p`` picks the leaf under the mouse (its links drawn,
+its values in the margin; ``p`` over nothing clears it), ``i`` the
+importance-source overlays, ``s`` saves a screenshot, ``h`` prints the keys
+(``q`` closes the window, as in every pyvista window). The keys, the state and
+the colour bars are in a margin under the view. Opened at a camera the solver
+gathered, the first picture is its final-gather image; the first drag or key
+turns to the leaves in 3D. ``build_viewer`` does all the work and can run off
+screen (the tests drive it through its state object);
 ``run`` only opens the window.
 """
 from __future__ import annotations
@@ -25,6 +27,7 @@ from .options import parse_size
 KEYS = (("f", "cycle_field", "next field", "field"),
         ("e", "toggle_edges", "element mesh on/off", "mesh"),
         ("l", "toggle_links", "the links of largest error on/off", "links"),
+        ("p", "pick_at_cursor", "pick the leaf under the mouse: its links and values", "pick"),
         ("i", "toggle_overlays", "importance sources on/off", "sources"),
         ("s", "save_screenshot", "save a screenshot", "screenshot"),
         ("h", "print_help", "print this help", "help"))
@@ -34,8 +37,10 @@ LINKS_TITLE = "link error, W/(m² sr)"
 KEYS_TEXT = "hradviz-keys"
 #: Links ``l`` draws: those of largest error at the sensor.
 VIEW_LINKS = 200
-#: Height of the margin under the view, pixels.
-MARGIN = 110
+#: Height of the margin under the view, pixels: the keys, the state, a picked leaf's values.
+MARGIN = 150
+#: Colour of a picked leaf's outline and links.
+PICK_COLOR = "#00a0ff"
 
 
 def add_parser(subparsers):
@@ -85,6 +90,10 @@ class ViewerState:
         What the viewer printed.
     gathered : bool
         The final-gather image is shown instead of the leaves.
+    picked : int
+        The picked leaf (-1: none).
+    pick_actors : list of pyvista.Actor
+        Its outline and links.
     """
 
     plotter: object
@@ -104,6 +113,8 @@ class ViewerState:
     screenshots: list = field(default_factory=list)
     messages: list = field(default_factory=list)
     gathered: bool = False
+    picked: int = -1
+    pick_actors: list = field(default_factory=list)
 
     @property
     def field(self):
@@ -213,11 +224,38 @@ class ViewerState:
             links = f"the {self.links_actor.mapper.dataset.n_cells} of {total:,} of largest error"
         shown = "final gather (drag or a key: the leaves)" if self.gathered else self.field
         status = (f"{shown}\nmesh {on[self.edges]}   links {links}\n"
-                  f"sources {on[self.overlays]}")
+                  f"sources {on[self.overlays]}\n{self.pick_text()}")
         self._in_margin(lambda: self.plotter.add_text(
             f"{keys}   q quit\n{status}", position=(0.01, 0.95), viewport=True,
             color=self._text_color(), name=KEYS_TEXT, font_size=7)
         ).prop.justification_vertical = "top"
+
+    def pick_text(self):
+        """The picked leaf and its values, two to a line (or how to pick one)."""
+        from hradviz.serve import describe_leaf
+
+        if self.picked < 0:
+            return "p over a leaf: its links and values"
+        first, *values = describe_leaf(self.result, self.picked, values=True).split("\n")
+        pairs = ["   ".join(values[k:k + 2]) for k in range(0, len(values), 2)]
+        return "\n".join([f"picked {first}", *pairs])
+
+    def draw_picked(self):
+        """The picked leaf's outline and the links ending on it (removed if none is picked)."""
+        from hradviz.serve import leaf_links
+
+        for actor in self.pick_actors:
+            self.plotter.remove_actor(actor, render=False)
+        self.pick_actors = []
+        if self.picked < 0:
+            return
+        outline = self.result.mesh.extract_cells([self.picked]).extract_all_edges()
+        shown = [outline] + ([leaf_links(self.result, self.picked)]
+                             if self.result.links is not None else [])
+        self.pick_actors = [self.plotter.add_mesh(mesh, color=PICK_COLOR, line_width=3,
+                                                  lighting=False, reset_camera=False,
+                                                  pickable=False)
+                            for mesh in shown if mesh is not None]
 
     def visible_actors(self):
         """Names of the actors drawn now (visible), for tests."""
@@ -291,6 +329,26 @@ class ViewerState:
             self.plotter.scalar_bars[LINKS_TITLE].SetVisibility(self.links)
         self.update_text()
         self.plotter.render()
+
+    def pick(self, x, y):
+        """Pick the leaf under pixel (x, y) of the window (VTK display coordinates, y up):
+        its outline and links drawn, its values in the margin; the leaf, or -1 (nothing
+        picked: what was is cleared)."""
+        from hradviz.serve import pick_leaf
+
+        self.leave_gathered()  # the leaves are what is picked
+        self.plotter.render()
+        self.picked = pick_leaf(self.plotter.renderers[0], self.field_actor, self.result.mesh,
+                                x, y)
+        self.draw_picked()
+        self.update_text()
+        self.plotter.render()
+        return self.picked
+
+    def pick_at_cursor(self):
+        """``p``: pick the leaf under the mouse pointer (``pick``)."""
+        cell = self.pick(*self.plotter.iren.get_event_position())
+        self._say(self.pick_text().replace("\n", "; ") if cell >= 0 else "no leaf there")
 
     def toggle_overlays(self):
         """``i``: the importance-source overlays on or off."""

@@ -245,6 +245,49 @@ def test_view_build_viewer_off_screen(passes, tmp_path):
         plotter.close()
 
 
+def display_point(renderer, point):
+    """Where a world point (3,) m is drawn in the window: VTK display (x, y), y up."""
+    renderer.SetWorldPoint(*point, 1.0)
+    renderer.WorldToDisplay()
+    return renderer.GetDisplayPoint()[:2]
+
+
+def test_view_picks_the_leaf_under_a_point_and_draws_its_links(passes):
+    from hradviz.serve import element_links
+
+    result = Result.from_solution(passes[1])
+    # opened on the camera's final gather: a pick turns to the leaves, which are picked
+    plotter, state = build_viewer(result, off_screen=True, camera="eye", size=(300, 300))
+    try:
+        assert state.gathered
+        on_floor = np.array([1.2, 0.4, 0.0])
+        leaf = int(result.mesh.find_closest_cell(on_floor))
+        x, y = display_point(plotter.renderers[0], on_floor)
+        assert state.pick(x, y) == leaf and state.picked == leaf and not state.gathered
+        expected = len(element_links(result, leaf))
+        assert expected > 0, "the tiny scene's floor leaves receive links"
+        outline, links = state.pick_actors
+        assert links.mapper.dataset.n_cells == expected
+        assert outline.mapper.dataset.n_cells == result.mesh.get_cell(leaf).n_edges
+        text = plotter.renderers[1].actors[KEYS_TEXT].input
+        assert f"picked leaf {leaf} (floor), {expected} links ending on it" in text
+        importance = float(np.mean(result.mesh.cell_data["importance"][leaf]))
+        assert f"importance, 1/(sr m²): {importance:.3g}" in text
+        # p at the mouse pointer is the same pick; above the walls there is no leaf, and
+        # what was picked is cleared
+        plotter.iren.interactor.SetEventPosition(int(round(x)), int(round(y)))
+        state.keys["p"]()
+        assert state.picked == leaf and state.messages[-1].startswith(f"picked leaf {leaf}")
+        x, y = display_point(plotter.renderers[0], [1.0, 2.0, 3.5])
+        plotter.iren.interactor.SetEventPosition(int(round(x)), int(round(y)))
+        state.keys["p"]()
+        assert state.picked == -1 and state.pick_actors == []
+        assert state.messages[-1] == "no leaf there"
+        assert "p over a leaf" in plotter.renderers[1].actors[KEYS_TEXT].input
+    finally:
+        plotter.close()
+
+
 def test_view_opens_on_the_final_gather_then_turns_to_the_leaves(tmp_path):
     folder = tmp_path / "cornell"
     solver.solve(solver.load_scene(str(ROOT / "data" / "cornell.toml")), method="importance",
