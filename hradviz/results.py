@@ -39,8 +39,11 @@ class Result:
         The importance sources (``Camera``, ``CameraPath``, ``ViewVolume``,
         ``ObjectImportance``) the solve used, in the order of stats.json.
     images : dict of str to (h, w, 3) float64, W/(m² sr)
-        Each camera source's radiance image as the solver made it (the final
-        gather unless it was turned off): image_NAME.npy.
+        Each camera source's and view's radiance image as the solver made it
+        (the final gather unless it was turned off): image_NAME.npy.
+    views : list of Camera
+        The cameras the solver gathered images at besides its camera sources
+        (``solver.views``): stats.json's ``views``.
 
     Examples
     --------
@@ -55,6 +58,7 @@ class Result:
     stats: dict = field(default_factory=dict)
     sources: list = field(default_factory=list)
     images: dict = field(default_factory=dict)
+    views: list = field(default_factory=list)
 
     @classmethod
     def from_solution(cls, solution):
@@ -70,7 +74,7 @@ class Result:
         """
         links = solution.links_polydata() if solution.link_error is not None else None
         return cls(None, solution.to_polydata(), links, dict(solution.stats),
-                   list(solution.scene.importance), dict(solution.images))
+                   list(solution.scene.importance), dict(solution.images), list(solution.views))
 
     @property
     def surface_names(self):
@@ -153,18 +157,31 @@ def load_result(folder):
             raise ResultError(f"{solution}: no cell array {name!r} of one value per cell")
     stats = _read_json(stats_path)
     _check_stats(stats_path, stats, mesh.n_cells)
-    try:
-        sources = [source_from_record(stats_path, i, r)
-                   for i, r in enumerate(stats["importance_sources"])]
-    except SceneError as error:
-        raise ResultError(str(error)) from None
+    sources, views = (_sources(stats_path, stats, key) for key in ("importance_sources", "views"))
+    if not all(isinstance(view, Camera) for view in views):
+        raise ResultError(f"{stats_path}: field 'views' must hold cameras only")
     links_path = folder / "links.vtp"
     links = _read_polydata(links_path) if links_path.is_file() else None
-    return Result(folder, mesh, links, stats, sources, read_images(folder, sources))
+    return Result(folder, mesh, links, stats, sources, read_images(folder, sources + views),
+                  views)
+
+
+def _sources(path, stats, key):
+    """The importance sources (or view cameras) of stats.json's list ``key`` (none without
+    it); ResultError naming the field and the record that cannot be rebuilt."""
+    records = stats.get(key, [])
+    if not isinstance(records, list):
+        raise ResultError(f"{path}: field {key!r} must be a JSON list, not "
+                          f"{type(records).__name__}")
+    try:
+        return [source_from_record(path, i, r) for i, r in enumerate(records)]
+    except SceneError as error:
+        raise ResultError(str(error) if key == "importance_sources" else
+                          f"{error} (in field {key!r})") from None
 
 
 def read_images(folder, sources):
-    """The image_NAME.npy of every camera source in ``folder`` that has one.
+    """The image_NAME.npy of every camera (source or view) in ``folder`` that has one.
 
     Returns
     -------

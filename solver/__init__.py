@@ -15,6 +15,7 @@ from .scene import Scene, Surface
 from .scene_loader import load_scene, make_surface
 from .solution import Solution
 from .solve import solve
+from .views import gather_views
 
 __all__ = ["BudgetError", "NonFiniteError", "Scene", "SceneError", "Solution", "SolverConfig",
-           "Surface", "load_scene", "make_surface", "solve"]
+           "Surface", "gather_views", "load_scene", "make_surface", "solve"]

@@ -167,6 +167,25 @@ def pixel_jitter(camera, subpixels, rng):
     return rng.random((2, height * subpixels, width * subpixels))
 
 
+def cell_rays(camera, subpixels=1, rng=None):
+    """``camera_rays`` through its cells, each ray jittered uniformly in its cell by ``rng``.
+
+    Parameters
+    ----------
+    camera : Camera
+    subpixels : int
+    rng : numpy.random.Generator, optional
+        None, or one cell per pixel: through the cells' centres.
+
+    Returns
+    -------
+    origins, directions : (N, 3) float64
+        As ``camera_rays``.
+    """
+    jitter = None if rng is None or subpixels == 1 else pixel_jitter(camera, subpixels, rng)
+    return camera_rays(camera, subpixels, jitter)
+
+
 def _hermite(points, s):
     """Catmull-Rom spline through ``points`` (k, 3) at keyframe parameters ``s`` (f,).
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cameras import camera_rays, pixel_jitter
+from .cameras import cell_rays
 from .errors import SceneError
 from .geometry import inward_edges
 
@@ -194,20 +194,45 @@ def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=N
     """
     seen = {"rays": False, "front": False, "any": False}
 
-    def pixel_rays(camera):
-        jitter = (None if pixel_rng is None or subpixels == 1 else
-                  pixel_jitter(camera, subpixels, pixel_rng))
-        return camera_rays(camera, subpixels, jitter)
-
     def trace(origins, directions):
-        leaf, hit, points = _trace(h, tris, occluders, origins, directions)
-        seen.update(rays=True, front=seen["front"] or bool((leaf >= 0).any()),
+        hits, hit = _hits(h, tris, occluders, origins, directions)
+        seen.update(rays=True, front=seen["front"] or bool(len(hits.ray)),
                     any=seen["any"] or bool(hit.any()))
-        return Hits(leaf[leaf >= 0], points, len(leaf), np.flatnonzero(leaf >= 0))
-    frames = source.sense(scene, trace, rng, pixel_rays)
+        return hits
+    frames = source.sense(scene, trace, rng,
+                          lambda camera: cell_rays(camera, subpixels, pixel_rng))
     if seen["rays"]:
         _check_seen(scene, source.name, source.seen_field, seen["front"], seen["any"])
     return frames
+
+
+def camera_hits(camera, h, tris, occluders, subpixels=1, pixel_rng=None):
+    """Where a camera's cell rays first see a front: its frame as a sensor traces it.
+
+    Parameters
+    ----------
+    camera : Camera
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+        Built from ``tris.triangles``.
+    subpixels : int
+    pixel_rng : numpy.random.Generator, optional
+        As for ``sensor_hits``: the cells' jitter.
+
+    Returns
+    -------
+    Hits
+        On the current leaves; a camera that sees nothing has no points (no
+        error: a view, unlike a sensor, may look at nothing).
+    """
+    return _hits(h, tris, occluders, *cell_rays(camera, subpixels, pixel_rng))[0]
+
+
+def _hits(h, tris, occluders, origins, directions):
+    """The Hits of some rays, and (N,) bool: which rays hit a triangle at all."""
+    leaf, hit, points = _trace(h, tris, occluders, origins, directions)
+    return Hits(leaf[leaf >= 0], points, len(leaf), np.flatnonzero(leaf >= 0)), hit
 
 
 def direct_importance(frames, h, combine="max"):

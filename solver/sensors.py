@@ -118,15 +118,12 @@ def add_sensors(solution, state, T, B):
             sensors[src.name]["frames_mean"] = rgb(np.mean(frames, axis=0)).tolist()
         if src.makes_image:
             # the pixel rays are the camera's importance rays, already traced
-            s = state.config.subpixels
-            width, height = src.resolution
-            image = pixel_means(rgb(hits[0].radiance(state.h, T.leaves, B)), src, s)
-            sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
-            if state.config.final_gather:
-                cells = gathered_image(state, T, B, hits[0], (height * s, width * s))
-                image = pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), src, s)
-                sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
-            solution.images[src.name] = image
+            leaf_image, gathered = camera_images(state, T, B, src, hits[0],
+                                                 state.sensors.gather_rng)
+            sensors[src.name]["image_mean"] = leaf_image.mean(axis=(0, 1)).tolist()
+            if gathered is not None:
+                sensors[src.name]["gathered"] = gathered.mean(axis=(0, 1)).tolist()
+            solution.images[src.name] = leaf_image if gathered is None else gathered
         elif state.config.final_gather and len(hits) == 1:
             # not a camera path: its frames' 172,800 points took 106 s on the gallery
             sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, src, hits)).tolist()
@@ -139,20 +136,55 @@ def add_sensors(solution, state, T, B):
         solution.stats["surfaces"][name]["importance"] = mean.tolist()
 
 
-def gathered_image(state, T, B, hits, shape):
+def camera_images(state, T, B, camera, hits, rng):
+    """A camera's radiance images: of the leaves' values, and by final gather.
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+    B : (n_l, c) float64, W/m^2
+        Leaf radiosity on ``T.leaves``.
+    camera : Camera
+    hits : Hits
+        Its cell rays' hits (``importance_sources.camera_hits``), in the
+        order of ``camera_rays(camera, config.subpixels)``.
+    rng : numpy.random.Generator
+        The final gather's stream.
+
+    Returns
+    -------
+    leaves : (height, width, 3) float64, W/(m^2 sr)
+        B / pi of the leaf each cell sees, averaged over each pixel's cells.
+    gathered : (height, width, 3) float64, W/(m^2 sr), or None
+        The final gather (``gathered_image``) averaged over each pixel's cells;
+        None when ``config.final_gather`` is off.
+    """
+    s = state.config.subpixels
+    width, height = camera.resolution
+    leaves = pixel_means(rgb(hits.radiance(state.h, T.leaves, B)), camera, s)
+    if not state.config.final_gather:
+        return leaves, None
+    cells = gathered_image(state, T, B, hits, (height * s, width * s), rng)
+    return leaves, pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), camera, s)
+
+
+def gathered_image(state, T, B, hits, shape, rng):
     """(H, W, c) float64, W/(m^2 sr): a camera's radiance by final gather, per ray cell.
 
     ``gathered_at`` one cell of each pixel that sees one face only and at every
     cell of the others (``final_gather.representatives``), the reflected light
-    smoothed over each surface in the image (``on_pixels``).
+    smoothed over each surface in the image (``on_pixels``); the random draws
+    from ``rng``.
     """
     h, s = state.h, state.config.subpixels
     with state.timer("gather"):
+        if not len(hits.ray):
+            return np.zeros((*shape, B.shape[1]))
         seen = np.full(hits.n_rays, -1, np.int64)
         seen[hits.ray] = np.arange(len(hits.ray))
         root = np.where(seen >= 0, h.root[hits.node[np.maximum(seen, 0)]], -1)
-        stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s,
-                                     state.sensors.gather_rng)[hits.ray]]
+        stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s, rng)[hits.ray]]
         at, take = np.unique(stand, return_inverse=True)
 
         def smooth(H):
@@ -160,7 +192,8 @@ def gathered_image(state, T, B, hits, shape):
             return on_pixels(hits, H[take], shape, h.surface[hits.node],
                              h.normal[hits.node])[at]
         image = np.zeros((hits.n_rays, B.shape[1]))
-        image[hits.ray] = gathered_at(state, T, B, hits.node[at], hits.points[at], smooth)[take]
+        image[hits.ray] = gathered_at(state, T, B, hits.node[at], hits.points[at], rng,
+                                      smooth)[take]
         return image.reshape(*shape, -1)
 
 
@@ -186,13 +219,14 @@ def gathered_sensor(state, T, B, source, hits):
             roots = np.flatnonzero(on & (h.level == 0))
             leaf, x = object_points(h, roots, state.config.object_points,
                                     state.sensors.gather_rng)
-            return gathered_at(state, T, B, leaf, x).mean(axis=0)
+            return gathered_at(state, T, B, leaf, x, state.sensors.gather_rng).mean(axis=0)
         hit = hits[0]
         leaf = locate(h, hit.node, hit.points)
-        return gathered_at(state, T, B, leaf, hit.points).sum(axis=0) / hit.n_rays
+        return gathered_at(state, T, B, leaf, hit.points,
+                           state.sensors.gather_rng).sum(axis=0) / hit.n_rays
 
 
-def gathered_at(state, T, B, leaf, x, smooth=None):
+def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     """(k, c) float64, W/(m^2 sr): the radiance of points on leaves by final gather.
 
     The emitted light comes over the links (``final_gather.gather_at``), the
@@ -207,12 +241,13 @@ def gathered_at(state, T, B, leaf, x, smooth=None):
     leaf : (k,) int64
         The leaf under each point.
     x : (k, 3) float64, m
+    rng : numpy.random.Generator
+        The final gather's stream.
     smooth : callable, optional
         (k, c) -> (k, c): applied to the reflected irradiance.
     """
     config, h = state.config, state.h
     row = np.searchsorted(T.leaves, leaf)
-    rng = state.sensors.gather_rng
     E = state.E[h.surface[T.leaves]]
     H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
                   state.occluders, rng, config.gather_rays,

@@ -51,7 +51,13 @@ class Solution:
     link_error : (L,) float64 or None
         The error each link contributes at the sensors (importance sources only).
     images : dict of str to (h, w, 3) float64, W/(m^2 sr)
-        Each camera's radiance image by ray casting the solution.
+        Each camera's radiance image, the final gather unless it was turned
+        off: of the camera importance sources, and of the views gathered
+        (``solver.views.gather_views``).
+    views : list of Camera
+        The views gathered, whose records stats.json keeps under ``views``.
+    state : SolverState or None
+        What the solve left, from which views are gathered.
     """
 
     scene: object
@@ -69,6 +75,8 @@ class Solution:
     link_error: np.ndarray | None = None
     transport: object = None
     images: dict = field(default_factory=dict)
+    views: list = field(default_factory=list)
+    state: object = None
 
     @classmethod
     def from_state(cls, scene, config, state, T, B):
@@ -83,7 +91,7 @@ class Solution:
         sol = cls(scene, config, h, state.links, T.leaves, rgb(B),
                   rgb(state.E[h.surface[T.leaves]]), rgb(T.rho), rgb(T.irradiance(B)),
                   T.sent())
-        sol.transport = T
+        sol.transport, sol.state = T, state
         sol.stats = {
             "scene": scene.name, "method": config.method, "tol": tol,
             "seed": config.seed, "channels": B.shape[1], "elements": len(h),
@@ -203,7 +211,7 @@ class Solution:
         """Write solution.vtp, stats.json and manifest.json into ``folder``.
 
         With importance sources also links.vtp, and image_NAME.npy, the
-        (h, w, 3) radiance image of each camera, W/(m^2 sr).
+        (h, w, 3) radiance image of each camera source and view, W/(m^2 sr).
 
         The files are made in memory, written into a temporary folder beside
         ``folder`` and moved in by ``write_solution_folder``: a reader never

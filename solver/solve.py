@@ -24,6 +24,7 @@ from .sensors import Sensors, add_sensors, attach_importance, direct_fields, sol
 from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb
 from .transport import ClusterTransfer, Transport, solve_fixed_point
+from .views import gather_views, view_cameras
 from .visibility import Occluders, enclosed, unoccluded_roots
 
 @dataclass
@@ -305,7 +306,7 @@ def _bar(config, total, what):
                 leave=False)
 
 
-def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
+def solve(scene, method=None, tol=None, config=None, on_pass=None, views=(), **settings):
     """Solve a scene for radiosity.
 
     Parameters
@@ -322,6 +323,10 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
     on_pass : callable, optional
         Called with the Solution of every refinement pass (radiosity, and for
         the importance method its importance, direct importance and error).
+    views : sequence of Camera or CameraPath
+        Cameras (a path: each of its frames) at which the final image is
+        gathered after the solve, as at a camera source, whether or not the
+        importance came from them (``views.gather_views``).
     **settings
         Any other ``SolverConfig`` field, e.g. ``seed=1`` or ``level=3``.
 
@@ -342,7 +347,8 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
     config = batch_config(config, budget)
     if not isinstance(scene, Scene):
         raise SceneError("<code>", f"solve needs a solver.Scene, not {type(scene).__name__}")
-    check_sources(budget, select_sources(scene, config), config.subpixels)
+    cameras = view_cameras(views, [source.name for source in scene.importance])
+    check_sources(budget, (*select_sources(scene, config), *cameras), config.subpixels)
     state = prepare_state(scene, config, budget)
     h = state.h
     min_area = (config.min_area if config.min_area is not None
@@ -360,6 +366,8 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
     solution = Solution.from_state(state.scene, config, state, T, B)
     if state.sensors.sources:
         add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
+    if cameras:
+        gather_views(solution, cameras)
     solution.stats.update(solve_stats(state, T))
     return solution
 
