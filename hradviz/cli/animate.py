@@ -4,7 +4,10 @@ The scene is solved with an ``on_pass`` hook that keeps every refinement
 pass's solution; each is drawn with its element mesh from one fixed camera and
 one exposure (the final solution's), so the viewer watches the mesh
 concentrate where the importance is. With ``--path NAME`` the final solution
-is then seen from each camera of that camera path: a walk-through.
+is then seen from each camera of that camera path: a walk-through, whose
+radiance frames are the solver's final gather at each camera (``solve(...,
+views=...)``), tone-mapped with one exposure and white point over the walk so
+that the frames do not flicker.
 
 GIFs are written by Pillow, MP4s (H.264) by the ffmpeg that imageio-ffmpeg
 ships; either under a temporary name in the output folder, renamed once
@@ -158,6 +161,47 @@ def draw(result, field, camera, size, exposure, clim, title, overlays=True):
         plotter.close()
 
 
+def gathered_frames(final, cameras, size, title):
+    """The final gather at each camera of a walk, as frames of ``size`` (with their band).
+
+    Parameters
+    ----------
+    final : solver.Solution
+        Solved with ``views`` holding ``cameras``.
+    cameras : list of Camera
+    size : (int, int)
+        Each frame's width and height, pixels, the title band included; the
+        image keeps its aspect, letterboxed in black.
+    title : callable
+        Camera -> its frame's title.
+
+    Returns
+    -------
+    list of (h, w, 3) uint8
+    """
+    from PIL import Image
+
+    from hradviz.figures import titled
+    from hradviz.tonemap import image_exposure, tone_map, white_point
+
+    images = [final.images[camera.name] for camera in cameras]
+    walk = np.concatenate([image.reshape(-1, 3) for image in images])[:, None]
+    gain = image_exposure(walk)
+    white = white_point(walk, gain)
+    frames = []
+    for camera, image in zip(cameras, images):
+        band = titled(np.zeros((16, size[0], 3), np.uint8), title(camera)).shape[0] - 16
+        box = (size[0], max(16, size[1] - band))
+        scale = min(box[0] / image.shape[1], box[1] / image.shape[0])
+        fit = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
+        rgb = np.asarray(Image.fromarray(tone_map(image, gain, white)).resize(fit, Image.LANCZOS))
+        frame = np.zeros((box[1], box[0], 3), np.uint8)
+        top, left = (box[1] - fit[1]) // 2, (box[0] - fit[0]) // 2
+        frame[top:top + fit[1], left:left + fit[0]] = rgb
+        frames.append(titled(frame, title(camera)))
+    return frames
+
+
 # --------------------------------------------------------------------------- writers
 
 def write_gif(path, frames, fps):
@@ -221,12 +265,19 @@ def run(args):
             bar.update(1)
             bar.set_postfix(elements=solution.stats["leaves"], links=solution.stats["links"])
 
-        final = solve(scene, method=args.method, tol=args.tol, seed=args.seed, on_pass=on_pass)
+        # the walk's radiance is the final gather at each of its cameras
+        gathered = walk if args.field == "radiosity" else []
+        final = solve(scene, method=args.method, tol=args.tol, seed=args.seed, on_pass=on_pass,
+                      views=gathered)
     if not passes:  # cannot happen for hr and importance; keep the movie non-empty
         passes = [Result.from_solution(final)]
     shown, final_result = passes, Result.from_solution(final)
     exposure = result_exposure(final_result) if args.field == "radiosity" else None
     clim = common_clim(shown + ([final_result] if walk else []), args.field)
+
+    def walk_title(cam):
+        how = "final gather" if gathered else "final solution"
+        return f"{cam.name}: {how}, {final.stats['leaves']} elements"
 
     frames = []
     n = len(shown)
@@ -237,11 +288,14 @@ def run(args):
                      f"{result.stats['links']} links")
             frames.append(draw(result, args.field, view, size, exposure, clim, title))
             bar.update(1)
-        for cam in walk:
-            title = f"{cam.name}: final solution, {final.stats['leaves']} elements"
-            frames.append(draw(final_result, args.field, cam, size, exposure, clim, title,
-                               overlays=False))
-            bar.update(1)
+        if gathered:
+            frames += gathered_frames(final, walk, size, walk_title)
+            bar.update(len(walk))
+        else:
+            for cam in walk:
+                frames.append(draw(final_result, args.field, cam, size, exposure, clim,
+                                   walk_title(cam), overlays=False))
+                bar.update(1)
 
     out.parent.mkdir(parents=True, exist_ok=True)
     writer = write_mp4 if mp4 else write_gif

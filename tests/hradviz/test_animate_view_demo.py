@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import re
+from dataclasses import replace
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -11,9 +13,12 @@ from PIL import Image
 
 import solver
 from hradviz.cli import main
+from hradviz.cli.animate import gathered_frames
 from hradviz.cli.demo import DEMOS, data_folder
 from hradviz.cli.view import KEYS, KEYS_TEXT, LINKS_TITLE, VIEW_LINKS, build_viewer
 from hradviz.results import Result
+from solver.cameras import path_cameras
+from solver.scene import Camera
 
 pv.OFF_SCREEN = True
 
@@ -148,6 +153,41 @@ def test_animate_writes_an_mp4_with_the_walk(tiny_scene, passes, tmp_path):
     reader = imageio_ffmpeg.read_frames(str(out))
     assert next(reader)["size"] == (96, 72)
     reader.close()
+
+
+def test_animate_walk_frames_are_the_final_gather_at_each_camera(tiny_scene, tmp_path):
+    out = tmp_path / "walk.gif"
+    assert animate(tiny_scene, out, "--path", "walk") == 0
+    scene = solver.load_scene(str(tiny_scene))
+    cameras = path_cameras(scene.importance[1])
+    final = solver.solve(scene, method="importance", tol=float(TOL), views=cameras)
+    expected = gathered_frames(final, cameras, (96, 96), lambda cam: (
+        f"{cam.name}: final gather, {final.stats['leaves']} elements"))
+    with Image.open(out) as gif:
+        walk = []
+        for k in range(gif.n_frames - len(cameras), gif.n_frames):
+            gif.seek(k)
+            walk.append(np.asarray(gif.convert("RGB"), int))
+    for got, want in zip(walk, expected):
+        # the lower half is image, under the title; GIF's palette of 256 colours moves a
+        # pixel by a few levels
+        assert np.abs(got[48:] - want[48:].astype(int)).mean() < 3
+    assert not np.array_equal(walk[0], walk[-1])
+
+
+def test_gathered_frames_keep_the_aspect_and_one_exposure(passes):
+    cam = Camera("c", np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), 50.0, (8, 4))
+    dim = replace(cam, name="dim")
+    final = SimpleNamespace(images={"c": np.full((4, 8, 3), 2.0), "dim": np.full((4, 8, 3), 1.0)})
+    # a long title: a small font, a band of about 12 pixels
+    bright, faint = gathered_frames(final, [cam, dim], (64, 64), lambda c: "a" * 20)
+    assert bright.shape == faint.shape == (64, 64, 3)
+    # the 2:1 image fills the width of the box under the band, black above and below it
+    lit = (bright > 0).any(axis=(1, 2))
+    rows = np.flatnonzero(lit[20:]) + 20
+    assert len(rows) == 32 and np.ptp(rows) == 31 and not lit[-1]
+    assert (bright[rows] > 0).all(), "the image is 64 pixels wide"
+    assert faint[rows].mean() < bright[rows].mean(), "one exposure for the walk: dim stays dim"
 
 
 @pytest.mark.parametrize("options, message", [
