@@ -1,11 +1,11 @@
 """Pictures for print: the final-gather radiance, and fields and figures composed in matplotlib.
 
-A radiance picture seen from a camera the solver gathered (``image_NAME.npy``,
-``Result.images``) is that image, tone-mapped (``hradviz.tonemap``); from any
-other view it is the leaves drawn by VTK (``plotting.plot``), interpolated, or
-flat on request. Overlays on a gathered image are drawn by VTK from the same
-camera, the scene in black behind them so that what the scene hides stays
-hidden, and laid over the image where they show.
+A radiance picture seen from a camera the solver gathered (a camera source or
+a view, ``image_NAME.npy``, ``Result.images``) is that image, tone-mapped
+(``hradviz.tonemap``); from any other view it is the leaves drawn by VTK
+(``plotting.plot``), interpolated, or flat on request. Overlays on a gathered
+image are drawn by VTK from the same camera, the scene in black behind them so
+that what the scene hides stays hidden, and laid over the image where they show.
 
 Figures put every 3D view in its own box and the titles, colour bars (powers
 of ten on log scales), legends and the scale in the margins around it, so no
@@ -57,8 +57,8 @@ def gathered_image(result, view):
     ----------
     result : Result
     view : Camera or None
-        Only a camera importance source of the result (same eye and target)
-        has an image.
+        Only a camera importance source of the result or one of its views
+        (``solver.views``), the same eye and target, has an image.
 
     Returns
     -------
@@ -66,8 +66,8 @@ def gathered_image(result, view):
     """
     if not isinstance(view, Camera) or view.name not in result.images:
         return None
-    source = next((s for s in result.sources if isinstance(s, Camera) and s.name == view.name),
-                  None)
+    source = next((s for s in [*result.sources, *result.views]
+                   if isinstance(s, Camera) and s.name == view.name), None)
     return result.images[view.name] if source is not None and _same_view(source, view) else None
 
 

@@ -540,7 +540,8 @@ def find_camera(result, camera):
         return camera
     if not isinstance(camera, str):
         raise TypeError(f"camera must be a name, a Camera or None, not {type(camera).__name__}")
-    for src in result.sources:
+    # the views (solver.views) are cameras the solver gathered images at, too
+    for src in [*result.sources, *result.views]:
         if isinstance(src, Camera) and src.name == camera:
             return src
         if isinstance(src, CameraPath) and camera.startswith(f"{src.name}[") and camera[-1] == "]":

@@ -1,9 +1,11 @@
 """``hradviz animate SCENE --out FILE.gif|FILE.mp4``: the refinement, pass by pass, as a movie.
 
 The scene is solved with an ``on_pass`` hook that keeps every refinement
-pass's solution; each is drawn with its element mesh from one fixed camera and
-one exposure (the final solution's), so the viewer watches the mesh
-concentrate where the importance is. With ``--path NAME`` the final solution
+pass's solution; each is drawn with its element mesh from one fixed camera, so
+the viewer watches the mesh concentrate where the importance is. A pass's
+radiance from a camera is its final gather there (gathered in the hook, while
+the pass's links are the solution's), with one exposure over the passes; from
+outside, the leaves with the final solution's exposure. With ``--path NAME`` the final solution
 is then seen from each camera of that camera path: a walk-through, whose
 radiance frames are the solver's final gather at each camera (``solve(...,
 views=...)``), tone-mapped with one exposure and white point over the walk so
@@ -179,8 +181,6 @@ def gathered_frames(final, cameras, size, title):
     -------
     list of (h, w, 3) uint8
     """
-    from PIL import Image
-
     from hradviz.figures import titled
     from hradviz.tonemap import image_exposure, tone_map, white_point
 
@@ -188,18 +188,64 @@ def gathered_frames(final, cameras, size, title):
     walk = np.concatenate([image.reshape(-1, 3) for image in images])[:, None]
     gain = image_exposure(walk)
     white = white_point(walk, gain)
-    frames = []
-    for camera, image in zip(cameras, images):
-        band = titled(np.zeros((16, size[0], 3), np.uint8), title(camera)).shape[0] - 16
-        box = (size[0], max(16, size[1] - band))
-        scale = min(box[0] / image.shape[1], box[1] / image.shape[0])
-        fit = (max(1, round(image.shape[1] * scale)), max(1, round(image.shape[0] * scale)))
-        rgb = np.asarray(Image.fromarray(tone_map(image, gain, white)).resize(fit, Image.LANCZOS))
-        frame = np.zeros((box[1], box[0], 3), np.uint8)
-        top, left = (box[1] - fit[1]) // 2, (box[0] - fit[0]) // 2
-        frame[top:top + fit[1], left:left + fit[0]] = rgb
-        frames.append(titled(frame, title(camera)))
-    return frames
+    return [titled(letterbox(tone_map(image, gain, white), view_box(size, title(camera))),
+                   title(camera)) for camera, image in zip(cameras, images)]
+
+
+def view_box(size, title):
+    """(width, height) pixels a frame of ``size`` leaves its picture under ``title``'s band."""
+    from hradviz.figures import titled
+
+    band = titled(np.zeros((16, size[0], 3), np.uint8), title).shape[0] - 16
+    return size[0], max(16, size[1] - band)
+
+
+def fit_size(aspect, box):
+    """The largest (width, height) of ``aspect`` (width / height) inside ``box``, pixels."""
+    scale = min(box[0] / aspect, box[1])
+    return max(1, round(scale * aspect)), max(1, round(scale))
+
+
+def letterbox(rgb, box):
+    """``rgb`` (h, w, 3) uint8 resized (Lanczos) to fit ``box`` (width, height) at its aspect,
+    centred on black: (box[1], box[0], 3) uint8."""
+    from PIL import Image
+
+    fit = fit_size(rgb.shape[1] / rgb.shape[0], box)
+    if fit != rgb.shape[1::-1]:
+        rgb = np.asarray(Image.fromarray(rgb).resize(fit, Image.LANCZOS))
+    frame = np.zeros((box[1], box[0], 3), np.uint8)
+    top, left = (box[1] - fit[1]) // 2, (box[0] - fit[0]) // 2
+    frame[top:top + fit[1], left:left + fit[0]] = rgb
+    return frame
+
+
+def pass_view(view):
+    """The camera each pass's final gather is made at: ``view`` renamed, since a view may
+    not take an importance source's name (``solver.views``)."""
+    from dataclasses import replace
+
+    return replace(view, name=f"{view.name}, this pass")
+
+
+def pass_exposure(results, camera):
+    """One exposure over every pass's gathered image at ``camera``, m² sr/W: the frames
+    do not flicker."""
+    from hradviz.tonemap import image_exposure
+
+    return image_exposure(np.concatenate(
+        [r.images[camera.name].reshape(-1, 3) for r in results])[:, None])
+
+
+def gathered_pass(result, camera, size, exposure, title):
+    """One pass's frame: its final gather at ``camera``, its element mesh over it, letterboxed
+    under its title; (h, w, 3) uint8 of ``size``."""
+    from hradviz.figures import radiance_view, titled
+
+    box = view_box(size, title)
+    rgb, _ = radiance_view(result, camera, fit_size(camera.resolution[0] / camera.resolution[1],
+                                                    box), exposure, edges=True)
+    return titled(letterbox(rgb, box), title)
 
 
 # --------------------------------------------------------------------------- writers
@@ -243,7 +289,7 @@ def run(args):
     from solver.scene_loader import load_scene
     from solver.solution import write_atomically
     from solver.solve import solve
-
+    from solver.views import gather_views
 
     out = movie_path(args.out)
     size = parse_size(args.size)
@@ -257,9 +303,13 @@ def run(args):
     view, walk = scene_cameras(scene, args.camera, args.path)
 
     passes = []
+    # a pass's radiance from a camera is its final gather there
+    at = pass_view(view) if args.field == "radiosity" and view is not None else None
     with tqdm(desc="refining", unit="pass", file=sys.stderr, disable=args.quiet,
               leave=False) as bar:
         def on_pass(solution):
+            if at is not None:  # while the pass's links are the snapshot's
+                gather_views(solution, [at])
             # the hierarchy grows in place: take the leaves' mesh now
             passes.append(Result.from_solution(solution))
             bar.update(1)
@@ -270,9 +320,11 @@ def run(args):
         final = solve(scene, method=args.method, tol=args.tol, seed=args.seed, on_pass=on_pass,
                       views=gathered)
     if not passes:  # cannot happen for hr and importance; keep the movie non-empty
-        passes = [Result.from_solution(final)]
+        on_pass(final)
     shown, final_result = passes, Result.from_solution(final)
     exposure = result_exposure(final_result) if args.field == "radiosity" else None
+    if at is not None:
+        exposure = pass_exposure(shown, at)
     clim = common_clim(shown + ([final_result] if walk else []), args.field)
 
     def walk_title(cam):
@@ -286,7 +338,8 @@ def run(args):
         for k, result in enumerate(shown):
             title = (f"pass {k + 1} of {n}: {result.stats['leaves']} elements, "
                      f"{result.stats['links']} links")
-            frames.append(draw(result, args.field, view, size, exposure, clim, title))
+            frames.append(gathered_pass(result, at, size, exposure, title) if at is not None
+                          else draw(result, args.field, view, size, exposure, clim, title))
             bar.update(1)
         if gathered:
             frames += gathered_frames(final, walk, size, walk_title)

@@ -10,6 +10,7 @@ The scenes ship with the package (installed under ``<prefix>/share/hradviz/data`
 """
 from __future__ import annotations
 
+import functools
 import os
 import site
 import sys
@@ -51,6 +52,11 @@ class Demo:
         Where figure.png, radiance.png and importance.png are seen from: a
         camera source name, ``PATH[i]``, ``"isometric"``, or a function
         returning a Camera (a view that is not an importance source).
+    gathered : tuple of str or callable
+        The views above, not camera sources, that the solve gathers the final
+        image at (``solve(views=...)``), as the scene's viewer sees it: a
+        function's Camera or a frame ``PATH[i]``. Outside views are not among
+        them: they show the leaves, interpolated.
     aspect : float
         Width / height of the figure's panels.
     """
@@ -63,7 +69,15 @@ class Demo:
     figure_view: object = None
     radiance_view: object = None
     importance_view: object = "isometric"
+    gathered: tuple = ()
     aspect: float = 1.0
+
+
+#: The theatre from the back wall, above the last row; the gallery from above its
+#: south-west corner, outside; the theatre from the front left, outside.
+BALCONY = functools.partial(_camera, "balcony", (10, 0.3, 7), (10, 22, 3.5), 55)
+ABOVE = functools.partial(_camera, "above", (2, -16, 17), (15, 2, 0.5), 36)
+OUTSIDE = functools.partial(_camera, "outside", (-30, -22, 28), (10, 15, 3), 38)
 
 
 #: The demo scenes, in order; those whose file is missing are left out with a message.
@@ -74,17 +88,13 @@ DEMOS = (
          "a museum: the sculpture (object importance) and a visitor's camera",
          figure_view="visitor", radiance_view="visitor"),
     Demo("theater", "volume", 1e-4, 3e-2, "a theatre: the audience's eyes (volume importance)",
-         # from the back wall, above the last row; and from the front left, outside
-         figure_view=lambda: _camera("balcony", (10, 0.3, 7), (10, 22, 3.5), 55),
-         radiance_view=lambda: _camera("balcony", (10, 0.3, 7), (10, 22, 3.5), 55),
-         importance_view=lambda: _camera("outside", (-30, -22, 28), (10, 15, 3), 38)),
+         figure_view=BALCONY, radiance_view=BALCONY, importance_view=OUTSIDE,
+         gathered=(BALCONY,)),
     Demo("gallery", "path", 3e-4, 3e-2,
          "a gallery corridor: a walk down it (camera-path importance)",
-         # from above the south-west corner, outside; the radiance as the walker sees it
-         figure_view=lambda: _camera("above", (2, -16, 17), (15, 2, 0.5), 36),
-         radiance_view="walk[6]",
-         importance_view=lambda: _camera("above", (2, -16, 17), (15, 2, 0.5), 36),
-         aspect=1.75),
+         # the radiance as the walker sees it
+         figure_view=ABOVE, radiance_view="walk[6]", importance_view=ABOVE,
+         gathered=("walk[6]",), aspect=1.75),
 )
 
 
@@ -155,6 +165,15 @@ def view_of(view):
     return view() if callable(view) else view
 
 
+def gathered_views(demo, scene):
+    """The Cameras of ``demo.gathered`` in ``scene``: list of Camera, for ``solve(views=)``."""
+    from hradviz.plotting import find_camera
+    from hradviz.results import Result
+
+    probe = Result(None, None, sources=list(scene.importance))
+    return [find_camera(probe, view_of(view)) for view in demo.gathered]
+
+
 # --------------------------------------------------------------------------- pictures
 
 def draw_demo(demo, result, folder, size, progress=False):
@@ -208,8 +227,9 @@ def run(args):
         start = time.perf_counter()
         tol = demo.quick_tol if args.quick else demo.tol
         print(f"{demo.name}: {demo.about}; importance solve at tol {tol:g}", flush=True)
-        solution = solve(load_scene(str(path)), method="importance", tol=tol,
-                         progress=not args.quiet)
+        scene = load_scene(str(path))
+        solution = solve(scene, method="importance", tol=tol, progress=not args.quiet,
+                         views=gathered_views(demo, scene))
         folder = out / demo.name
         files = list(solution.save(folder).values())
         print(summary(solution.stats))

@@ -13,7 +13,7 @@ from PIL import Image
 
 import solver
 from hradviz.cli import main
-from hradviz.cli.animate import gathered_frames
+from hradviz.cli.animate import draw, gathered_frames, gathered_pass, pass_exposure, pass_view
 from hradviz.cli.demo import DEMOS, data_folder
 from hradviz.cli.view import KEYS, KEYS_TEXT, LINKS_TITLE, VIEW_LINKS, build_viewer
 from hradviz.results import Result
@@ -173,6 +173,35 @@ def test_animate_walk_frames_are_the_final_gather_at_each_camera(tiny_scene, tmp
         # pixel by a few levels
         assert np.abs(got[48:] - want[48:].astype(int)).mean() < 3
     assert not np.array_equal(walk[0], walk[-1])
+
+
+def test_animate_pass_frames_are_each_pass_final_gather(tiny_scene, tmp_path):
+    out = tmp_path / "passes.gif"
+    assert animate(tiny_scene, out, "--camera", "eye") == 0
+    scene = solver.load_scene(str(tiny_scene))
+    at = pass_view(next(s for s in scene.importance if s.name == "eye"))
+    seen = []
+
+    def keep(snapshot):
+        solver.gather_views(snapshot, [at])
+        seen.append(Result.from_solution(snapshot))
+    solver.solve(scene, method="importance", tol=float(TOL), on_pass=keep)
+    exposure = pass_exposure(seen, at)
+    with Image.open(out) as gif:
+        assert gif.n_frames == len(seen)
+        got = []
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            got.append(np.asarray(gif.convert("RGB"), int))
+    for k, (frame, result) in enumerate(zip(got, seen)):
+        title = (f"pass {k + 1} of {len(seen)}: {result.stats['leaves']} elements, "
+                 f"{result.stats['links']} links")
+        want = gathered_pass(result, at, (96, 96), exposure, title).astype(int)
+        leaves = draw(result, "radiosity", at, (96, 96), exposure, None, title).astype(int)
+        # the lower half is picture, under the title; GIF's 256-colour palette moves a pixel
+        # by a few levels, while the leaves' picture of the same pass is far off
+        assert np.abs(frame[48:] - want[48:]).mean() < 3
+        assert np.abs(frame[48:] - leaves[48:]).mean() > 6
 
 
 def test_gathered_frames_keep_the_aspect_and_one_exposure(passes):
