@@ -116,6 +116,12 @@ class Job:
             args += ["--tol", repr(float(self.tol))]
         if self.importance:
             args += ["--importance", *self.importance]
+        # a radiance picture from a camera is the final gather there (camera sources are
+        # gathered anyway; solve --views passes over them)
+        seen = sorted({s.camera for s in self.screenshots if s.field == "radiosity"
+                       and s.camera not in (None, "isometric")})
+        if seen:
+            args += ["--views", *seen]
         return args + list(self.options)
 
     def absolute(self):

@@ -73,6 +73,10 @@ def add_parser(subparsers):
                              "for its importance and its images (1: one ray per pixel centre)")
     parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
+    parser.add_argument("--views", nargs="+", default=(), metavar="NAME",
+                        help="also gather the final image at these cameras after the solve "
+                             "(image_NAME.npy): PATH[i], frame i of a camera path, or PATH, "
+                             "all its frames; a camera source is gathered anyway")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     add_camera_options(parser)
     parser.set_defaults(run=run)
@@ -167,10 +171,45 @@ def camera_arguments(args):
     return words
 
 
+def scene_views(scene, names):
+    """The views ``--views`` names in ``scene``: a list of Camera and CameraPath.
+
+    A camera source's name is left out (its image is gathered anyway), a camera
+    path's name is the whole path, ``PATH[i]`` its frame i.
+
+    Raises
+    ------
+    UsageError
+        A name that is neither; the message lists the scene's cameras.
+    """
+    from hradviz.plotting import camera_names, find_camera
+    from hradviz.results import Result, ResultError
+    from solver.scene import Camera, CameraPath
+
+    sources = {source.name: source for source in scene.importance}
+    probe = Result(None, None, sources=list(scene.importance))
+    views = []
+    for name in names:
+        source = sources.get(name)
+        if isinstance(source, Camera):
+            continue
+        try:
+            views.append(source if isinstance(source, CameraPath) else
+                         find_camera(probe, name))
+        except ResultError:
+            raise UsageError(f"--views {name!r}: no camera or camera path of that name in "
+                             f"{scene.path or scene.name} (available: "
+                             f"{', '.join(camera_names(probe)) or 'none'})") from None
+        if views[-1] is None:  # "isometric": an outside view is never gathered
+            raise UsageError(f"--views {name!r}: an outside view has no image to gather")
+    return views
+
+
 def run(args):
     """Solve, save, print a summary; returns the exit status."""
     camera = option_camera(args)
     scene = add_camera(load_scene(args.scene, memory_budget_mb=args.memory_budget), camera)
+    views = scene_views(scene, args.views)
     solution = solve(scene, method=args.method, tol=args.tol, level=args.level,
                      max_links=args.max_links, min_area=args.min_area,
                      rays_per_link=args.rays_per_link, seed=args.seed,
@@ -178,7 +217,8 @@ def run(args):
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
                      indirect_rays=args.indirect_rays, subpixels=args.subpixels,
                      memory_budget_mb=args.memory_budget,
-                     importance=None if args.importance is None else tuple(args.importance))
+                     importance=None if args.importance is None else tuple(args.importance),
+                     views=views)
     files = solution.save(args.out, links_max=args.links_max)
     print(summary(solution.stats))
     for path in files.values():

@@ -204,6 +204,36 @@ def test_animate_pass_frames_are_each_pass_final_gather(tiny_scene, tmp_path):
         assert np.abs(frame[48:] - leaves[48:]).mean() > 6
 
 
+def test_solve_views_gathers_path_frames_and_render_shows_them(tiny_scene, tmp_path, capsys):
+    from hradviz import load_result
+    from hradviz.figures import radiance_view
+    from hradviz.plotting import find_camera
+    from hradviz.sweep import Job, Screenshot
+
+    out = tmp_path / "solved"
+    # a camera source is gathered anyway: naming it is no error, and no view of its name
+    assert main(["solve", str(tiny_scene), "--tol", TOL, "--quiet", "--out", str(out),
+                 "--views", "walk[1]", "eye"]) == 0
+    result = load_result(out)
+    assert [v.name for v in result.views] == ["walk[1]"]
+    assert (out / "image_walk[1].npy").is_file()
+    image, how = radiance_view(result, find_camera(result, "walk[1]"), (48, 48))
+    assert how == "final gather"
+    assert radiance_view(result, find_camera(result, "walk[2]"), (48, 48))[1] != "final gather"
+    for bad in ("nowhere", "isometric"):
+        assert main(["solve", str(tiny_scene), "--quiet", "--out", str(tmp_path / bad),
+                     "--views", bad]) == 2
+        assert f"--views {bad!r}" in capsys.readouterr().err
+    # batch: the solve gathers where a radiance screenshot looks from
+    job = Job(scene=str(tiny_scene), method="importance", tol=None, level=None,
+              importance=(), seed=0, out=str(out), screenshots=(
+                  Screenshot("a.png", camera="walk[3]"), Screenshot("b.png", "importance",
+                                                                    camera="walk[0]"),
+                  Screenshot("c.png", camera="isometric")))
+    command = job.command()
+    assert command[command.index("--views") + 1:] == ["walk[3]"]
+
+
 def test_gathered_frames_keep_the_aspect_and_one_exposure(passes):
     cam = Camera("c", np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), 50.0, (8, 4))
     dim = replace(cam, name="dim")
