@@ -164,14 +164,15 @@ def describe_leaf(result, cell, values=False):
 
 def _camera_choices(result):
     """The camera names of the page's list, as ``find_camera`` reads them: the outside view,
-    each Camera source, each frame ``NAME[i]`` of a camera path."""
+    each Camera source, each frame ``NAME[i]`` of a camera path, each other view the solve
+    gathered an image at."""
     choices = [OUTSIDE]
     for source in result.sources:
         if isinstance(source, Camera):
             choices.append(source.name)
         elif isinstance(source, CameraPath):
             choices += [f"{source.name}[{i}]" for i in range(source.frames)]
-    return choices
+    return choices + [view.name for view in result.views if view.name not in choices]
 
 
 def _fields(results):

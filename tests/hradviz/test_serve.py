@@ -278,15 +278,20 @@ def test_every_camera_and_path_frame_is_a_choice_find_camera_reads(cornell):
     from hradviz.plotting import find_camera
     from hradviz.results import load_result
     from hradviz.serve import _camera_choices
-    from solver.scene import CameraPath
+    from solver.scene import Camera, CameraPath
 
     result = load_result(cornell)
     walk = CameraPath("walk", np.array([(0.1, 0.2, -0.5), (0.4, 0.3, -0.6)]),
                       np.array([(0.28, 0.27, 0.3)] * 2), np.array([0.0, 1.0, 0.0]), 40.0,
                       (32, 24), 3)
     result.sources.append(walk)
+    # a view of the solve is a choice too, once (a path frame's view is the frame's)
+    balcony = Camera("balcony", np.array([0.3, 0.3, -0.8]), np.array([0.28, 0.27, 0.3]),
+                     np.array([0.0, 1.0, 0.0]), 40.0, (32, 24))
+    result.views += [find_camera(result, "walk[1]"), balcony]
     choices = _camera_choices(result)
-    assert choices == ["isometric", "camera", "walk[0]", "walk[1]", "walk[2]"]
+    assert choices == ["isometric", "camera", "walk[0]", "walk[1]", "walk[2]", "balcony"]
+    assert find_camera(result, "balcony") is balcony
     assert find_camera(result, "isometric") is None
     eyes = [find_camera(result, name).eye for name in choices[2:]]
     np.testing.assert_allclose([eyes[0], eyes[2]], walk.eyes, rtol=0, atol=1e-12)  # keyframes
