@@ -26,8 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from solver.cameras import camera_frame, path_cameras
-from solver.scene import Camera, CameraPath, ObjectImportance, ViewVolume
+from solver.cameras import Camera, camera_frame
 
 from .errors import ResultError
 from .results import as_result, cell_values
@@ -37,16 +36,12 @@ __all__ = ["FIELDS", "conforming_triangulation", "plot"]
 
 #: Colour of cells whose value is 0 on a logarithmic scale (no importance, no error).
 ZERO_COLOR = (0.5, 0.5, 0.5)
-#: Colours of the overlays: none of them is in viridis or cividis, the colour maps
-#: of the fields, so an overlay never reads as a value.
-FRUSTUM_COLOR = "#e41a1c"
-PATH_COLOR = FRUSTUM_COLOR
-VOLUME_COLOR = "#ff00ff"
-OBJECT_COLOR = "#ff7f00"
+#: Colours of the overlays by their shape (``solver.overlays.SHAPES``): views, regions,
+#: surfaces. None of them is in viridis or cividis, the colour maps of the fields, so an
+#: overlay never reads as a value.
+OVERLAY_COLORS = {"frusta": "#e41a1c", "box": "#ff00ff", "outline": "#ff7f00"}
 LINK_COLOR = "#000000"
 EDGE_COLOR = (0.1, 0.1, 0.1)
-#: Frusta drawn along a camera path (its first, middle and last frame).
-PATH_FRUSTA = 3
 #: Cumulative shares of the total link error that bound the bands of ``error_share``.
 ERROR_SHARES = (0.5, 0.9, 0.99)
 
@@ -288,57 +283,6 @@ def conforming_triangulation(mesh, crease_angle=30.0):
 
 # --------------------------------------------------------------------------- overlays
 
-def frustum(camera, distance):
-    """A camera's view pyramid as lines: eye to the corners of its image at ``distance``.
-
-    Parameters
-    ----------
-    camera : Camera
-    distance : float, m
-
-    Returns
-    -------
-    pyvista.PolyData
-        Lines: the four edges from the eye, the image rectangle, and a small
-        triangle on its top edge that shows which way is up.
-
-    Examples
-    --------
-    >>> cam = Camera("c", np.zeros(3), np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), 90.0, (2, 1))
-    >>> frustum(cam, 1.0).n_lines
-    11
-    """
-    import pyvista as pv
-
-    eye, forward, right, up = camera_frame(camera)
-    width, height = camera.resolution
-    hh = np.tan(np.radians(camera.fov) / 2) * distance
-    hw = hh * width / height
-    centre = eye + distance * forward
-    corners = [centre + sx * hw * right + sy * hh * up for sx, sy in
-               ((-1, 1), (1, 1), (1, -1), (-1, -1))]
-    tick = [centre + hh * up - 0.3 * hw * right, centre + 1.35 * hh * up,
-            centre + hh * up + 0.3 * hw * right]
-    points = np.array([eye, *corners, *tick])
-    segments = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1),
-                (5, 6), (6, 7), (7, 5)]
-    lines = np.column_stack([np.full(len(segments), 2), np.array(segments)])
-    return pv.PolyData(points, lines=lines.ravel())
-
-
-def _box_lines(lo, hi):
-    """The 12 edges of the axis-aligned box [lo, hi] as a PolyData of lines."""
-    import pyvista as pv
-
-    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    corners = np.array([[(lo, hi)[i][0], (lo, hi)[j][1], (lo, hi)[k][2]]
-                        for k in (0, 1) for j in (0, 1) for i in (0, 1)])
-    segments = [(0, 1), (2, 3), (4, 5), (6, 7), (0, 2), (1, 3), (4, 6), (5, 7),
-                (0, 4), (1, 5), (2, 6), (3, 7)]
-    lines = np.column_stack([np.full(12, 2), np.array(segments)])
-    return pv.PolyData(corners, lines=lines.ravel())
-
-
 def _same_view(a, b):
     """Whether two cameras share their eye and target (the view camera and a source)."""
     return (np.allclose(a.eye, b.eye, rtol=0, atol=1e-12)
@@ -359,62 +303,65 @@ def _object_outline(mesh, names, surfaces):
                                            manifold_edges=False, non_manifold_edges=False)
 
 
-def _arrow_lines(start, direction, length):
-    """A line arrow: a shaft of ``length`` along unit ``direction`` and a two-stroke head."""
+def _lines_mesh(lines):
+    """Line segments (``solver.overlays.Lines``) as one PolyData of two-point lines."""
     import pyvista as pv
 
-    side = np.cross(direction, [0.0, 0.0, 1.0] if abs(direction[2]) < 0.9 else [1.0, 0, 0])
-    side /= np.linalg.norm(side)
-    tip = start + length * direction
-    back = tip - 0.25 * length * direction
-    points = np.array([start, tip, back + 0.12 * length * side, back - 0.12 * length * side])
-    return pv.PolyData(points, lines=np.array([2, 0, 1, 2, 1, 2, 2, 1, 3]))
+    start = np.cumsum([0] + [len(part.points) for part in lines[:-1]])
+    segments = np.concatenate([part.segments + k for part, k in zip(lines, start)])
+    return pv.PolyData(np.concatenate([part.points for part in lines]),
+                       lines=np.column_stack([np.full(len(segments), 2), segments]).ravel())
+
+
+def overlay_mesh(result, overlay, view=None):
+    """An importance source's overlay (``solver.overlays.Overlay``) as lines, or None.
+
+    Parameters
+    ----------
+    result : Result
+        Its mesh, for the outlines of named surfaces.
+    overlay : solver.overlays.Overlay
+    view : Camera, optional
+        The camera the picture is seen from: the frustum of a camera at its
+        eye and target is left out.
+
+    Returns
+    -------
+    pyvista.PolyData or None
+        None when nothing is left to draw.
+    """
+    import pyvista as pv
+
+    lines = [part for part in overlay.lines
+             if part.camera is None or view is None or not _same_view(view, part.camera)]
+    parts = [_lines_mesh(lines)] if lines else []
+    outline = _object_outline(result.mesh, result.surface_names, overlay.surfaces)
+    if outline is not None and outline.n_cells:
+        parts.append(outline)
+    return None if not parts else parts[0] if len(parts) == 1 else pv.merge(parts)
 
 
 def overlay_meshes(result, view=None):
     """What ``add_overlays`` draws: (source name, kind, colour, lines) per overlay.
 
-    Cameras are frusta (never the viewing camera's own), a camera path is the
-    curve through its frames' eyes with ``PATH_FRUSTA`` small frusta, a view
-    volume its box and its cone axis as a line arrow, an object its outline.
+    Each source describes its overlay (``ImportanceSource.overlay``), scaled
+    to the size of the scene: cameras are frusta (never the viewing camera's
+    own), a camera path the curve through its frames' eyes with a few small
+    frusta, a view volume its box and its cone axis as a line arrow, an object
+    its outline.
 
     Returns
     -------
     list of (str, str, str, pyvista.PolyData)
-        Kind is "camera", "path", "volume" or "object".
+        Kind is the source's ``kind`` ("camera", "path", "volume", "object").
     """
-    import pyvista as pv
-
     size = max(float(result.mesh.length), 1e-9)
-    names, shown = result.surface_names, []
+    shown = []
     for src in result.sources:
-        if isinstance(src, Camera):
-            if view is None or not _same_view(view, src):
-                shown.append((src.name, "camera", FRUSTUM_COLOR, frustum(src, 0.25 * size)))
-        elif isinstance(src, CameraPath):
-            cams = path_cameras(src)
-            eyes = np.array([c.eye for c in cams])
-            picked = np.unique(np.linspace(0, len(cams) - 1, min(len(cams), PATH_FRUSTA))
-                               .round().astype(int))
-            parts = [frustum(cams[k], 0.08 * size) for k in picked
-                     if view is None or not _same_view(view, cams[k])]
-            if len(eyes) > 1:
-                parts.append(pv.lines_from_points(eyes))
-            if parts:
-                shown.append((src.name, "path", PATH_COLOR, pv.merge(parts)))
-        elif isinstance(src, ViewVolume):
-            lines = _box_lines(src.lo, src.hi)
-            if src.direction is not None:
-                lo, hi = np.asarray(src.lo, float), np.asarray(src.hi, float)
-                direction = np.asarray(src.direction, float)
-                lines = pv.merge([lines, _arrow_lines((lo + hi) / 2,
-                                                      direction / np.linalg.norm(direction),
-                                                      0.15 * size)])
-            shown.append((src.name, "volume", VOLUME_COLOR, lines))
-        elif isinstance(src, ObjectImportance):
-            outline = _object_outline(result.mesh, names, src.surfaces)
-            if outline is not None and outline.n_cells:
-                shown.append((src.name, "object", OBJECT_COLOR, outline))
+        overlay = src.overlay(size)
+        mesh = None if overlay is None else overlay_mesh(result, overlay, view)
+        if mesh is not None:
+            shown.append((src.name, src.kind, OVERLAY_COLORS[overlay.shape], mesh))
     return shown
 
 
@@ -511,18 +458,20 @@ def error_bands(error):
 # --------------------------------------------------------------------------- cameras
 
 def camera_names(result):
-    """The names ``plot(camera=...)`` accepts: Camera sources and the frames of paths."""
+    """The names ``plot(camera=...)`` accepts, by source: a camera's name, the first and
+    last of a path's frames (``ImportanceSource.cameras``)."""
     names = []
     for src in result.sources:
-        if isinstance(src, Camera):
-            names.append(src.name)
-        elif isinstance(src, CameraPath):
-            names.append(f"{src.name}[0..{src.frames - 1}]")
+        cams = list(src.cameras())
+        names += cams if len(cams) < 2 else [f"{cams[0]}..{cams[-1]}"]
     return names
 
 
 def find_camera(result, camera):
     """The Camera to view from: None (first camera or isometric), a name, or a Camera.
+
+    A name is one of a source's cameras (``ImportanceSource.cameras``): a
+    camera's own, or ``PATH[i]`` for frame i of a camera path.
 
     Returns
     -------
@@ -535,20 +484,15 @@ def find_camera(result, camera):
         An unknown name; the message lists the available ones.
     """
     if camera is None:
-        return next((s for s in result.sources if isinstance(s, Camera)), None)
+        return next((s for s in result.sources if s.makes_image), None)
     if isinstance(camera, Camera):
         return camera
     if not isinstance(camera, str):
         raise TypeError(f"camera must be a name, a Camera or None, not {type(camera).__name__}")
     for src in result.sources:
-        if isinstance(src, Camera) and src.name == camera:
-            return src
-        if isinstance(src, CameraPath) and camera.startswith(f"{src.name}[") and camera[-1] == "]":
-            frames = path_cameras(src)
-            try:
-                return frames[int(camera[len(src.name) + 1:-1])]
-            except (ValueError, IndexError):
-                pass
+        cams = src.cameras()
+        if camera in cams:
+            return cams[camera]
     if camera == "isometric":
         return None
     available = ", ".join(camera_names(result) + ["isometric"])
@@ -568,8 +512,9 @@ def overview_direction(result):
     backward direction turned 40 degrees about its up and raised 30 degrees, with
     its up; without cameras the isometric (1, 1, 1) with +z up.
     """
-    cams = [s for s in result.sources if isinstance(s, Camera)]
-    cams += [path_cameras(s)[0] for s in result.sources if isinstance(s, CameraPath)]
+    # the sources that are a camera come first, then those that offer frames
+    cams = [next(iter(s.cameras().values())) for s in
+            sorted(result.sources, key=lambda s: not s.makes_image) if s.cameras()]
     if not cams:
         return np.array([1.0, 1.0, 1.0]) / np.sqrt(3), np.array([0.0, 0.0, 1.0])
     _, forward, _, up = camera_frame(cams[0])

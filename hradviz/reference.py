@@ -58,10 +58,8 @@ class TracedReference:
 
 
 def _kind(source):
-    """"object" for an object (points over its area), "ray" for the sensors with rays."""
-    from solver.scene import ObjectImportance
-
-    return "object" if isinstance(source, ObjectImportance) else "ray"
+    """"object" for a sensor over surfaces' area (points), "ray" for the sensors with rays."""
+    return "object" if source.over_area else "ray"
 
 
 def _trace(scene, source, seed, count):
@@ -128,7 +126,6 @@ def traced_reference(scene, source, seed, target, work, per_seed, reuse=False, s
     -------
     TracedReference
     """
-    from solver.scene import Camera
     from solver.solution import write_atomically
 
     record_path, image_path = cache_paths(work, source.name, seed, per_seed)
@@ -149,7 +146,7 @@ def traced_reference(scene, source, seed, target, work, per_seed, reuse=False, s
               "count": count, "paths": traced.paths, "rays": traced.rays, "seconds": seconds}
     writers = {record_path.name: lambda path: path.write_text(json.dumps(record, indent=1))}
     image = None
-    if isinstance(source, Camera):
+    if source.makes_image:
         width, height = source.resolution
         image = traced.image.reshape(height, width, -1)
         record["noise"] = float(np.sqrt(np.mean(traced.image_stderr ** 2)) / np.mean(image))

@@ -9,7 +9,6 @@ import numpy as np
 
 from solver.config import METHODS
 from solver.errors import SceneError
-from solver.scene import Camera
 from solver.scene_loader import source_from_record
 from solver.solution import MANIFEST, names_from_field
 
@@ -164,7 +163,7 @@ def load_result(folder):
 
 
 def read_images(folder, sources):
-    """The image_NAME.npy of every camera source in ``folder`` that has one.
+    """The image_NAME.npy of every source that makes an image (a camera) in ``folder``, if any.
 
     Returns
     -------
@@ -179,7 +178,7 @@ def read_images(folder, sources):
     images = {}
     for source in sources:
         path = Path(folder) / f"image_{source.name}.npy"
-        if not isinstance(source, Camera) or not path.is_file():
+        if not source.makes_image or not path.is_file():
             continue
         try:
             image = np.load(path, allow_pickle=False)

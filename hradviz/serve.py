@@ -15,8 +15,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from solver.scene import Camera, CameraPath
-
 from .plotting import EDGE_COLOR, FIELDS, log_clim, find_camera, front_edges, new_plotter, plot
 from .results import ResultError, as_result
 
@@ -76,14 +74,8 @@ def element_links(result, cell):
 
 def _camera_choices(result):
     """The camera names of the page's list, as ``find_camera`` reads them: the outside view,
-    each Camera source, each frame ``NAME[i]`` of a camera path."""
-    choices = [OUTSIDE]
-    for source in result.sources:
-        if isinstance(source, Camera):
-            choices.append(source.name)
-        elif isinstance(source, CameraPath):
-            choices += [f"{source.name}[{i}]" for i in range(source.frames)]
-    return choices
+    every camera a source offers (``ImportanceSource.cameras``): a camera, a path's frames."""
+    return [OUTSIDE] + [name for source in result.sources for name in source.cameras()]
 
 
 def _fields(results):

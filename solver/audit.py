@@ -42,7 +42,7 @@ from . import geometry
 from .clusters import cluster_roots
 from .config import TOLERANCES
 from .hierarchy import roots_from_scene
-from .importance_sources import _trace
+from .importance_sources import trace_leaves
 from .path_tracing import trace_surfaces
 from .visibility import Occluders
 
@@ -265,8 +265,8 @@ def _cast(h, tris, occluders, leaves, rays, rng):
     point = np.zeros_like(x)
     for part in np.array_split(np.arange(len(owner)), max(1, len(owner) // _RAY_CHUNK)):
         n = h.normal[leaves[owner[part]]]
-        seen[part], hit[part], p = _trace(h, tris, occluders, x[part] + occluders.offset * n,
-                                          d[part])
+        seen[part], hit[part], p = trace_leaves(h, tris, occluders,
+                                                x[part] + occluders.offset * n, d[part])
         point[part[seen[part] >= 0]] = p
     return owner, x, d, seen, hit, point
 

@@ -3,7 +3,7 @@ pixel rays, and the cameras of a path.
 
 The sensors (``importance_sources``), the path tracer and the plotting all
 take a camera's basis from ``camera_frame``, so the picture, the frustum
-drawn and the importance rays agree.
+drawn (``frustum``) and the importance rays agree.
 """
 from __future__ import annotations
 
@@ -12,7 +12,13 @@ from typing import ClassVar
 
 import numpy as np
 
+from .overlays import Lines, Overlay, polyline
 from .sources import ImportanceSource
+
+#: A camera's frustum is drawn this share of the scene's size long; a path's smaller ones, at
+#: ``PATH_FRUSTA`` of its frames (the first, the middle, the last), so the curve stays visible.
+FRUSTUM_LENGTH, PATH_FRUSTUM_LENGTH = 0.25, 0.08
+PATH_FRUSTA = 3
 
 
 @dataclass(frozen=True)
@@ -48,6 +54,14 @@ class Camera(ImportanceSource):
         """Its one frame: ``trace`` of its pixel rays."""
         return [trace(*pixel_rays(self))]
 
+    def cameras(self):
+        """Itself, by its name (``ImportanceSource.cameras``)."""
+        return {self.name: self}
+
+    def overlay(self, size):
+        """Its frustum, ``FRUSTUM_LENGTH`` of ``size`` (m) long (``ImportanceSource.overlay``)."""
+        return Overlay("frusta", (frustum(self, FRUSTUM_LENGTH * size),))
+
 
 @dataclass(frozen=True)
 class CameraPath(ImportanceSource):
@@ -79,6 +93,21 @@ class CameraPath(ImportanceSource):
         stays at one image of rays)."""
         return [trace(*pixel_rays(camera)) for camera in path_cameras(self)]
 
+    def cameras(self):
+        """Its frames' cameras by their names ``NAME[i]`` (``ImportanceSource.cameras``)."""
+        return {camera.name: camera for camera in path_cameras(self)}
+
+    def overlay(self, size):
+        """The curve through its frames' eyes and ``PATH_FRUSTA`` small frusta
+        (``ImportanceSource.overlay``); size in m."""
+        cams = path_cameras(self)
+        picked = np.unique(np.linspace(0, len(cams) - 1, min(len(cams), PATH_FRUSTA))
+                           .round().astype(int))
+        lines = [frustum(cams[k], PATH_FRUSTUM_LENGTH * size) for k in picked]
+        if len(cams) > 1:
+            lines.append(polyline(np.array([c.eye for c in cams])))
+        return Overlay("frusta", tuple(lines))
+
 
 def camera_frame(camera):
     """Eye, unit forward, right and up vectors of a camera.
@@ -99,6 +128,40 @@ def camera_frame(camera):
     right = np.cross(forward, np.asarray(camera.up, float))
     right /= np.linalg.norm(right)
     return eye, forward, right, np.cross(right, forward)
+
+
+def frustum(camera, distance):
+    """A camera's view pyramid as lines: eye to the corners of its image at ``distance``.
+
+    Parameters
+    ----------
+    camera : Camera
+    distance : float, m
+
+    Returns
+    -------
+    overlays.Lines
+        The four edges from the eye, the image rectangle, and a small
+        triangle on its top edge that shows which way is up; ``camera`` set.
+
+    Examples
+    --------
+    >>> cam = Camera("c", np.zeros(3), np.array([0, 0, 1.0]), np.array([0, 1.0, 0]), 90.0, (2, 1))
+    >>> len(frustum(cam, 1.0).segments)
+    11
+    """
+    eye, forward, right, up = camera_frame(camera)
+    width, height = camera.resolution
+    hh = np.tan(np.radians(camera.fov) / 2) * distance
+    hw = hh * width / height
+    centre = eye + distance * forward
+    corners = [centre + sx * hw * right + sy * hh * up for sx, sy in
+               ((-1, 1), (1, 1), (1, -1), (-1, -1))]
+    tick = [centre + hh * up - 0.3 * hw * right, centre + 1.35 * hh * up,
+            centre + hh * up + 0.3 * hw * right]
+    segments = np.array([(0, 1), (0, 2), (0, 3), (0, 4), (1, 2), (2, 3), (3, 4), (4, 1),
+                         (5, 6), (6, 7), (7, 5)])
+    return Lines(np.array([eye, *corners, *tick]), segments, camera)
 
 
 def camera_rays(camera, subpixels=1, jitter=None):

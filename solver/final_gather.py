@@ -35,7 +35,7 @@ from .budget import batches
 from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import ranks
-from .importance_sources import hit_leaves, locate
+from .importance_sources import hit_leaves
 from .sampling import cast_from, near_field
 
 # (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
@@ -332,30 +332,3 @@ def _visible_factors(h, faces, near, p, l, x, n, occluders, rng, rays, weight, e
                                    near[l[partial]])
         F[partial] *= visible[:, 0] / total[:, 0]
     return F
-
-
-def object_points(h, roots, count, rng):
-    """Points stratified in area over some roots, and the leaf under each.
-
-    An object's sensor is its mean radiance; a final gather estimates it at
-    points spread over the object, one per stratum of equal area (the
-    cumulative area of the roots, in their order).
-
-    Parameters
-    ----------
-    h : Hierarchy
-    roots : (r,) int64
-        The object's roots.
-    count : int
-    rng : numpy.random.Generator
-
-    Returns
-    -------
-    leaf : (count,) int64
-    x : (count, 3) float64, m
-    """
-    cumulative = np.cumsum(h.area[roots])
-    wanted = (np.arange(count) + rng.random(count)) / count * cumulative[-1]
-    root = roots[np.minimum(np.searchsorted(cumulative, wanted), len(roots) - 1)]
-    x = geometry.random_points(h.vertices, 1, rng, TOLERANCES.sample_shrink, index=root)[:, 0]
-    return locate(h, root, x), x

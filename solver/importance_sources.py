@@ -13,9 +13,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import geometry
 from .cameras import camera_rays, pixel_jitter
+from .config import TOLERANCES
 from .errors import SceneError
-from .geometry import inward_edges
 
 
 def _edge_planes(h):
@@ -31,7 +32,7 @@ def _edge_planes(h):
         projection). A triangle's repeated vertex makes a zero-length edge
         that bounds nothing: its offset is -inf.
     """
-    inward, real = inward_edges(h.vertices, h.normal)
+    inward, real = geometry.inward_edges(h.vertices, h.normal)
     return inward, np.where(real, np.einsum("nvj,nvj->nv", inward, h.vertices), -np.inf)
 
 
@@ -69,8 +70,18 @@ def locate(h, roots, points):
     return node
 
 
-def _trace(h, tris, occluders, origins, directions):
+def trace_leaves(h, tris, occluders, origins, directions):
     """Leaves seen along rays, and which rays hit anything at all.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+        Built from ``tris.triangles``.
+    origins : (N, 3) float64, m
+    directions : (N, 3) float64
+        Unit directions.
 
     Returns
     -------
@@ -107,9 +118,10 @@ def hit_leaves(h, tris, occluders, origins, directions):
     Returns
     -------
     (N,) int64
-        Leaf element ids; -1 for a miss or the back of a one-sided surface.
+        Leaf element ids; -1 for a miss or the back of a one-sided surface
+        (``trace_leaves``' first result).
     """
-    return _trace(h, tris, occluders, np.asarray(origins, float),
+    return trace_leaves(h, tris, occluders, np.asarray(origins, float),
                   np.asarray(directions, float))[0]
 
 
@@ -156,6 +168,81 @@ class Hits:
         image[self.ray] = B[np.searchsorted(leaves, self.node)] / np.pi
         return image
 
+    def sensor_points(self, h, count, rng):
+        """Where its sensor is the mean radiance: the seen points, over all its rays.
+
+        Parameters
+        ----------
+        h : Hierarchy
+        count, rng
+            Not used: the rays are fixed.
+
+        Returns
+        -------
+        leaf : (k,) int64
+            The leaf under each point.
+        x : (k, 3) float64, m
+        n : int
+            What the sum over the points is divided by: every ray (misses see black).
+        """
+        return locate(h, self.node, self.points), self.points, self.n_rays
+
+
+@dataclass
+class SurfaceImportance:
+    """The frame of an ``ObjectImportance``: uniform importance on some surfaces.
+
+    Attributes
+    ----------
+    surfaces : list of int
+        Their numbers in the scene.
+    """
+
+    surfaces: list
+
+    def density(self, h):
+        """S (n_leaves,) float64, 1/(sr m^2), on the current leaves of ``h``: 1 / (pi A)
+        on the leaves of the surfaces (both sides of two-sided ones), A their total leaf
+        area (m^2), 0 elsewhere. <S, B> is the mean radiance over the object."""
+        leaves = h.leaves
+        on = np.isin(h.surface[leaves], self.surfaces)
+        area = h.area[leaves]
+        return np.where(on, 1.0 / (np.pi * area[on].sum()), 0.0)
+
+    def sensor_points(self, h, count, rng):
+        """Where its sensor is the mean radiance: ``count`` points stratified in area
+        over its surfaces' roots (``object_points``), as ``Hits.sensor_points``."""
+        roots = np.flatnonzero(np.isin(h.surface, self.surfaces) & (h.level == 0))
+        leaf, x = object_points(h, roots, count, rng)
+        return leaf, x, count
+
+
+def object_points(h, roots, count, rng):
+    """Points stratified in area over some roots, and the leaf under each.
+
+    An object's sensor is its mean radiance; a final gather estimates it at
+    points spread over the object, one per stratum of equal area (the
+    cumulative area of the roots, in their order).
+
+    Parameters
+    ----------
+    h : Hierarchy
+    roots : (r,) int64
+        The object's roots.
+    count : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    leaf : (count,) int64
+    x : (count, 3) float64, m
+    """
+    cumulative = np.cumsum(h.area[roots])
+    wanted = (np.arange(count) + rng.random(count)) / count * cumulative[-1]
+    root = roots[np.minimum(np.searchsorted(cumulative, wanted), len(roots) - 1)]
+    x = geometry.random_points(h.vertices, 1, rng, TOLERANCES.sample_shrink, index=root)[:, 0]
+    return locate(h, root, x), x
+
 
 def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=None):
     """What a source senses, traced once: its frames (``source.sense``).
@@ -200,7 +287,7 @@ def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=N
         return camera_rays(camera, subpixels, jitter)
 
     def trace(origins, directions):
-        leaf, hit, points = _trace(h, tris, occluders, origins, directions)
+        leaf, hit, points = trace_leaves(h, tris, occluders, origins, directions)
         seen.update(rays=True, front=seen["front"] or bool((leaf >= 0).any()),
                     any=seen["any"] or bool(hit.any()))
         return Hits(leaf[leaf >= 0], points, len(leaf), np.flatnonzero(leaf >= 0))

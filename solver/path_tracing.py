@@ -37,7 +37,7 @@ from .errors import SceneError
 from .hierarchy import roots_from_scene
 from .prepare import prepare_scene
 from .sampling import streams
-from .scene import Camera, CameraPath, ObjectImportance, ViewVolume, materials
+from .scene import materials
 from .visibility import Occluders
 
 # Bounces before Russian roulette starts; after it a path survives with
@@ -134,6 +134,8 @@ class _Tracer:
 
     Attributes
     ----------
+    prepared : Scene
+        The scene as the solver prepares it (``prepare.prepare_scene``).
     h : Hierarchy
         Roots only.
     tris : SceneTriangles
@@ -144,6 +146,7 @@ class _Tracer:
         None when nothing emits.
     """
 
+    prepared: object
     h: object
     tris: object
     occluders: Occluders
@@ -157,7 +160,7 @@ class _Tracer:
         prepared, _ = prepare_scene(scene)
         h, tris = roots_from_scene(prepared)
         rho, E = (m[h.surface] for m in materials(prepared, grey_channels=False))
-        return cls(h, tris, Occluders(tris.triangles), rho, E,
+        return cls(prepared, h, tris, Occluders(tris.triangles), rho, E,
                    _Emitters.of(h, tris, E) if E.any() else None)
 
     @property
@@ -170,6 +173,24 @@ class _Tracer:
         v = _next_vertex(self.occluders, self.tris, self.h.normal, self.rho, self.E,
                          origin, direction)
         return self.walk(v, len(origin), rng, max_bounces)
+
+    def irradiance(self, root, x, rng, max_bounces):
+        """(k, c) float64, W/m^2: one path's estimate of the irradiance at each point.
+
+        Parameters
+        ----------
+        root : (k,) int64
+            The root each point lies on: its front is the hemisphere the
+            irradiance comes from.
+        x : (k, 3) float64, m
+        rng : numpy.random.Generator
+        max_bounces : int
+        """
+        k, c = len(x), self.rho.shape[1]
+        # a vertex of reflectance 1 that emits nothing sends H / pi
+        v = _Vertex(np.arange(k), root, x, self.h.normal[root], np.zeros(k), np.ones(k),
+                    np.ones((k, c)), np.zeros((k, c)))
+        return np.pi * self.walk(v, k, rng, max_bounces)
 
     def walk(self, v, n, rng, max_bounces):
         """(n, c) float64, W/(m^2 sr): radiance leaving the vertices ``v`` towards
@@ -406,9 +427,9 @@ def _surface_indices(scene, obj):
     return np.array([names.index(name) for name in obj.surfaces], np.int64)
 
 
-#: The tracer of each kind of importance source.
-TRACERS = {Camera: trace_sensor, CameraPath: trace_path, ViewVolume: trace_volume,
-           ObjectImportance: trace_object}
+#: The tracer of each kind of importance source, by its ``kind``.
+TRACERS = {"camera": trace_sensor, "path": trace_path, "volume": trace_volume,
+           "object": trace_object}
 
 
 def trace_source(scene, source, seed=0, **settings):
@@ -426,8 +447,15 @@ def trace_source(scene, source, seed=0, **settings):
     Returns
     -------
     TracedSensor
+
+    Raises
+    ------
+    ValueError
+        A kind of source no tracer is written for.
     """
-    return TRACERS[type(source)](scene, source, seed=seed, **settings)
+    if source.kind not in TRACERS:
+        raise ValueError(f"no path tracer for importance sources of kind {source.kind!r}")
+    return TRACERS[source.kind](scene, source, seed=seed, **settings)
 
 
 @dataclass(frozen=True)
@@ -564,23 +592,17 @@ def trace_surfaces(scene, points=1024, samples=4, seed=0, max_bounces=100):
     """
     if points < 2 or points % 2:
         raise ValueError(f"points must be even and at least 2, not {points}")
-    prepared, _ = prepare_scene(scene)
-    h, tris = roots_from_scene(prepared)
-    occluders = Occluders(tris.triangles)
-    rho, E = (m[h.surface] for m in materials(prepared, grey_channels=False))
-    emitters = _Emitters.of(h, tris, E) if E.any() else None
-    rng = np.random.default_rng(seed)
-    root, x = _area_points(h, points, rng)
-    n = h.normal[root]
-    x, n = np.repeat(x, samples, axis=0), np.repeat(n, samples, axis=0)
-    H = irradiance_at(occluders, tris, h.normal, rho, E, emitters, x, n, rng, max_bounces)
+    tracer, rng = _Tracer.of(scene), np.random.default_rng(seed)
+    root, x = _area_points(tracer.h, points, rng)
+    H = tracer.irradiance(np.repeat(root, samples), np.repeat(x, samples, axis=0), rng,
+                          max_bounces)
     # one value per point: its paths' mean, so the spread counts points and paths alike
     per_point = H.reshape(-1, samples, H.shape[1]).mean(axis=1)
     mean = per_point.reshape(-1, points, H.shape[1]).mean(axis=1)
     stderr = _stratified_stderr(per_point, points)
-    rho_s, E_s = materials(prepared, grey_channels=False)
-    return TracedSurfaces(tuple(s.name for s in prepared.surfaces), mean, stderr,
-                          E_s + rho_s * mean, points, occluders.rays + occluders.sensor_rays)
+    rho_s, E_s = materials(tracer.prepared, grey_channels=False)
+    return TracedSurfaces(tuple(s.name for s in tracer.prepared.surfaces), mean, stderr,
+                          E_s + rho_s * mean, points, tracer.rays)
 
 
 def _area_points(h, count, rng):
@@ -621,53 +643,3 @@ def _stratified_stderr(y, count):
     strata taken in pairs (collapsed strata: an upper bound on the variance)."""
     y = y.reshape(-1, count // 2, 2, y.shape[1])
     return np.sqrt(((y[:, :, 0] - y[:, :, 1]) ** 2).sum(axis=1)) / count
-
-
-def irradiance_at(occluders, tris, normal, rho, E, emitters, x, n, rng, max_bounces=100):
-    """(k, c) float64, W/m^2: one path-traced estimate of the irradiance at each point.
-
-    Parameters
-    ----------
-    occluders : Occluders
-    tris : SceneTriangles
-    normal : (r, 3) float64
-        The roots' normals.
-    rho, E : (r, c) float64
-        The roots' reflectance and emission, W/m^2.
-    emitters : _Emitters or None
-    x : (k, 3) float64, m
-        Points on surfaces.
-    n : (k, 3) float64
-        Their normals: the hemisphere the irradiance comes from.
-    rng : numpy.random.Generator
-    max_bounces : int
-    """
-    H = np.zeros((len(x), rho.shape[1]))
-    if emitters is not None:
-        H += _direct(occluders, emitters, normal, E, x, n, rng, shared=max_bounces > 1)
-    # a vertex of reflectance 1 reflects H / pi: what follows carries a throughput of pi
-    beta = np.full_like(H, np.pi)
-    origin, direction = x + occluders.offset * n, geometry.cosine_directions(rng, n)
-    p_bounce = np.einsum("ij,ij->i", direction, n) / np.pi
-    path = np.arange(len(x))
-    for bounce in range(1, max_bounces):
-        if not len(path):
-            break
-        v = _next_vertex(occluders, tris, normal, rho, E, origin, direction)
-        path, beta, p_bounce = path[v.ray], beta[v.ray], p_bounce[v.ray]
-        if emitters is not None:
-            p_light = emitters.density[v.root] * v.t ** 2 / v.cos
-            H[path] += beta * v.E / np.pi / (1.0 + p_light / p_bounce)[:, None]
-            H[path] += beta * v.rho / np.pi * _direct(occluders, emitters, normal, E, v.x,
-                                                        v.n, rng,
-                                                        shared=bounce < max_bounces - 1)
-        beta = beta * v.rho
-        survive = beta.max(axis=1) > 0
-        if bounce >= _ROULETTE_AFTER:
-            q = np.minimum(beta.max(axis=1) / np.pi, 1.0)
-            survive &= rng.random(len(path)) < q
-            beta = beta / np.where(q > 0, q, 1.0)[:, None]
-        path, beta, x_, n_ = path[survive], beta[survive], v.x[survive], v.n[survive]
-        origin, direction = x_ + occluders.offset * n_, geometry.cosine_directions(rng, n_)
-        p_bounce = np.einsum("ij,ij->i", direction, n_) / np.pi
-    return H

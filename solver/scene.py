@@ -17,7 +17,12 @@ import numpy as np
 from .cameras import Camera, CameraPath
 from .config import TOLERANCES
 from .errors import NonFiniteError, SceneError
+from .importance_sources import SurfaceImportance
+from .overlays import Overlay, arrow_lines, box_lines
 from .sources import ImportanceSource
+
+#: A volume's cone axis is drawn this share of the scene's size long.
+AXIS_LENGTH = 0.15
 
 
 @dataclass(frozen=True)
@@ -94,6 +99,17 @@ class ViewVolume(ImportanceSource):
             return origins, _cone_directions(rng, n, (0.0, 0.0, 1.0), 180.0)
         return origins, _cone_directions(rng, n, self.direction, self.half_angle)
 
+    def overlay(self, size):
+        """Its box, and its cone's axis as an arrow ``AXIS_LENGTH`` of ``size`` (m) long from
+        the box's centre (``ImportanceSource.overlay``)."""
+        lines = (box_lines(self.lo, self.hi),)
+        if self.direction is not None:
+            lo, hi = np.asarray(self.lo, float), np.asarray(self.hi, float)
+            direction = np.asarray(self.direction, float)
+            lines += (arrow_lines((lo + hi) / 2, direction / np.linalg.norm(direction),
+                                  AXIS_LENGTH * size),)
+        return Overlay("box", lines)
+
 
 @dataclass(frozen=True)
 class ObjectImportance(ImportanceSource):
@@ -109,6 +125,7 @@ class ObjectImportance(ImportanceSource):
     kind: ClassVar[str] = "object"
     label: ClassVar[str] = "object"
     seen_field: ClassVar[str] = "surfaces"
+    over_area: ClassVar[bool] = True
 
     def sense(self, scene, trace, rng, pixel_rays):
         """Its one frame, uniform on its surfaces; a SceneError for a name that is no
@@ -120,27 +137,9 @@ class ObjectImportance(ImportanceSource):
                                  where=f"importance {self.name!r}", field="surfaces")
         return [SurfaceImportance([names.index(name) for name in self.surfaces])]
 
-
-@dataclass
-class SurfaceImportance:
-    """The frame of an ``ObjectImportance``: uniform importance on some surfaces.
-
-    Attributes
-    ----------
-    surfaces : list of int
-        Their numbers in the scene.
-    """
-
-    surfaces: list
-
-    def density(self, h):
-        """S (n_leaves,) float64, 1/(sr m^2), on the current leaves of ``h``: 1 / (pi A)
-        on the leaves of the surfaces (both sides of two-sided ones), A their total leaf
-        area (m^2), 0 elsewhere. <S, B> is the mean radiance over the object."""
-        leaves = h.leaves
-        on = np.isin(h.surface[leaves], self.surfaces)
-        area = h.area[leaves]
-        return np.where(on, 1.0 / (np.pi * area[on].sum()), 0.0)
+    def overlay(self, size):
+        """The outline of its surfaces (``ImportanceSource.overlay``)."""
+        return Overlay("outline", surfaces=self.surfaces)
 
 
 def _cone_directions(rng, n, axis, half_angle):

@@ -13,12 +13,10 @@ import numpy as np
 
 from .cameras import pixel_means
 from .config import TOLERANCES
-from .final_gather import (gather_at, indirect_at, object_points, representatives,
-                           smooth_over_surfaces)
+from .final_gather import gather_at, indirect_at, representatives, smooth_over_surfaces
 from .hierarchy import warm_start
-from .importance_sources import combine_sources, direct_importance, locate, sensor_hits
+from .importance_sources import combine_sources, direct_importance, sensor_hits
 from .refinement import link_error
-from .scene import ObjectImportance
 from .solution import rgb
 from .transport import solve_fixed_point
 
@@ -108,7 +106,7 @@ def add_sensors(solution, state, T, B):
         importance.append(I)
         per_channel = link_error_channels(state, T, I)
         sensors[src.name] = {
-            "type": type(src).__name__, "direct": rgb((T.leaf_area * S) @ B).tolist(),
+            "type": src.kind, "direct": rgb((T.leaf_area * S) @ B).tolist(),
             "adjoint": rgb((T.leaf_area[:, None] * I * E_leaf).sum(axis=0)).tolist(),
             "error_estimate": rgb(per_channel.sum(axis=0)).tolist()}
         if len(hits) > 1:
@@ -129,7 +127,7 @@ def add_sensors(solution, state, T, B):
             solution.images[src.name] = image
         elif state.config.final_gather and len(hits) == 1:
             # not a camera path: its frames' 172,800 points took 106 s on the gallery
-            sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, src, hits)).tolist()
+            sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, hits)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
     attach_importance(solution, state, T, S_all, I_all)
@@ -164,32 +162,24 @@ def gathered_image(state, T, B, hits, shape):
         return image.reshape(*shape, -1)
 
 
-def gathered_sensor(state, T, B, source, hits):
+def gathered_sensor(state, T, B, hits):
     """(c,) float64, W/(m^2 sr): a volume's or an object's sensor by final gather.
 
-    A volume's is the mean over its rays of the radiance ``gathered_at``
-    their hit points (misses black); an object's the mean
-    over ``config.object_points`` points stratified over its area
-    (``final_gather.object_points``). Gathered at leaf level, an object's
-    sensor takes each source's mean radiosity, where it sees the parts it
-    sees: the museum's sculpture gathered 4-5% too little (17% too little of
-    the floor's light, whose parts it sees are brighter than the floor's
-    mean, and the pedestal's light through near cluster links or no link).
-    A camera path has none: its frames' 172,800 points took 106 s on the
-    gallery.
+    The mean of the radiance ``gathered_at`` the points of its one frame
+    (``sensor_points``): a volume's over its rays at their hit points
+    (misses black); an object's over ``config.object_points`` points
+    stratified over its area (``importance_sources.object_points``).
+    Gathered at leaf level, an object's sensor takes each source's mean
+    radiosity, where it sees the parts it sees: the museum's sculpture
+    gathered 4-5% too little (17% too little of the floor's light, whose
+    parts it sees are brighter than the floor's mean, and the pedestal's
+    light through near cluster links or no link). A camera path has none:
+    its frames' 172,800 points took 106 s on the gallery.
     """
-    h = state.h
     with state.timer("gather"):
-        if isinstance(source, ObjectImportance):
-            names = [s.name for s in state.scene.surfaces]
-            on = np.isin(h.surface, [names.index(n) for n in source.surfaces])
-            roots = np.flatnonzero(on & (h.level == 0))
-            leaf, x = object_points(h, roots, state.config.object_points,
-                                    state.sensors.gather_rng)
-            return gathered_at(state, T, B, leaf, x).mean(axis=0)
-        hit = hits[0]
-        leaf = locate(h, hit.node, hit.points)
-        return gathered_at(state, T, B, leaf, hit.points).sum(axis=0) / hit.n_rays
+        leaf, x, n = hits[0].sensor_points(state.h, state.config.object_points,
+                                           state.sensors.gather_rng)
+        return gathered_at(state, T, B, leaf, x).sum(axis=0) / n
 
 
 def gathered_at(state, T, B, leaf, x, smooth=None):

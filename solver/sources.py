@@ -24,6 +24,8 @@ class ImportanceSource:
         Its rays are the pixels of an image (a camera).
     seeded : bool
         Its rays are drawn with the solve's seed (an audience volume).
+    over_area : bool
+        Its sensor is a mean over surfaces' area (an object), not over rays.
     """
 
     kind: ClassVar[str]
@@ -31,6 +33,7 @@ class ImportanceSource:
     seen_field: ClassVar[str]
     makes_image: ClassVar[bool] = False
     seeded: ClassVar[bool] = False
+    over_area: ClassVar[bool] = False
 
     def ray_budget(self, subpixels):
         """What it traces, for the memory budget before any ray is made.
@@ -76,3 +79,26 @@ class ImportanceSource:
             source that casts none.
         """
         raise NotImplementedError(f"{type(self).__name__} does not say what it senses")
+
+    def cameras(self):
+        """The views it offers a picture: {name: Camera}, in order; none by default.
+
+        Returns
+        -------
+        dict of str to Camera
+        """
+        return {}
+
+    def overlay(self, size):
+        """How a picture draws it, as plain geometry; None: it is not drawn.
+
+        Parameters
+        ----------
+        size : float, m
+            The scene's size (its bounding box diagonal): overlays scale with it.
+
+        Returns
+        -------
+        overlays.Overlay or None
+        """
+        return None

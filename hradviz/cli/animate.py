@@ -103,8 +103,6 @@ def scene_cameras(scene, camera, path):
     """
     from hradviz.plotting import camera_names, find_camera
     from hradviz.results import Result, ResultError
-    from solver.cameras import path_cameras
-    from solver.scene import CameraPath
 
     probe = Result(None, None, sources=list(scene.importance))
     try:
@@ -115,11 +113,12 @@ def scene_cameras(scene, camera, path):
                          f"(available: {available})") from None
     walk = []
     if path is not None:
-        paths = {s.name: s for s in scene.importance if isinstance(s, CameraPath)}
+        # a path: a source that offers cameras without being one (its frames)
+        paths = {s.name: s for s in scene.importance if s.cameras() and not s.makes_image}
         if path not in paths:
             raise UsageError(f"{scene.path or scene.name}: no camera path named {path!r} "
                              f"(available: {', '.join(paths) or 'none'})")
-        walk = path_cameras(paths[path])
+        walk = list(paths[path].cameras().values())
     return view, walk
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -25,7 +26,9 @@ from hradviz.errors import ResultError
 from hradviz.plotting import conforming_triangulation, new_plotter
 from hradviz.results import Result
 from hradviz.tonemap import tone_map
+from solver.overlays import Overlay, box_lines
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
+from solver.sources import ImportanceSource
 
 pv.OFF_SCREEN = True
 
@@ -167,6 +170,40 @@ def test_each_importance_overlay_matches_its_baseline(tiny, source, colour):
     assert (np.abs(image.astype(int) - colour).sum(axis=2) < 40).sum() > 10, "overlay missing"
     bare = shot(plot(only(tiny, source), size=SIZE, overlays=False))
     assert (np.abs(bare.astype(int) - colour).sum(axis=2) < 40).sum() < 5
+
+
+@dataclasses.dataclass(frozen=True)
+class Marker(ImportanceSource):
+    """A source type written here alone: a box over the statue, and a view of its own."""
+
+    name: str
+    kind: ClassVar[str] = "marker"
+    label: ClassVar[str] = "marker"
+    seen_field: ClassVar[str] = "name"
+
+    def cameras(self):
+        return {"overhead": Camera("overhead", np.array([1.0, 1.2, 4.0]),
+                                   np.array([1.0, 1.2, 0.0]), np.array([0.0, 1.0, 0.0]),
+                                   40.0, (20, 20))}
+
+    def overlay(self, size):
+        return Overlay("box", (box_lines([0.7, 0.9, 0.0], [1.3, 1.5, 0.6]),))
+
+
+def test_a_source_type_brings_its_own_overlay_and_cameras(tiny):
+    """The pictures draw a source and offer its views without knowing its type."""
+    from hradviz.plotting import camera_names, find_camera
+
+    result = dataclasses.replace(Result.from_solution(tiny), sources=[Marker("m")])
+    assert camera_names(result) == ["overhead"]
+    assert find_camera(result, "overhead").name == "overhead"
+    with pytest.raises(ResultError, match="available: overhead, isometric"):
+        find_camera(result, "walk[0]")
+    image = shot(plot(result, camera="overhead", size=SIZE))
+    # seen from above, the box's top outline is a ring of magenta lines around the statue
+    assert (np.abs(image.astype(int) - MAGENTA).sum(axis=2) < 40).sum() > 40
+    bare = shot(plot(result, camera="overhead", size=SIZE, overlays=False))
+    assert (np.abs(bare.astype(int) - MAGENTA).sum(axis=2) < 40).sum() < 5
 
 
 def drawn(fig):

@@ -13,6 +13,7 @@ from solver.cameras import camera_rays, path_cameras, pixel_jitter, pixel_means
 from solver.errors import SceneError
 from solver.geometry import random_points
 from solver.hierarchy import roots_from_scene
+from solver.path_tracing import trace_source
 from solver.importance_sources import (
     combine_sources, direct_importance, hit_leaves, locate, sensor_hits)
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
@@ -416,8 +417,12 @@ def test_a_source_type_is_written_in_one_place():
     receiver = solution.surface == [s.name for s in scene.surfaces].index("receiver")
     radiance = solution.B[receiver].mean(axis=1) / np.pi
     # every ray lands on the receiver: <S, B> is a mean of its leaves' radiance
-    assert sensor["type"] == "Pencil"
+    assert sensor["type"] == "pencil"
     assert radiance.min() <= np.mean(sensor["direct"]) <= radiance.max()
+    # it offers no view and draws nothing until it says so; the path tracer names its kind
+    assert Pencil("p", 0.5).cameras() == {} and Pencil("p", 0.5).overlay(1.0) is None
+    with pytest.raises(ValueError, match="no path tracer .* kind 'pencil'"):
+        trace_source(scene, Pencil("p", 0.5))
     with pytest.raises(SceneError, match="sees nothing") as error:
         solve(replace(base, importance=(Pencil("p", -0.5),)), method="importance",
               progress=False)
