@@ -31,7 +31,6 @@ import numpy as np
 from solver import load_scene, solve
 from solver.config import DEFAULT_TOL
 from solver.path_tracing import trace_surfaces
-from solver.scene import Camera, ObjectImportance, ViewVolume
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 SCENES = ("cornell", "museum", "theater", "gallery")
@@ -59,17 +58,16 @@ def reference(scene, source, args, seed):
     A volume's viewers are drawn with the solve's seed: its references are one
     per seed, ``<scene>_<source>_seed<k>.json``, made by ``trace_volume``.
     """
-    name = f"{scene.name}_{source.name}" + (f"_seed{seed}" if isinstance(source, ViewVolume)
-                                             else "")
+    name = f"{scene.name}_{source.name}" + (f"_seed{seed}" if source.seeded else "")
     path = args.references / f"{name}.json"
     if path.exists():
         stored = json.loads(path.read_text())
         return np.array(stored["mean"]), np.array(stored["stderr"])
-    if isinstance(source, Camera):
+    if source.makes_image:
         from solver.path_tracing import trace_sensor
         traced = trace_sensor(scene, source, samples=args.samples)
         mean, stderr = traced.mean, traced.stderr
-    elif isinstance(source, ObjectImportance):
+    elif source.over_area:
         traced = trace_surfaces(scene, points=args.points, samples=1, seed=11)
         on = [traced.names.index(n) for n in source.surfaces]
         area = np.array([_area(scene, n) for n in source.surfaces])[:, None]

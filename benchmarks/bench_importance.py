@@ -149,7 +149,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
 
     scene = solver.load_scene(SCENE)
-    kinds = {src.name: ("object" if type(src).__name__ == "ObjectImportance" else "camera")
+    kinds = {src.name: ("object" if src.over_area else "camera")
              for src in scene.importance}
     if args.from_json:
         data = json.loads(args.from_json.read_text())

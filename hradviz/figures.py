@@ -59,8 +59,7 @@ def gathered_image(result, view):
     """
     if not isinstance(view, Camera) or view.name not in result.images:
         return None
-    source = next((s for s in result.sources if isinstance(s, Camera) and s.name == view.name),
-                  None)
+    source = next((s for s in result.sources if s.makes_image and s.name == view.name), None)
     return result.images[view.name] if source is not None and _same_view(source, view) else None
 
 
