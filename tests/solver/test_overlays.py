@@ -118,3 +118,20 @@ def test_an_object_draws_the_outline_of_its_surfaces():
 def test_polyline_joins_consecutive_points():
     lines = polyline(np.arange(12.0).reshape(4, 3))
     assert_array_equal(lines.segments, [[0, 1], [1, 2], [2, 3]])
+
+
+@pytest.mark.parametrize("module", ["overlays", "sources", "cameras", "scene"])
+def test_the_overlay_descriptions_draw_nothing(module):
+    """The source types describe their overlays as arrays: none of their modules imports
+    the drawing libraries (the pictures, ``hradviz.plotting``, turn them into meshes)."""
+    import ast
+    from pathlib import Path
+
+    import solver
+
+    tree = ast.parse((Path(solver.__file__).parent / f"{module}.py").read_text())
+    names = {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import)
+             for alias in node.names}
+    names |= {node.module for node in ast.walk(tree)
+              if isinstance(node, ast.ImportFrom) and node.module}
+    assert not {n for n in names if n.split(".")[0] in ("pyvista", "vtk", "vtkmodules")}
