@@ -103,26 +103,10 @@ def trace_leaves(h, tris, occluders, origins, directions):
 
 
 def hit_leaves(h, tris, occluders, origins, directions):
-    """The leaf each ray sees first.
-
-    Parameters
-    ----------
-    h : Hierarchy
-    tris : SceneTriangles
-    occluders : Occluders
-        Built from ``tris.triangles``.
-    origins : (N, 3) float64, m
-    directions : (N, 3) float64
-        Unit directions.
-
-    Returns
-    -------
-    (N,) int64
-        Leaf element ids; -1 for a miss or the back of a one-sided surface
-        (``trace_leaves``' first result).
-    """
+    """The leaf each ray sees first: (N,) int64, -1 for a miss or the back of a one-sided
+    surface (``trace_leaves``, whose parameters it takes, as arrays of any float type)."""
     return trace_leaves(h, tris, occluders, np.asarray(origins, float),
-                  np.asarray(directions, float))[0]
+                        np.asarray(directions, float))[0]
 
 
 @dataclass

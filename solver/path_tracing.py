@@ -186,11 +186,10 @@ class _Tracer:
         rng : numpy.random.Generator
         max_bounces : int
         """
-        k, c = len(x), self.rho.shape[1]
+        shape = (len(x), self.rho.shape[1])
         # a vertex of reflectance 1 that emits nothing sends H / pi
-        v = _Vertex(np.arange(k), root, x, self.h.normal[root], np.zeros(k), np.ones(k),
-                    np.ones((k, c)), np.zeros((k, c)))
-        return np.pi * self.walk(v, k, rng, max_bounces)
+        v = _Vertex.on(self.h, root, x, np.ones(shape), np.zeros(shape))
+        return np.pi * self.walk(v, len(x), rng, max_bounces)
 
     def walk(self, v, n, rng, max_bounces):
         """(n, c) float64, W/(m^2 sr): radiance leaving the vertices ``v`` towards
@@ -410,8 +409,7 @@ def trace_object(scene, obj, points=65536, seed=0, max_bounces=100):
         root = roots[np.minimum(np.searchsorted(weight, rng.random(k) * weight[-1]),
                                 len(roots) - 1)]
         x = geometry.random_points(h.vertices, 1, rng, index=root)[:, 0]
-        v = _Vertex(np.arange(k), root, x, h.normal[root], np.zeros(k), np.ones(k),
-                    tracer.rho[root], tracer.E[root])
+        v = _Vertex.on(h, root, x, tracer.rho[root], tracer.E[root])
         return tracer.walk(v, k, rng, max_bounces)[None]
     estimate = _stratified(draw, 1, points)
     return TracedSensor(*estimate, points, tracer.rays)
@@ -486,6 +484,13 @@ class _Vertex:
     cos: np.ndarray
     rho: np.ndarray
     E: np.ndarray
+
+    @classmethod
+    def on(cls, h, root, x, rho, E):
+        """Points ``x`` (k, 3) on the fronts of roots ``root`` (k,) as the first vertices
+        of paths (row i of the paths is point i), with their ``rho`` and ``E`` (k, c)."""
+        k = len(x)
+        return cls(np.arange(k), root, x, h.normal[root], np.zeros(k), np.ones(k), rho, E)
 
 
 def _next_vertex(occluders, tris, normal, rho, E, origin, direction):

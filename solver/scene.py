@@ -5,7 +5,8 @@ emission is radiant exitance in W/m^2, reflectance is dimensionless.
 
 The importance source types (``Camera`` and ``CameraPath`` of ``solver.cameras``,
 ``ViewVolume``, ``ObjectImportance``) derive from ``sources.ImportanceSource``:
-each carries its rays (``sense``), its scene-file ``kind`` and how it is named.
+each carries its rays (``sense``), its scene-file ``kind``, how it is named, the
+views it offers (``cameras``) and how a picture draws it (``overlay``).
 """
 from __future__ import annotations
 
