@@ -311,7 +311,7 @@ def trace_path(scene, path, samples=64, seed=0, max_bounces=100):
     ----------
     scene : Scene
     path : CameraPath
-        Its frames are the solver's (``importance_sources.path_cameras``).
+        Its frames are the solver's (``cameras.path_cameras``).
     samples, seed, max_bounces
         As for ``trace_sensor``; per pixel ray of every frame.
 
