@@ -69,8 +69,8 @@ def locate(h, roots, points):
     return node
 
 
-def _trace(h, tris, occluders, origins, directions):
-    """Leaves seen along rays, and which rays hit anything at all.
+def _trace(h, tris, occluders, origins, directions, descend=True):
+    """Leaves (roots, without ``descend``) seen along rays, and which rays hit anything.
 
     Returns
     -------
@@ -87,7 +87,7 @@ def _trace(h, tris, occluders, origins, directions):
     leaf = np.full(len(prim), -1, np.int64)
     seen = np.flatnonzero(hit)[root >= 0]
     points = origins[seen] + t[seen, None] * directions[seen]
-    leaf[seen] = locate(h, root[root >= 0], points)
+    leaf[seen] = locate(h, root[root >= 0], points) if descend else root[root >= 0]
     return leaf, hit, points
 
 
@@ -223,15 +223,16 @@ def camera_hits(camera, h, tris, occluders, subpixels=1, pixel_rng=None):
     Returns
     -------
     Hits
-        On the current leaves; a camera that sees nothing has no points (no
-        error: a view, unlike a sensor, may look at nothing).
+        On the roots seen (``Hits.radiance`` descends to the leaves, the final
+        gather only at the cells it gathers); a camera that sees nothing has
+        no points (no error: a view, unlike a sensor, may look at nothing).
     """
-    return _hits(h, tris, occluders, *cell_rays(camera, subpixels, pixel_rng))[0]
+    return _hits(h, tris, occluders, *cell_rays(camera, subpixels, pixel_rng), False)[0]
 
 
-def _hits(h, tris, occluders, origins, directions):
+def _hits(h, tris, occluders, origins, directions, descend=True):
     """The Hits of some rays, and (N,) bool: which rays hit a triangle at all."""
-    leaf, hit, points = _trace(h, tris, occluders, origins, directions)
+    leaf, hit, points = _trace(h, tris, occluders, origins, directions, descend)
     return Hits(leaf[leaf >= 0], points, len(leaf), np.flatnonzero(leaf >= 0)), hit
 
 

@@ -118,12 +118,13 @@ def add_sensors(solution, state, T, B):
             sensors[src.name]["frames_mean"] = rgb(np.mean(frames, axis=0)).tolist()
         if src.makes_image:
             # the pixel rays are the camera's importance rays, already traced
-            leaf_image, gathered = camera_images(state, T, B, src, hits[0],
-                                                 state.sensors.gather_rng)
-            sensors[src.name]["image_mean"] = leaf_image.mean(axis=(0, 1)).tolist()
-            if gathered is not None:
-                sensors[src.name]["gathered"] = gathered.mean(axis=(0, 1)).tolist()
-            solution.images[src.name] = leaf_image if gathered is None else gathered
+            s = state.config.subpixels
+            image = leaf_image(state, T, B, src, hits[0], s)
+            sensors[src.name]["image_mean"] = image.mean(axis=(0, 1)).tolist()
+            if state.config.final_gather:
+                image = gathered_camera(state, T, B, src, hits[0], state.sensors.gather_rng, s)
+                sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
+            solution.images[src.name] = image
         elif state.config.final_gather and len(hits) == 1:
             # not a camera path: its frames' 172,800 points took 106 s on the gallery
             sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, src, hits)).tolist()
@@ -136,48 +137,35 @@ def add_sensors(solution, state, T, B):
         solution.stats["surfaces"][name]["importance"] = mean.tolist()
 
 
-def camera_images(state, T, B, camera, hits, rng):
-    """A camera's radiance images: of the leaves' values, and by final gather.
+def leaf_image(state, T, B, camera, hits, subpixels):
+    """(height, width, 3) float64, W/(m^2 sr): B / pi of the leaf each of a camera's cells
+    sees, averaged over each pixel's ``subpixels``^2 cells.
 
-    Parameters
-    ----------
-    state : SolverState
-    T : Transport
-    B : (n_l, c) float64, W/m^2
-        Leaf radiosity on ``T.leaves``.
-    camera : Camera
-    hits : Hits
-        Its cell rays' hits (``importance_sources.camera_hits``), in the
-        order of ``camera_rays(camera, config.subpixels)``.
-    rng : numpy.random.Generator
-        The final gather's stream.
-
-    Returns
-    -------
-    leaves : (height, width, 3) float64, W/(m^2 sr)
-        B / pi of the leaf each cell sees, averaged over each pixel's cells.
-    gathered : (height, width, 3) float64, W/(m^2 sr), or None
-        The final gather (``gathered_image``) averaged over each pixel's cells;
-        None when ``config.final_gather`` is off.
+    ``hits`` are its cell rays' (``importance_sources.camera_hits``), in the order of
+    ``camera_rays(camera, subpixels)``; ``B`` (n_l, c) W/m^2 is on ``T.leaves``.
     """
-    s = state.config.subpixels
+    return pixel_means(rgb(hits.radiance(state.h, T.leaves, B)), camera, subpixels)
+
+
+def gathered_camera(state, T, B, camera, hits, rng, subpixels):
+    """(height, width, 3) float64, W/(m^2 sr): a camera's image by final gather
+    (``gathered_image``), averaged over each pixel's cells; as ``leaf_image``, with
+    ``rng`` the final gather's stream."""
     width, height = camera.resolution
-    leaves = pixel_means(rgb(hits.radiance(state.h, T.leaves, B)), camera, s)
-    if not state.config.final_gather:
-        return leaves, None
-    cells = gathered_image(state, T, B, hits, (height * s, width * s), rng)
-    return leaves, pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), camera, s)
+    cells = gathered_image(state, T, B, hits, (height * subpixels, width * subpixels), rng,
+                           subpixels)
+    return pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), camera, subpixels)
 
 
-def gathered_image(state, T, B, hits, shape, rng):
+def gathered_image(state, T, B, hits, shape, rng, subpixels):
     """(H, W, c) float64, W/(m^2 sr): a camera's radiance by final gather, per ray cell.
 
-    ``gathered_at`` one cell of each pixel that sees one face only and at every
-    cell of the others (``final_gather.representatives``), the reflected light
+    ``gathered_at`` one cell per root each pixel sees, for the cells of the pixel
+    that see it (``final_gather.representatives``), the reflected light
     smoothed over each surface in the image (``on_pixels``); the random draws
-    from ``rng``.
+    from ``rng``; ``subpixels`` cells per pixel side.
     """
-    h, s = state.h, state.config.subpixels
+    h, s = state.h, subpixels
     with state.timer("gather"):
         if not len(hits.ray):
             return np.zeros((*shape, B.shape[1]))
@@ -186,14 +174,15 @@ def gathered_image(state, T, B, hits, shape, rng):
         root = np.where(seen >= 0, h.root[hits.node[np.maximum(seen, 0)]], -1)
         stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s, rng)[hits.ray]]
         at, take = np.unique(stand, return_inverse=True)
+        # a view's hits are on their roots: only the cells gathered need their leaf
+        leaf = locate(h, hits.node[at], hits.points[at])
 
         def smooth(H):
-            # smoothed over every seen cell, read back at the cells gathered
+            # smoothed over the seen cells, read back at the cells gathered
             return on_pixels(hits, H[take], shape, h.surface[hits.node],
-                             h.normal[hits.node])[at]
+                             h.normal[hits.node], max(1, s // 2))[at]
         image = np.zeros((hits.n_rays, B.shape[1]))
-        image[hits.ray] = gathered_at(state, T, B, hits.node[at], hits.points[at], rng,
-                                      smooth)[take]
+        image[hits.ray] = gathered_at(state, T, B, leaf, hits.points[at], rng, smooth)[take]
         return image.reshape(*shape, -1)
 
 
@@ -259,14 +248,28 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     return (E[row] + T.rho[row] * H) / np.pi
 
 
-def on_pixels(hits, H, shape, surface, normal):
-    """``H`` (k, c) at a camera's hit points, smoothed over each surface in its image."""
+def on_pixels(hits, H, shape, surface, normal, stride=1):
+    """``H`` (k, c) at a camera's hit points, smoothed over each surface in its image.
+
+    The smoothing runs on every ``stride``-th cell of each row and column,
+    each cell then reading the one of its block when that sees the same
+    surface the same way (else keeping its own value): the box's cost grows
+    with the cells and its radius in cells, the cube of the cells per pixel
+    side, and 2 x 2 cells a pixel smooth the pixel-scale noise as well as
+    more (the gallery's walk at 8 x 8 cells: 23 s of a 37 s gather at stride
+    1).
+    """
     def image(values, empty):
         out = np.full((hits.n_rays, *values.shape[1:]), empty, values.dtype)
         out[hits.ray] = values
         return out.reshape(*shape, *values.shape[1:])
-    smooth = smooth_over_surfaces(image(H, 0.0), image(surface, -1), image(normal, 0.0),
-                                  max(1, round(TOLERANCES.gather_blur * shape[1])))
+    key, n, values = image(surface, -1), image(normal, 0.0), image(H, 0.0)
+    coarse = (slice(None, None, stride), slice(None, None, stride))
+    smooth = smooth_over_surfaces(values[coarse], key[coarse], n[coarse],
+                                  max(1, round(TOLERANCES.gather_blur * shape[1] / stride)))
+    block = np.ix_(np.arange(shape[0]) // stride, np.arange(shape[1]) // stride)
+    alike = (key[coarse][block] == key) & (n[coarse][block] == n).all(axis=-1)
+    smooth = np.where(alike[..., None], smooth[block], values)
     return smooth.reshape(-1, H.shape[1])[hits.ray]
 
 

@@ -21,7 +21,7 @@ from .errors import ConfigError
 from .importance_sources import camera_hits
 from .sampling import streams
 from .scene import source_record
-from .sensors import camera_images
+from .sensors import gathered_camera, leaf_image
 
 
 def view_cameras(views, sources=()):
@@ -62,7 +62,7 @@ def view_cameras(views, sources=()):
     return cameras
 
 
-def gather_views(solution, views):
+def gather_views(solution, views, subpixels=None):
     """Gather the final image of a solution at each camera of ``views``.
 
     The images go into ``solution.images`` under each camera's name (what
@@ -79,12 +79,15 @@ def gather_views(solution, views):
     views : sequence of Camera or CameraPath
         ``view_cameras`` of them are gathered, one at a time (memory stays at
         one image of rays).
+    subpixels : int, optional
+        Cells per pixel side of the views' rays; None: ``config.subpixels``,
+        the camera sources' too.
 
     Returns
     -------
     dict of str to (height, width, 3) float64, W/(m^2 sr)
         Each camera's radiance image: the final gather averaged over each
-        pixel's ``config.subpixels``^2 cells (the leaves' values instead
+        pixel's ``subpixels``^2 cells (the leaves' values instead
         when ``config.final_gather`` is off).
 
     Raises
@@ -112,12 +115,13 @@ def gather_views(solution, views):
     cameras = view_cameras(views, [source.name for source in solution.scene.importance])
     B = solution.B[:, :state.rho.shape[1]]  # the channels solved (rgb repeats a grey one)
     _, _, gather, pixels = streams(solution.config.seed)
+    s = solution.config.subpixels if subpixels is None else subpixels
     images = {}
     for camera in cameras:
-        hits = camera_hits(camera, state.h, state.tris, state.occluders,
-                           solution.config.subpixels, pixels)
-        leaves, gathered = camera_images(state, T, B, camera, hits, gather)
-        images[camera.name] = leaves if gathered is None else gathered
+        hits = camera_hits(camera, state.h, state.tris, state.occluders, s, pixels)
+        images[camera.name] = (gathered_camera(state, T, B, camera, hits, gather, s)
+                               if solution.config.final_gather else
+                               leaf_image(state, T, B, camera, hits, s))
     solution.images.update(images)
     solution.views = [v for v in solution.views if v.name not in images] + cameras
     solution.stats["views"] = [source_record(camera) for camera in solution.views]

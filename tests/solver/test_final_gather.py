@@ -172,26 +172,33 @@ def test_a_light_covers_its_projected_area_in_the_pixels(seed):
                     err_msg="one ray per pixel centre counts whole pixels")
 
 
-def test_a_pixel_on_one_face_gathers_at_one_cell_an_edge_pixel_at_all():
+def test_a_pixel_gathers_once_per_root_it_sees():
     # a 2 x 3 pixel image at 2 x 2 cells: pixel (0, 1) is cut by an edge (roots 4 and 5),
     # pixel (1, 2) half misses; every other pixel sees one root through all its cells
     s, (height, width) = 2, (2, 3)
     root = np.full((height * s, width * s), 4)
     root[0, 3], root[3, 5] = 5, -1
     stand = representatives(root.ravel(), (height, width), s, np.random.default_rng(0))
-    cells = stand.reshape(height, s, width, s).transpose(0, 2, 1, 3).reshape(height, width, 4)
-    own = np.arange(root.size).reshape(root.shape).reshape(height, s, width, s).transpose(
-        0, 2, 1, 3).reshape(height, width, 4)
-    cut = np.zeros((height, width), bool)
-    cut[0, 1] = cut[1, 2] = True
-    np.testing.assert_array_equal(cells[cut], own[cut])
-    whole = cells[~cut]
-    assert (whole == whole[:, :1]).all(), "one cell stands for the whole pixel"
-    assert (whole[:, :1] == own[~cut]).any(axis=1).all(), "and it is one of the pixel's own"
-    # the cell drawn is uniform over the pixel's four: over many draws each is taken
+
+    def per_pixel(a):
+        return a.reshape(height, s, width, s).transpose(0, 2, 1, 3).reshape(height, width, 4)
+    cells, own, seen = (per_pixel(a) for a in (stand, np.arange(root.size), root.ravel()))
+    for y in range(height):
+        for x in range(width):
+            for r in np.unique(seen[y, x]):
+                group = seen[y, x] == r
+                assert len(set(cells[y, x][group])) == 1, "one cell stands for a root's part"
+                assert cells[y, x][group][0] in own[y, x][group], "one of the part's own cells"
+    assert cells[0, 1][seen[0, 1] == 5] == own[0, 1][seen[0, 1] == 5], "alone on its root"
+    # the cell drawn is uniform over the part's cells: over many draws each is taken
     draws = np.stack([representatives(np.zeros(16, np.int64), (2, 2), 2,
                                       np.random.default_rng(k))[0] for k in range(64)])
     assert set(draws) == {0, 1, 4, 5}
+    # a 1 x 2 image: pixel 1's cells 2, 3, 6, 7 see roots 4, 5, 4, 4
+    cut = np.array([4, 4, 4, 5, 4, 4, 4, 4])
+    draws = np.stack([representatives(cut, (1, 2), 2, np.random.default_rng(k))
+                      for k in range(64)])
+    assert set(draws[:, 2]) == {2, 6, 7} and (draws[:, 3] == 3).all()
 
 
 def test_object_sensor_gathered_is_rho_E_F_over_pi():
