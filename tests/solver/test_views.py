@@ -77,7 +77,37 @@ def test_a_view_pixel_is_rho_E_F_at_the_point_seen():
     assert_allclose(sol.images["view"][..., 0].ravel(), expected, rtol=1e-6)
 
 
-def test_a_view_inside_the_furnace_sees_E_over_one_minus_rho():
+def test_more_cells_per_pixel_cover_a_light_edge_closer():
+    # a black square light (E = 1) 2 m in front of a view, parallel to its image: each
+    # pixel's radiance is E / pi times the share of it the light covers, exactly known.
+    # Jittered cells estimate that share where an edge crosses a pixel: at 2 x 2 cells a
+    # cell is all or nothing, at 8 x 8 the edge's cells are a quarter as wide and four
+    # times as many: the error's RMS over the image 4.8-5.4x smaller at seeds 0-2
+    width, height, columns, rows = 64, 48, (10.45, 40.05), (8.45, 38.05)
+    half = np.tan(np.radians(20.0))
+    pixel = 2 * half / height  # a pixel's side on the image plane at distance 1
+    (x0, x1), (y1, y0) = ((-half * width / height + np.array(columns) * pixel) * 2,
+                          (half - np.array(rows) * pixel) * 2)
+    light = np.array([[x0, y0, -2], [x1, y0, -2], [x1, y1, -2], [x0, y1, -2]], float)
+    view = Camera("view", np.zeros(3), np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]),
+                  40.0, (width, height))
+    sol = solve(Scene("light", (make_surface("light", [light], 0.0, 1.0),)), method="hr",
+                tol=1e9)
+
+    def overlap(lo_hi, n):
+        return np.clip(np.minimum(lo_hi[1], np.arange(n) + 1) - np.maximum(lo_hi[0], np.arange(n)),
+                       0, 1)
+    share = overlap(rows, height)[:, None] * overlap(columns, width)
+    error = {s: gather_views(sol, [view], subpixels=s)["view"][..., 0] * np.pi - share
+             for s in (2, 8)}
+    rms = {s: np.sqrt(np.mean(e ** 2)) for s, e in error.items()}
+    assert rms[8] < rms[2] / 4, rms
+    # the light's 876.4 pixels within 1 (0.3 at seeds 0-2)
+    assert_allclose(error[8].sum(), 0.0, atol=1.0)
+
+
+@pytest.mark.parametrize("subpixels", [None, 4])
+def test_a_view_inside_the_furnace_sees_E_over_one_minus_rho(subpixels):
     # every face emits E = 1 W/m^2 with rho = 0.9: the radiance everywhere is
     # E / (pi (1 - rho)); the audience volume's importance is not the view's camera
     scene = load_scene("data/furnace.toml")
@@ -85,11 +115,11 @@ def test_a_view_inside_the_furnace_sees_E_over_one_minus_rho():
                         None, None, 2000)
     view = Camera("view", np.array([0.5, 0.2, 0.35]), np.array([0.6, 1.5, 0.2]),
                   np.array([0.0, 0.0, 1.0]), 80.0, (24, 16))
-    sol = solve(replace(scene, importance=(volume,)), method="importance", tol=0.05,
-                views=[view])
+    sol = solve(replace(scene, importance=(volume,)), method="importance", tol=0.05)
+    gather_views(sol, [view], subpixels)
     # exact but for rounding (1e-8 at seeds 0-2): every indirect ray finds B - E = 9 on
     # the leaves it meets, and the closed-form point factors from a point to the faces
-    # of a closed box sum to 1
+    # of a closed box sum to 1 (at 4 x 4 cells smoothed on every other cell and read back)
     assert_allclose(sol.images["view"], 10.0 / np.pi, rtol=1e-6)
 
 
