@@ -13,6 +13,7 @@ from solver.errors import ConfigError
 from solver.form_factors import point_to_polygon
 from solver.scene import Camera, Scene, ViewVolume
 from solver.views import gather_views, view_cameras
+from tests.solver.test_final_gather import LIGHT_COLUMNS, LIGHT_ROWS, light_in_view
 
 
 def camera(name, eye, target, resolution=(16, 12), fov=40.0):
@@ -78,26 +79,21 @@ def test_a_view_pixel_is_rho_E_F_at_the_point_seen():
 
 
 def test_more_cells_per_pixel_cover_a_light_edge_closer():
-    # a black square light (E = 1) 2 m in front of a view, parallel to its image: each
-    # pixel's radiance is E / pi times the share of it the light covers, exactly known.
+    # a black square light (E = 1) 2 m in front of a view, parallel to its image
+    # (test_final_gather's): each pixel's radiance is E / pi times the share of it the
+    # light covers, exactly known.
     # Jittered cells estimate that share where an edge crosses a pixel: at 2 x 2 cells a
     # cell is all or nothing, at 8 x 8 the edge's cells are a quarter as wide and four
     # times as many: the error's RMS over the image 4.8-5.4x smaller at seeds 0-2
-    width, height, columns, rows = 64, 48, (10.45, 40.05), (8.45, 38.05)
-    half = np.tan(np.radians(20.0))
-    pixel = 2 * half / height  # a pixel's side on the image plane at distance 1
-    (x0, x1), (y1, y0) = ((-half * width / height + np.array(columns) * pixel) * 2,
-                          (half - np.array(rows) * pixel) * 2)
-    light = np.array([[x0, y0, -2], [x1, y0, -2], [x1, y1, -2], [x0, y1, -2]], float)
-    view = Camera("view", np.zeros(3), np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]),
-                  40.0, (width, height))
-    sol = solve(Scene("light", (make_surface("light", [light], 0.0, 1.0),)), method="hr",
-                tol=1e9)
+    scene, _ = light_in_view()
+    view = replace(scene.importance[0], name="view")
+    width, height = view.resolution
+    sol = solve(replace(scene, importance=()), method="hr", tol=1e9)
 
     def overlap(lo_hi, n):
         return np.clip(np.minimum(lo_hi[1], np.arange(n) + 1) - np.maximum(lo_hi[0], np.arange(n)),
                        0, 1)
-    share = overlap(rows, height)[:, None] * overlap(columns, width)
+    share = overlap(LIGHT_ROWS, height)[:, None] * overlap(LIGHT_COLUMNS, width)
     error = {s: gather_views(sol, [view], subpixels=s)["view"][..., 0] * np.pi - share
              for s in (2, 8)}
     rms = {s: np.sqrt(np.mean(e ** 2)) for s, e in error.items()}
