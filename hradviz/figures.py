@@ -67,7 +67,7 @@ def gathered_image(result, view):
     if not isinstance(view, Camera) or view.name not in result.images:
         return None
     source = next((s for s in [*result.sources, *result.views]
-                   if isinstance(s, Camera) and s.name == view.name), None)
+                   if s.makes_image and s.name == view.name), None)
     return result.images[view.name] if source is not None and _same_view(source, view) else None
 
 

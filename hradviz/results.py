@@ -196,7 +196,7 @@ def read_images(folder, sources):
     images = {}
     for source in sources:
         path = Path(folder) / f"image_{source.name}.npy"
-        if not isinstance(source, Camera) or not path.is_file():
+        if not source.makes_image or not path.is_file():
             continue
         try:
             image = np.load(path, allow_pickle=False)

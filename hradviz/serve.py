@@ -15,8 +15,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from solver.scene import Camera, CameraPath
-
 from .plotting import (EDGE_COLOR, FIELDS, field_values, find_camera, front_edges, log_clim,
                        new_plotter, plot)
 from .results import ResultError, as_result
@@ -164,14 +162,9 @@ def describe_leaf(result, cell, values=False):
 
 def _camera_choices(result):
     """The camera names of the page's list, as ``find_camera`` reads them: the outside view,
-    each Camera source, each frame ``NAME[i]`` of a camera path, each other view the solve
-    gathered an image at."""
-    choices = [OUTSIDE]
-    for source in result.sources:
-        if isinstance(source, Camera):
-            choices.append(source.name)
-        elif isinstance(source, CameraPath):
-            choices += [f"{source.name}[{i}]" for i in range(source.frames)]
+    every camera a source offers (``ImportanceSource.cameras``): a camera, a path's frames;
+    then each other view the solve gathered an image at."""
+    choices = [OUTSIDE] + [name for source in result.sources for name in source.cameras()]
     return choices + [view.name for view in result.views if view.name not in choices]
 
 
