@@ -1,6 +1,7 @@
 """Fixtures shared by the solver and command-line tests."""
 from __future__ import annotations
 
+import functools
 import re
 
 import pytest
@@ -21,11 +22,13 @@ def bar_counts(monkeypatch, capsys):
     """Every count a tqdm bar printed on stderr: a function of its label returning a list of
     (n, total) int pairs, in order (all of stderr so far, which it consumes).
 
-    tqdm reads TQDM_* defaults from the environment: every update is printed (no
-    minimum interval, one step at least), so the last pair is the bar's final count.
+    The bars (``solver.timing.progress_bar`` imports tqdm when it makes one) print every
+    update here (no minimum interval, one step at least), so the last pair is the bar's
+    final count.
     """
-    monkeypatch.setenv("TQDM_MININTERVAL", "0")
-    monkeypatch.setenv("TQDM_MINITERS", "1")
+    import tqdm
+
+    monkeypatch.setattr(tqdm, "tqdm", functools.partial(tqdm.tqdm, mininterval=0, miniters=1))
 
     def counts(label):
         found = re.findall(rf"{re.escape(label)}:[^|]*\|[^|]*\| *(\d+)/(\d+)",
