@@ -16,16 +16,17 @@ only camera source, gathered again as a view, gets its own image bit for bit.
 """
 from __future__ import annotations
 
-from .cameras import Camera, CameraPath, path_cameras
 from .errors import ConfigError
 from .importance_sources import camera_hits
 from .sampling import streams
 from .scene import source_record
 from .sensors import gathered_camera, leaf_image
+from .sources import ImportanceSource
 
 
 def view_cameras(views, sources=()):
-    """The cameras of some views: a Camera itself, a CameraPath each of its frames.
+    """The cameras of some views: a Camera itself, a CameraPath each of its frames
+    (``ImportanceSource.cameras``).
 
     Parameters
     ----------
@@ -36,7 +37,7 @@ def view_cameras(views, sources=()):
     Returns
     -------
     list of Camera
-        In order, a path's frames named ``f"{path.name}[{i}]"`` (``path_cameras``).
+        In order, a path's frames named ``f"{path.name}[{i}]"`` (``cameras.path_cameras``).
 
     Raises
     ------
@@ -45,13 +46,12 @@ def view_cameras(views, sources=()):
     """
     cameras = []
     for view in views:
-        if isinstance(view, CameraPath):
-            cameras += path_cameras(view)
-        elif isinstance(view, Camera):
-            cameras.append(view)
-        else:
+        # any source type that offers cameras is a view (``ImportanceSource.cameras``)
+        offered = view.cameras() if isinstance(view, ImportanceSource) else {}
+        if not offered:
             raise ConfigError("views", f"must hold Camera or CameraPath, not "
                                        f"{type(view).__name__}")
+        cameras += offered.values()
     names = [camera.name for camera in cameras]
     twice = sorted({name for name in names if names.count(name) > 1})
     if twice:

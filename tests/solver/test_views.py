@@ -150,6 +150,8 @@ def test_an_on_pass_snapshot_gathers_while_its_hook_runs_only():
     ([SEEN], "'camera', an importance source"),
     ([replace(SEEN, name="a"), replace(SEEN, name="a")], "camera 'a' twice"),
     (["camera"], "must hold Camera or CameraPath, not str"),
+    ([ViewVolume("seats", np.zeros(3), np.ones(3), None, None, 10)],
+     "must hold Camera or CameraPath, not ViewVolume"),
 ])
 def test_bad_views_are_refused_before_the_solve(views, message):
     with pytest.raises(ConfigError, match=message):
