@@ -1,22 +1,33 @@
 """Accuracy against the truth: every importance source of data/ against its path-traced sensor.
 
 For each scene in ``data/`` and each of its importance sources, the sensor a
-solve reports (the final gather's ``gathered`` where there is one, else
-``direct``, ``<S, B>``) against a path-traced reference of the same sensor,
-and that reference's standard error:
+solve of that source alone reports (the final gather's ``gathered`` where there
+is one; for a camera path ``frames_mean``, the mean of its frames' ``<S, B>``;
+else ``direct``, ``<S, B>``) against a path-traced reference of the same
+sensor (``hradviz.reference.traced_reference``: a pilot, then enough paths for
+a relative standard error of ``--ref-stderr``):
 
-- ``importance`` at the default tolerance, seeds 0-2 (``--seeds``);
-- ``importance`` at a tenth of the default tolerance (``--fine-seeds``);
-- ``hr`` at its default tolerance (``--hr-seeds``).
+- ``importance`` at the default tolerance (``--seeds``, 0-2) and at a tenth of
+  it (``--fine-seeds``, 0-2);
+- ``hr`` at its default tolerance (``--hr-seeds``) and at a tenth of it
+  (``--hr-fine-seeds``): that it converges to the same value.
 
-The references are path-traced once per source (and seed, for a volume,
-whose viewers are drawn with it) and kept in ``--references DIR``. The
-error is the mean over RGB of |sensor / reference - 1|.
+The error is ``|mean_RGB sensor - reference| / reference``, as ``hradviz chart``
+measures it. The references are traced once (a volume once per seed: its
+viewers are drawn with the solve's seed) and kept in ``--references DIR/<scene>``
+as ``hradviz chart`` keeps its own, so a chart run with ``--work`` there and
+``--reuse`` takes them.
+
+``--pixels`` adds the Cornell camera's per-pixel test: the gathered image of
+``importance`` at its default tolerance (seed 0) against an image traced at
+``--pixel-paths`` (1024) paths per pixel, leaving out the pixels that see an
+emitter and their 8 neighbours; the RMSE over the rest against the traced
+image's own noise floor, the RMS of its per-pixel standard errors there.
 
 Run from the repository root::
 
-    python benchmarks/bench_accuracy.py --references out/accuracy_refs \
-        [--scenes cornell,museum] [--append docs/audit.md]
+    python benchmarks/bench_accuracy.py --references /work/refs/data \
+        [--scenes cornell,museum] [--pixels] [--json out/accuracy.json]
 """
 from __future__ import annotations
 
@@ -28,13 +39,25 @@ from pathlib import Path
 
 import numpy as np
 
-from solver import load_scene, solve
-from solver.config import DEFAULT_TOL
-from solver.path_tracing import trace_surfaces
-from solver.scene import Camera, ObjectImportance, ViewVolume
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 
-DATA = Path(__file__).resolve().parents[1] / "data"
+from hradviz.reference import traced_reference  # noqa: E402
+from solver import load_scene, solve  # noqa: E402
+from solver.cameras import camera_rays  # noqa: E402
+from solver.config import DEFAULT_TOL  # noqa: E402
+from solver.hierarchy import roots_from_scene  # noqa: E402
+from solver.path_tracing import trace_sensor  # noqa: E402
+from solver.prepare import prepare_scene  # noqa: E402
+from solver.scene import materials  # noqa: E402
+from solver.solution import write_atomically  # noqa: E402
+from solver.visibility import Occluders  # noqa: E402
+
+DATA = ROOT / "data"
 SCENES = ("cornell", "museum", "theater", "gallery")
+# rays per pixel side for finding the pixels that see an emitter: a light covering a
+# sixteenth of a pixel is still found
+EMITTER_GRID = 4
 
 
 def parse(argv):
@@ -43,100 +66,172 @@ def parse(argv):
     parser.add_argument("--scenes", default=",".join(SCENES))
     parser.add_argument("--sources", help="only these importance sources (comma-separated)")
     parser.add_argument("--references", type=Path, required=True)
+    parser.add_argument("--ref-stderr", type=float, default=0.001,
+                        help="relative standard error of the traced references")
     parser.add_argument("--seeds", default="0,1,2")
-    parser.add_argument("--fine-seeds", default="0")
+    parser.add_argument("--fine-seeds", default="0,1,2")
     parser.add_argument("--hr-seeds", default="0")
-    parser.add_argument("--samples", type=int, default=16, help="paths per camera pixel")
-    parser.add_argument("--points", type=int, default=32768,
-                        help="points per surface for an object's reference")
+    parser.add_argument("--hr-fine-seeds", default="0")
+    parser.add_argument("--pixels", action="store_true",
+                        help="the Cornell camera's per-pixel RMSE against a traced image")
+    parser.add_argument("--pixel-paths", type=int, default=1024)
+    parser.add_argument("--references-only", action="store_true",
+                        help="trace the missing references and stop")
+    parser.add_argument("--json", type=Path, help="write the rows here too")
     parser.add_argument("--append", type=Path, help="append the table to this markdown file")
     return parser.parse_args(argv)
 
 
 def reference(scene, source, args, seed):
-    """The path-traced sensor of ``source``: (mean, stderr), (3,) float64 each, or None.
-
-    A volume's viewers are drawn with the solve's seed: its references are one
-    per seed, ``<scene>_<source>_seed<k>.json``, made by ``trace_volume``.
-    """
-    name = f"{scene.name}_{source.name}" + (f"_seed{seed}" if isinstance(source, ViewVolume)
-                                             else "")
-    path = args.references / f"{name}.json"
-    if path.exists():
-        stored = json.loads(path.read_text())
-        return np.array(stored["mean"]), np.array(stored["stderr"])
-    if isinstance(source, Camera):
-        from solver.path_tracing import trace_sensor
-        traced = trace_sensor(scene, source, samples=args.samples)
-        mean, stderr = traced.mean, traced.stderr
-    elif isinstance(source, ObjectImportance):
-        traced = trace_surfaces(scene, points=args.points, samples=1, seed=11)
-        on = [traced.names.index(n) for n in source.surfaces]
-        area = np.array([_area(scene, n) for n in source.surfaces])[:, None]
-        mean = (area * traced.B[on]).sum(axis=0) / area.sum() / np.pi
-        # the radiosity's error is rho times the irradiance's
-        rho = np.array([scene.surfaces[k].rho for k in on])
-        stderr = np.sqrt(((area * rho * traced.stderr[on]) ** 2).sum(axis=0)) / area.sum() / np.pi
-    else:
-        return None
-    args.references.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"mean": mean.tolist(), "stderr": stderr.tolist()}))
-    tmp.replace(path)
-    return mean, stderr
+    """The ``TracedReference`` of ``source`` (of the viewers of ``seed`` for a volume)."""
+    return traced_reference(scene, source, seed if source.seeded else 0, args.ref_stderr,
+                            args.references / scene.name, source.seeded, reuse=True)
 
 
-def _area(scene, name):
-    """The area of a named surface, m^2 (both sides of a two-sided one)."""
-    s = next(s for s in scene.surfaces if s.name == name)
-    poly = s.vertices[s.faces]
-    a = 0.5 * np.linalg.norm(np.cross(poly[:, 1] - poly[:, 0], poly[:, 2] - poly[:, 0]), axis=1)
-    quad = s.faces[:, 3] != s.faces[:, 2]
-    a[quad] += 0.5 * np.linalg.norm(np.cross(poly[quad, 2] - poly[quad, 0],
-                                             poly[quad, 3] - poly[quad, 0]), axis=1)
-    return float(a.sum()) * (2 if s.two_sided else 1)
+def sensor_value(sensor):
+    """(3,) float64, W/(m^2 sr): what a source shows, from its ``stats["sensors"]`` entry."""
+    return np.array(sensor.get("gathered", sensor.get("frames_mean", sensor["direct"])))
 
 
 def run(scene, source, method, tol, seed):
-    """One solve for one source: (sensor (3,), links, seconds)."""
+    """One solve for one source: (Solution, seconds)."""
     start = time.perf_counter()
     solution = solve(scene, method=method, tol=tol, seed=seed, importance=(source.name,))
-    sensor = solution.stats["sensors"][source.name]
-    value = np.array(sensor.get("gathered", sensor["direct"]))
-    return value, solution.stats["links"], time.perf_counter() - start, "gathered" in sensor
+    return solution, time.perf_counter() - start
+
+
+def plan(args):
+    """(method, tol, seed) of every solve per source."""
+    seeds = {k: [int(s) for s in getattr(args, k).split(",") if s]
+             for k in ("seeds", "fine_seeds", "hr_seeds", "hr_fine_seeds")}
+    imp, hr = DEFAULT_TOL["importance"], DEFAULT_TOL["hr"]
+    return ([("importance", imp, s) for s in seeds["seeds"]]
+            + [("importance", imp / 10, s) for s in seeds["fine_seeds"]]
+            + [("hr", hr, s) for s in seeds["hr_seeds"]]
+            + [("hr", hr / 10, s) for s in seeds["hr_fine_seeds"]])
+
+
+def emitter_pixels(scene, camera):
+    """(height, width) bool: pixels any of whose ``EMITTER_GRID**2`` cell rays sees an emitter."""
+    prepared, _ = prepare_scene(scene)
+    h, tris = roots_from_scene(prepared)
+    E = materials(prepared, grey_channels=False)[1][h.surface]
+    origin, direction = camera_rays(camera, subpixels=EMITTER_GRID)
+    prim, _ = Occluders(tris.triangles).first_hits(origin, direction)
+    seen = np.zeros(len(prim), bool)
+    hit = np.flatnonzero(prim >= 0)
+    root = tris.seen_root(prim[hit], direction[hit])
+    seen[hit[root >= 0]] = E[root[root >= 0]].max(axis=1) > 0
+    width, height = camera.resolution
+    return seen.reshape(height, EMITTER_GRID, width, EMITTER_GRID).any(axis=(1, 3))
+
+
+def neighbourhood(mask):
+    """(H, W) bool: ``mask`` grown by one pixel into its 8 neighbours."""
+    grown = np.pad(mask, 1)
+    return np.logical_or.reduce([grown[1 + dy:grown.shape[0] - 1 + dy,
+                                       1 + dx:grown.shape[1] - 1 + dx]
+                                 for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
+
+
+def pixel_reference(scene, camera, args):
+    """The camera's image traced at ``--pixel-paths`` paths per pixel, kept in ``--references``.
+
+    Returns
+    -------
+    image, image_stderr : (height, width, 3) float64, W/(m^2 sr)
+    """
+    work = args.references / scene.name
+    path = work / f"pixels_{camera.name}_{args.pixel_paths}.npz"
+    if not path.is_file():
+        start = time.perf_counter()
+        traced = trace_sensor(scene, camera, samples=args.pixel_paths, seed=1)
+        print(f"traced {camera.name!r} at {args.pixel_paths} paths per pixel in "
+              f"{time.perf_counter() - start:.0f} s", flush=True)
+        width, height = camera.resolution
+        arrays = {k: getattr(traced, k).reshape(height, width, -1)
+                  for k in ("image", "image_stderr")}
+        work.mkdir(parents=True, exist_ok=True)
+        write_atomically(work, {path.name: lambda p: np.savez(p, **arrays)})
+    stored = np.load(path)
+    return stored["image"], stored["image_stderr"]
+
+
+def pixel_rmse(scene, camera, image, args):
+    """The per-pixel test: dict of the RMSE, the noise floor, their ratio and the pixels kept.
+
+    ``image`` (height, width, 3) float64 is the gathered image; the RMSE and
+    the floor are over the kept pixels and the three channels, W/(m^2 sr).
+    """
+    traced, stderr = pixel_reference(scene, camera, args)
+    keep = ~neighbourhood(emitter_pixels(scene, camera))
+    rmse = float(np.sqrt(np.mean((image[keep] - traced[keep]) ** 2)))
+    floor = float(np.sqrt(np.mean(stderr[keep] ** 2)))
+    return {"rmse": rmse, "noise_floor": floor, "ratio": rmse / floor,
+            "kept": int(keep.sum()), "pixels": int(keep.size),
+            "relative_rmse": rmse / float(np.mean(traced[keep]))}
+
+
+def measure(name, args, rows, pixels):
+    """Solve and compare every planned run of scene ``name``; rows and pixel results appended."""
+    scene = load_scene(DATA / f"{name}.toml")
+    for source in scene.importance:
+        if args.sources and source.name not in args.sources.split(","):
+            continue
+        if args.references_only:
+            for seed in sorted({seed for _, _, seed in plan(args)}) if source.seeded else [0]:
+                reference(scene, source, args, seed)
+            if args.pixels and source.makes_image and name == "cornell":
+                pixel_reference(scene, source, args)
+            continue
+        for method, tol, seed in plan(args):
+            ref = reference(scene, source, args, seed)
+            solution, seconds = run(scene, source, method, tol, seed)
+            sensor = solution.stats["sensors"][source.name]
+            value = float(np.mean(sensor_value(sensor)))
+            rows.append({"scene": name, "source": source.name, "method": method, "tol": tol,
+                         "seed": seed, "links": solution.stats["links"], "seconds": seconds,
+                         "sensor": next(k for k in ("gathered", "frames_mean", "direct")
+                                        if k in sensor),
+                         "value": value, "reference": ref.value,
+                         "error": abs(value - ref.value) / ref.value,
+                         "reference_stderr": ref.relative_stderr,
+                         "estimate_ratio": float(np.mean(sensor["error_estimate"]))
+                         / max(abs(value - ref.value), 1e-300)})
+            print(row_text(rows[-1]), flush=True)
+            if (args.pixels and source.makes_image and name == "cornell"
+                    and (method, tol, seed) == ("importance", DEFAULT_TOL["importance"], 0)):
+                pixels.append(pixel_rmse(scene, source, solution.images[source.name], args))
+                print(pixels[-1], flush=True)
+
+
+def row_text(r):
+    """One markdown table row."""
+    return (f"| {r['scene']} | {r['source']} | {r['method']} | {r['tol']:g} | {r['seed']} | "
+            f"{r['links']} | {r['seconds']:.1f} | {r['sensor']} | {100 * r['error']:.2f}% | "
+            f"{100 * r['reference_stderr']:.2f}% | {r['estimate_ratio']:.3g} |")
 
 
 def main(argv=None):
-    """Measure and print the table; exit status 0."""
+    """Measure and print the tables; exit status 0."""
     args = parse(argv)
-    seeds = {k: [int(s) for s in getattr(args, k).split(",") if s]
-             for k in ("seeds", "fine_seeds", "hr_seeds")}
-    rows = ["| scene | source | method | tol | seed | links | time (s) | sensor | error | "
-            "reference stderr |", "|---|---|---|---|---|---|---|---|---|---|"]
+    rows, pixels = [], []
     for name in args.scenes.split(","):
-        scene = load_scene(DATA / f"{name}.toml")
-        for source in scene.importance:
-            if args.sources and source.name not in args.sources.split(","):
-                continue
-            plan = ([("importance", DEFAULT_TOL["importance"], s) for s in seeds["seeds"]]
-                    + [("importance", DEFAULT_TOL["importance"] / 10, s)
-                       for s in seeds["fine_seeds"]]
-                    + [("hr", DEFAULT_TOL["hr"], s) for s in seeds["hr_seeds"]])
-            for method, tol, seed in plan:
-                ref = reference(scene, source, args, seed)
-                if ref is None:
-                    rows.append(f"| {name} | {source.name} | {method} | {tol:g} | {seed} | - | - "
-                                "| - | no path-traced reference | - |")
-                    continue
-                mean, stderr = ref
-                value, links, seconds, gathered = run(scene, source, method, tol, seed)
-                error = np.mean(np.abs(value / mean - 1))
-                rows.append(f"| {name} | {source.name} | {method} | {tol:g} | {seed} | {links} | "
-                            f"{seconds:.1f} | {'gathered' if gathered else 'direct'} | "
-                            f"{100 * error:.2f}% | {100 * np.mean(stderr / mean):.2f}% |")
-                print(rows[-1], flush=True)
-    table = "\n".join(rows)
+        measure(name, args, rows, pixels)
+    table = "\n".join(["| scene | source | method | tol | seed | links | time (s) | sensor | "
+                       "error | reference stderr | estimate / error |",
+                       "|---|---|---|---|---|---|---|---|---|---|---|"]
+                      + [row_text(r) for r in rows])
+    for p in pixels:
+        table += (f"\n\nCornell camera, gathered image against {args.pixel_paths} paths per "
+                  f"pixel ({p['kept']:,} of {p['pixels']:,} pixels kept): RMSE "
+                  f"{p['rmse']:.4g} W/(sr m^2) ({100 * p['relative_rmse']:.2f}% of the mean), "
+                  f"noise floor {p['noise_floor']:.4g}, ratio {p['ratio']:.2f} (target < 2)")
     print(table)
+    if args.json:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        write_atomically(args.json.parent, {args.json.name: lambda p: p.write_text(
+            json.dumps({"rows": rows, "pixels": pixels}, indent=1))})
     if args.append:
         with open(args.append, "a") as out:
             out.write("\n" + table + "\n")

@@ -11,7 +11,8 @@ For the museum's two importance sources, the object "sculpture" and the camera
    power, so it leaves a small object such as the sculpture coarse even there);
 2. tolerance sweeps of ``hr`` and of ``importance`` (``importance=(name,)``),
    recording links, wall time (``stats["time_s"]["total"]``), rays, the sensor
-   error ``|mean_RGB direct - reference| / reference`` and the solver's own
+   error ``|mean_RGB sensor - reference| / reference`` (the sensor the final
+   gather, ``gathered``, where the solve has one, else ``direct``) and the solver's own
    ``error_estimate`` over that error (>= 1 where it bounds it);
 3. the links and time each method needs for a 2% sensor error, interpolated
    log-log between the two sweep points that bracket it, and the ratios
@@ -70,6 +71,10 @@ def run(scene, method, tol, importance, **settings):
            "passes": st["passes"], "budget_reached": st["budget_reached"],
            "peak_memory_mb": st["peak_memory_mb"],
            "direct": {n: st["sensors"][n]["direct"] for n in importance},
+           # what the sensor shows: the final gather at an object's points or a camera's
+           # pixels, which the solver reports beside <S, B> (docs/design.md section 13.2)
+           "shown": {n: st["sensors"][n].get("gathered", st["sensors"][n]["direct"])
+                     for n in importance},
            "error_estimate": {n: st["sensors"][n]["error_estimate"] for n in importance}}
     return sol, row
 
@@ -79,9 +84,14 @@ def sensor_error(direct, reference):
     return float(abs(np.mean(direct) - reference) / reference)
 
 
+def shown(row, name):
+    """(3,) list: the sensor ``name`` of a run as it shows (``direct`` in runs saved before)."""
+    return row.get("shown", row["direct"])[name]
+
+
 def estimate_ratio(row, name, reference):
     """The solver's error estimate over the true error of its sensor (>= 1: it bounds it)."""
-    error = abs(np.mean(row["direct"][name]) - reference)
+    error = abs(np.mean(shown(row, name)) - reference)
     return float(np.mean(row["error_estimate"][name]) / error) if error else float("nan")
 
 
@@ -254,7 +264,8 @@ def render(data, kinds=None):
                "rays per link and clusters (the museum's 496 roots are more than "
                "`cluster_roots`).")
     out.append("")
-    out.append("Sweeps (error = |RGB mean of direct - reference| / reference; estimate / error: "
+    out.append("Sweeps (error = |RGB mean of the sensor - reference| / reference, the sensor "
+               "the final gather where there is one, else `direct`; estimate / error: "
                "the solver's `error_estimate` over that error, >= 1 where it bounds it):")
     out.append("")
     out.append("| source | method | tol | links | leaves | rays | time (s) | error "
@@ -263,9 +274,9 @@ def render(data, kinds=None):
     sweeps = {}
     for name in SOURCES:
         truth = ref[name]["value"]
-        hr_rows = [dict(r, error=sensor_error(r["direct"][name], truth),
+        hr_rows = [dict(r, error=sensor_error(shown(r, name), truth),
                         ratio=estimate_ratio(r, name, truth)) for r in data["hr"]]
-        imp_rows = [dict(r, error=sensor_error(r["direct"][name], truth),
+        imp_rows = [dict(r, error=sensor_error(shown(r, name), truth),
                          ratio=estimate_ratio(r, name, truth))
                     for r in data["importance"][name]]
         sweeps[name] = (hr_rows, imp_rows)
