@@ -42,22 +42,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hradviz.reference import traced_reference  # noqa: E402
+from hradviz.reference import around, emitter_pixels, pixel_error, traced_reference  # noqa: E402
 from solver import load_scene, solve  # noqa: E402
-from solver.cameras import camera_rays  # noqa: E402
 from solver.config import DEFAULT_TOL  # noqa: E402
-from solver.hierarchy import roots_from_scene  # noqa: E402
 from solver.path_tracing import trace_sensor  # noqa: E402
-from solver.prepare import prepare_scene  # noqa: E402
-from solver.scene import materials  # noqa: E402
 from solver.solution import write_atomically  # noqa: E402
-from solver.visibility import Occluders  # noqa: E402
 
 DATA = ROOT / "data"
 SCENES = ("cornell", "museum", "theater", "gallery")
-# rays per pixel side for finding the pixels that see an emitter: a light covering a
-# sixteenth of a pixel is still found
-EMITTER_GRID = 4
 
 
 def parse(argv):
@@ -111,29 +103,6 @@ def plan(args):
             + [("hr", hr / 10, s) for s in seeds["hr_fine_seeds"]])
 
 
-def emitter_pixels(scene, camera):
-    """(height, width) bool: pixels any of whose ``EMITTER_GRID**2`` cell rays sees an emitter."""
-    prepared, _ = prepare_scene(scene)
-    h, tris = roots_from_scene(prepared)
-    E = materials(prepared, grey_channels=False)[1][h.surface]
-    origin, direction = camera_rays(camera, subpixels=EMITTER_GRID)
-    prim, _ = Occluders(tris.triangles).first_hits(origin, direction)
-    seen = np.zeros(len(prim), bool)
-    hit = np.flatnonzero(prim >= 0)
-    root = tris.seen_root(prim[hit], direction[hit])
-    seen[hit[root >= 0]] = E[root[root >= 0]].max(axis=1) > 0
-    width, height = camera.resolution
-    return seen.reshape(height, EMITTER_GRID, width, EMITTER_GRID).any(axis=(1, 3))
-
-
-def neighbourhood(mask):
-    """(H, W) bool: ``mask`` grown by one pixel into its 8 neighbours."""
-    grown = np.pad(mask, 1)
-    return np.logical_or.reduce([grown[1 + dy:grown.shape[0] - 1 + dy,
-                                       1 + dx:grown.shape[1] - 1 + dx]
-                                 for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
-
-
 def pixel_reference(scene, camera, args):
     """The camera's image traced at ``--pixel-paths`` paths per pixel, kept in ``--references``.
 
@@ -158,18 +127,11 @@ def pixel_reference(scene, camera, args):
 
 
 def pixel_rmse(scene, camera, image, args):
-    """The per-pixel test: dict of the RMSE, the noise floor, their ratio and the pixels kept.
-
-    ``image`` (height, width, 3) float64 is the gathered image; the RMSE and
-    the floor are over the kept pixels and the three channels, W/(m^2 sr).
-    """
+    """The per-pixel test of ``image`` (height, width, 3) float64, the gathered image:
+    ``hradviz.reference.pixel_error`` off the emitters' pixels and their neighbours."""
     traced, stderr = pixel_reference(scene, camera, args)
-    keep = ~neighbourhood(emitter_pixels(scene, camera))
-    rmse = float(np.sqrt(np.mean((image[keep] - traced[keep]) ** 2)))
-    floor = float(np.sqrt(np.mean(stderr[keep] ** 2)))
-    return {"rmse": rmse, "noise_floor": floor, "ratio": rmse / floor,
-            "kept": int(keep.sum()), "pixels": int(keep.size),
-            "relative_rmse": rmse / float(np.mean(traced[keep]))}
+    keep = ~around(emitter_pixels(scene, camera))
+    return dict(pixel_error(image, traced, stderr, keep), pixels=int(keep.size))
 
 
 def measure(name, args, rows, pixels):

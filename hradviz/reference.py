@@ -165,3 +165,84 @@ def _reference(record, image):
     description = (f"path-traced ({record['paths']:,} paths, {record['seconds']:.3g} s, "
                    f"standard error {100 * stderr / abs(value):.2g}%)")
     return TracedReference(value, stderr, image, record.get("noise", math.nan), description)
+
+
+# --------------------------------------------------------------------------- per-pixel test
+
+# cell rays per pixel side for finding the pixels that see an emitter; a light's outline
+# pixel whose covered part holds no cell centre is the neighbour of one that does, and
+# ``around`` takes it in
+EMITTER_GRID = 4
+
+
+def emitter_pixels(scene, camera, grid=EMITTER_GRID):
+    """The pixels of a camera through which an emitter is seen.
+
+    Parameters
+    ----------
+    scene : Scene
+        Prepared here as the solver and the path tracer prepare it.
+    camera : Camera
+    grid : int
+        A pixel sees an emitter when any ray through the centres of its
+        grid x grid cells first hits the emitting side of a surface.
+
+    Returns
+    -------
+    (height, width) bool
+
+    Examples
+    --------
+    >>> keep = ~around(emitter_pixels(scene, scene.importance[0]))  # doctest: +SKIP
+    """
+    from solver.cameras import camera_rays
+    from solver.hierarchy import roots_from_scene
+    from solver.prepare import prepare_scene
+    from solver.scene import materials
+    from solver.visibility import Occluders
+
+    prepared, _ = prepare_scene(scene)
+    h, tris = roots_from_scene(prepared)
+    E = materials(prepared, grey_channels=False)[1][h.surface]
+    origin, direction = camera_rays(camera, subpixels=grid)
+    prim, _ = Occluders(tris.triangles).first_hits(origin, direction)
+    hit = np.flatnonzero(prim >= 0)
+    root = tris.seen_root(prim[hit], direction[hit])
+    seen = np.zeros(len(prim), bool)
+    seen[hit[root >= 0]] = E[root[root >= 0]].max(axis=1) > 0
+    width, height = camera.resolution
+    return seen.reshape(height, grid, width, grid).any(axis=(1, 3))
+
+
+def around(mask):
+    """(H, W) bool: ``mask`` (H, W) bool grown by one pixel into its 8 neighbours."""
+    padded = np.pad(mask, 1)
+    H, W = mask.shape
+    return np.logical_or.reduce([padded[1 + dy:1 + dy + H, 1 + dx:1 + dx + W]
+                                 for dy in (-1, 0, 1) for dx in (-1, 0, 1)])
+
+
+def pixel_error(image, traced, stderr, keep):
+    """A gathered image's per-pixel error against a traced one, over the kept pixels.
+
+    Parameters
+    ----------
+    image, traced : (H, W, c) float64, W/(m^2 sr)
+        The image under test and the path-traced one.
+    stderr : (H, W, c) float64, W/(m^2 sr)
+        The traced image's per-pixel standard error.
+    keep : (H, W) bool
+        The pixels compared (e.g. all but the emitters' and their neighbours').
+
+    Returns
+    -------
+    dict
+        ``rmse`` (RMS over the kept pixels and channels of image - traced),
+        ``noise_floor`` (the RMS of ``stderr`` there: the RMSE of an exact
+        image), ``ratio`` (rmse / noise_floor), ``relative_rmse`` (rmse over
+        the traced mean there) and ``kept`` (pixels).
+    """
+    rmse = float(np.sqrt(np.mean((image[keep] - traced[keep]) ** 2)))
+    floor = float(np.sqrt(np.mean(stderr[keep] ** 2)))
+    return {"rmse": rmse, "noise_floor": floor, "ratio": rmse / floor if floor else math.inf,
+            "relative_rmse": rmse / float(np.mean(traced[keep])), "kept": int(keep.sum())}

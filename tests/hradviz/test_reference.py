@@ -4,9 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hradviz.reference import PILOT, cache_paths, plan, traced_reference
-from solver import analytic
-from solver.scene import ObjectImportance, ViewVolume
+from hradviz.reference import (PILOT, around, cache_paths, emitter_pixels, pixel_error, plan,
+                               traced_reference)
+from solver import analytic, make_surface
+from solver.scene import Camera, ObjectImportance, Scene, ViewVolume
 
 # A traced value must land within this many of its standard errors of the truth:
 # by chance once in ~16,000 runs.
@@ -49,3 +50,60 @@ def test_a_volume_is_traced_per_seed_and_cached(tmp_path):
     assert len(told) == 1 and again.value == first.value
     traced_reference(scene, AUDIENCE, 2, 0.01, tmp_path, True, reuse=True, say=told.append)
     assert len(told) == 2 and cache_paths(tmp_path, "audience", 2, True)[0].is_file()
+
+
+# A 40 x 30 image; the light's outline (in pixel units) runs more than an eighth of a
+# pixel inside its first and last columns and rows, where the 4 x 4 cell centres find it.
+COLUMNS, ROWS, WIDTH, HEIGHT = (10.3, 20.7), (5.3, 12.7), 40, 30
+
+
+def light_facing(facing):
+    """A square light 2 m before a camera, parallel to its image plane, its front towards
+    the camera (``facing`` 1) or away (-1): the scene and its camera."""
+    half = np.tan(np.radians(20.0))
+    pixel = 2 * half / HEIGHT  # a pixel's side on the image plane at distance 1
+    (x0, x1), (y1, y0) = ((-half * WIDTH / HEIGHT + np.array(COLUMNS) * pixel) * 2,
+                          (half - np.array(ROWS) * pixel) * 2)
+    light = np.array([[x0, y0, -2], [x1, y0, -2], [x1, y1, -2], [x0, y1, -2]], float)
+    cam = Camera("camera", np.zeros(3), np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]),
+                 40.0, (WIDTH, HEIGHT))
+    surface = make_surface("light", [light if facing > 0 else light[::-1]], 0.0, 1.0)
+    return Scene("light", (surface,), importance=(cam,)), cam
+
+
+def test_emitter_pixels_are_those_the_light_covers():
+    scene, cam = light_facing(1)
+    expected = np.zeros((HEIGHT, WIDTH), bool)
+    expected[5:13, 10:21] = True
+    np.testing.assert_array_equal(emitter_pixels(scene, cam), expected)
+    # its black back is no emitter (a one-sided light emits from its front only)
+    scene, cam = light_facing(-1)
+    assert not emitter_pixels(scene, cam).any()
+
+
+def test_around_takes_the_eight_neighbours_inside_the_image():
+    mask = np.zeros((4, 5), bool)
+    mask[0, 0] = mask[2, 3] = True
+    grown = around(mask)
+    expected = np.zeros((4, 5), bool)
+    expected[0:2, 0:2] = True
+    expected[1:4, 2:5] = True
+    np.testing.assert_array_equal(grown, expected)
+
+
+def test_pixel_error_of_an_image_one_standard_error_off_is_the_floor():
+    rng = np.random.default_rng(3)
+    traced = rng.uniform(1.0, 2.0, (6, 7, 3))
+    stderr = rng.uniform(0.01, 0.1, (6, 7, 3))
+    image = traced + np.where(rng.random((6, 7, 3)) < 0.5, -1, 1) * stderr
+    keep = np.ones((6, 7), bool)
+    keep[2, 2] = False
+    image[2, 2] += 100.0  # left out: no effect
+    error = pixel_error(image, traced, stderr, keep)
+    # |image - traced| is each pixel's stderr: RMSE and floor are one sum (rounding only)
+    np.testing.assert_allclose(error["ratio"], 1.0, rtol=1e-12)
+    np.testing.assert_allclose(error["rmse"], np.sqrt(np.mean(stderr[keep] ** 2)), rtol=1e-12)
+    assert error["kept"] == 41
+    # twice as far off: twice the floor
+    doubled = pixel_error(traced + 2 * (image - traced), traced, stderr, keep)
+    np.testing.assert_allclose(doubled["ratio"], 2.0, rtol=1e-12)
