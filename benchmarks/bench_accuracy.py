@@ -50,6 +50,8 @@ from solver.solution import write_atomically  # noqa: E402
 
 DATA = ROOT / "data"
 SCENES = ("cornell", "museum", "theater", "gallery")
+# paths per pixel of one chunk of the per-pixel reference
+PIXEL_CHUNK = 128
 
 
 def parse(argv):
@@ -106,24 +108,32 @@ def plan(args):
 def pixel_reference(scene, camera, args):
     """The camera's image traced at ``--pixel-paths`` paths per pixel, kept in ``--references``.
 
+    Traced in chunks of ``PIXEL_CHUNK`` paths per pixel, each on its own
+    seed and kept as it ends, so that an interrupted trace resumes; the
+    chunks' means are averaged, their variances added over the count squared.
+
     Returns
     -------
     image, image_stderr : (height, width, 3) float64, W/(m^2 sr)
     """
     work = args.references / scene.name
-    path = work / f"pixels_{camera.name}_{args.pixel_paths}.npz"
-    if not path.is_file():
-        start = time.perf_counter()
-        traced = trace_sensor(scene, camera, samples=args.pixel_paths, seed=1)
-        print(f"traced {camera.name!r} at {args.pixel_paths} paths per pixel in "
-              f"{time.perf_counter() - start:.0f} s", flush=True)
-        width, height = camera.resolution
-        arrays = {k: getattr(traced, k).reshape(height, width, -1)
-                  for k in ("image", "image_stderr")}
-        work.mkdir(parents=True, exist_ok=True)
-        write_atomically(work, {path.name: lambda p: np.savez(p, **arrays)})
-    stored = np.load(path)
-    return stored["image"], stored["image_stderr"]
+    width, height = camera.resolution
+    chunks = []
+    for k in range(max(1, args.pixel_paths // PIXEL_CHUNK)):
+        path = work / f"pixels_{camera.name}_{PIXEL_CHUNK}_seed{100 + k}.npz"
+        if not path.is_file():
+            start = time.perf_counter()
+            traced = trace_sensor(scene, camera, samples=PIXEL_CHUNK, seed=100 + k)
+            print(f"traced {camera.name!r} at {PIXEL_CHUNK} paths per pixel (chunk {k}) in "
+                  f"{time.perf_counter() - start:.0f} s", flush=True)
+            arrays = {key: getattr(traced, key).reshape(height, width, -1)
+                      for key in ("image", "image_stderr")}
+            work.mkdir(parents=True, exist_ok=True)
+            write_atomically(work, {path.name: lambda p, a=arrays: np.savez(p, **a)})
+        chunks.append(np.load(path))
+    image = np.mean([c["image"] for c in chunks], axis=0)
+    stderr = np.sqrt(np.sum([c["image_stderr"] ** 2 for c in chunks], axis=0)) / len(chunks)
+    return image, stderr
 
 
 def pixel_rmse(scene, camera, image, args):
