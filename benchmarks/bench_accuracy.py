@@ -168,8 +168,11 @@ def measure(name, args, rows, pixels):
                          "value": value, "reference": ref.value,
                          "error": abs(value - ref.value) / ref.value,
                          "reference_stderr": ref.relative_stderr,
-                         "estimate_ratio": float(np.mean(sensor["error_estimate"]))
-                         / max(abs(value - ref.value), 1e-300)})
+                         # the estimate is of <S, B> (a path's of its frames' sum): taken
+                         # relative to it, over the relative error of what the source shows
+                         "estimate_ratio": float(np.mean(sensor["error_estimate"])
+                                                 / np.mean(sensor["direct"]))
+                         / max(abs(value - ref.value) / ref.value, 1e-300)})
             print(row_text(rows[-1]), flush=True)
             if (args.pixels and source.makes_image and name == "cornell"
                     and (method, tol, seed) == ("importance", DEFAULT_TOL["importance"], 0)):
