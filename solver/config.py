@@ -71,6 +71,10 @@ class Tolerances:
         A vertex closer to a face's plane than this fraction of the scene
         diagonal lies on it: an object resting on a floor touches it along
         a contact line (``solver.contacts``).
+    hover : float
+        A face nearer than this fraction of its longest edge in front of a
+        parallel face hides the part of it behind: its outline there is a
+        contact line (``contacts.contact_segments``).
     weight_share : float
         Roots holding less than this share of a cluster link's weight cast
         no visibility rays for it (``visibility.visible_weights``).
@@ -137,6 +141,7 @@ class Tolerances:
     gather_blur: float = 0.02
     weight_share: float = 1e-3
     contact: float = 1e-6
+    hover: float = 0.1
     gmres_restart: int = 40
     max_scale: float = 4.0
     normalise_sweeps: int = 3

@@ -12,6 +12,15 @@ elements such a segment passes through, for ``refinement.receiver_error``.
 Segments along an element's edge do not count (a wall meeting the floor along
 the floor's boundary, a box's side meeting the floor along the side's bottom
 edge): no element straddles them.
+
+A face hovering just in front of another, parallel to it (a picture 1 cm off a
+wall, a light 5 cm below the ceiling), touches nothing, but the part of the
+face behind it is as dark as the inside of a box resting on it: light reaches
+it only through the gap. Its outline, projected onto the face, is a contact
+line too. Without it a leaf straddles the outline with its mean radiosity
+spread over the hidden part as well, and sends that part's share into the
+hovering face's black back: the gallery's walls and ceiling lost 5% of the
+emitted power so (docs/design.md section 13).
 """
 from __future__ import annotations
 
@@ -51,7 +60,7 @@ class ContactSegments:
         return cls(np.zeros(0, np.int64), z, z.copy(), tol)
 
 
-def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18):
+def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18, hover=0.0):
     """Where the occluder triangles meet the roots' planes inside the roots.
 
     Parameters
@@ -69,6 +78,11 @@ def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18):
     max_pairs : int
         (root, triangle) pairs tested per chunk (bounds the temporaries,
         about 100 bytes per pair); only pairs whose bounding spheres meet.
+    hover : float
+        A triangle whose vertices all lie in front of a root's plane, nearer
+        than this fraction of its longest edge (and farther than ``tol``),
+        hovers over it: its edges projected onto the plane are segments, but
+        for those two hovering triangles share (a quad's diagonal). 0: none.
 
     Returns
     -------
@@ -86,6 +100,8 @@ def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18):
         # touches it with an edge
         s = np.einsum("pkj,pj->pk", triangles[ti], h.normal[r]) - np.einsum(
             "pj,pj->p", h.normal[r], h.vertices[r, 0])[:, None]
+        if hover > 0:
+            parts.append(_hover_segments(h, r, triangles[ti], s, tol, hover))
         on = np.abs(s) <= tol
         above, below = (s > tol).any(axis=1), (s < -tol).any(axis=1)
         meets = (above & below) | ((above | below) & (on.sum(axis=1) == 2))
@@ -103,6 +119,26 @@ def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18):
     segments = ContactSegments(root, a, b, tol)
     order = np.argsort(segments.root, kind="stable")
     return ContactSegments(segments.root[order], segments.a[order], segments.b[order], tol)
+
+
+def _hover_segments(h, r, tri, s, tol, hover):
+    """The outlines of the triangles ``tri`` (p, 3, 3) hovering over roots ``r`` (p,),
+    projected onto the roots' planes: ``ContactSegments`` (heights ``s`` (p, 3), m)."""
+    nxt = np.roll(np.arange(3), -1)
+    longest = np.linalg.norm(tri - tri[:, nxt], axis=2).max(axis=1)
+    over = ((s > tol) & (s <= hover * longest[:, None])).all(axis=1)
+    r, flat = r[over], tri[over] - s[over, :, None] * h.normal[r[over]][:, None]
+    r, a, b = np.repeat(r, 3), flat.reshape(-1, 3), flat[:, nxt].reshape(-1, 3)
+    keep = crosses_interior(h.vertices[r], h.normal[r], a, b, tol)
+    r, a, b = r[keep], a[keep], b[keep]
+    # an edge two hovering triangles share lies inside their face: found twice, dropped
+    qa, qb = (np.round(x / max(tol, 1e-300)).astype(np.int64) for x in (a, b))
+    diff = qa - qb
+    swap = diff[np.arange(len(diff)), np.argmax(diff != 0, axis=1)] > 0
+    key = np.column_stack([r, np.where(swap[:, None], qb, qa), np.where(swap[:, None], qa, qb)])
+    _, inverse, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    once = count[inverse.ravel()] == 1
+    return ContactSegments(r[once], a[once], b[once], tol)
 
 
 def _near_pairs(h, roots, triangles, tol):

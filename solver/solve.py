@@ -352,7 +352,8 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
         with state.timer("prepare"):
             state.contacts = contact_segments(h, state.tris.triangles,
                                               TOLERANCES.contact * state.occluders.diagonal,
-                                              state.tris.twins(len(h.roots)))
+                                              state.tris.twins(len(h.roots)),
+                                              hover=TOLERANCES.hover)
             state.contact = crossed(h, np.arange(len(h)), state.contacts)
         refine_loop(state, min_area, on_pass)
     # Solution.transport keeps the operator solved with
