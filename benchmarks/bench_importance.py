@@ -84,14 +84,14 @@ def sensor_error(direct, reference):
     return float(abs(np.mean(direct) - reference) / reference)
 
 
-def shown(row, name):
+def shown_value(row, name):
     """(3,) list: the sensor ``name`` of a run as it shows (``direct`` in runs saved before)."""
     return row.get("shown", row["direct"])[name]
 
 
 def estimate_ratio(row, name, reference):
     """The solver's error estimate over the true error of its sensor (>= 1: it bounds it)."""
-    error = abs(np.mean(shown(row, name)) - reference)
+    error = abs(np.mean(shown_value(row, name)) - reference)
     return float(np.mean(row["error_estimate"][name]) / error) if error else float("nan")
 
 
@@ -274,9 +274,9 @@ def render(data, kinds=None):
     sweeps = {}
     for name in SOURCES:
         truth = ref[name]["value"]
-        hr_rows = [dict(r, error=sensor_error(shown(r, name), truth),
+        hr_rows = [dict(r, error=sensor_error(shown_value(r, name), truth),
                         ratio=estimate_ratio(r, name, truth)) for r in data["hr"]]
-        imp_rows = [dict(r, error=sensor_error(shown(r, name), truth),
+        imp_rows = [dict(r, error=sensor_error(shown_value(r, name), truth),
                          ratio=estimate_ratio(r, name, truth))
                     for r in data["importance"][name]]
         sweeps[name] = (hr_rows, imp_rows)
