@@ -43,8 +43,6 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
-from vtkmodules.util.numpy_support import vtk_to_numpy
-from vtkmodules.vtkCommonCore import vtkObject
 
 from .config import TOLERANCES
 from .errors import SceneError, SceneWarning
@@ -377,6 +375,8 @@ def _mesh_file(table, memory_budget_mb):
     file = _beside(table, "mesh", name, MESH_FORMATS)
     if file.suffix.lower() == ".mgf":  # all its faces; its materials are not used
         return mgf_geometry(file, memory_budget_mb)
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
     data = _read_polydata(file)
     if data is None or data.GetNumberOfPolys() == 0:
         raise table.error("mesh", f"{name!r} cannot be read as a mesh, or has no faces")
@@ -413,6 +413,7 @@ def _read_polydata(file):
     """The mesh in ``file`` as pyvista PolyData, or None if VTK cannot read it."""
     # imported here: pyvista takes seconds to import, and most scenes have no mesh file
     import pyvista as pv
+    from vtkmodules.vtkCommonCore import vtkObject
 
     shown = vtkObject.GetGlobalWarningDisplay()
     # VTK prints a bad file's errors over several lines; the caller raises one SceneError.

@@ -16,6 +16,7 @@ import numpy as np
 from .config import DEFAULT_TOL
 from .errors import NonFiniteError
 from .scene import source_record
+from .vtp import polydata_bytes
 
 
 @dataclass
@@ -148,6 +149,50 @@ class Solution:
                 "irradiance": self.H, "area": self.area, "level": h.level[self.leaves],
                 "surface": self.surface, "element": self.leaves, **self.fields}
 
+    def leaf_cells(self):
+        """The leaves as polygon cells: one point per corner of each leaf.
+
+        Returns
+        -------
+        points : (4 n_l, 3) float64, m
+            Four per leaf (a triangle's fourth unused).
+        offsets : (n_l,) int64
+            End of each leaf's point ids in ``connectivity``.
+        connectivity : (k,) int64
+        """
+        poly = self.hierarchy.vertices[self.leaves]
+        sizes = np.where(self.hierarchy.is_tri[self.leaves], 3, 4)
+        corners = 4 * np.arange(len(poly))[:, None] + np.arange(4)
+        return (poly.reshape(-1, 3), np.cumsum(sizes),
+                corners[np.arange(4) < sizes[:, None]].astype(np.int64))
+
+    def link_lines(self, links_max=None):
+        """The links as line cells between element centroids.
+
+        Parameters
+        ----------
+        links_max : int, optional
+            Keep only the links of largest error.
+
+        Returns
+        -------
+        points : (2 k, 3) float64, m
+            Receiver then source centroid of each kept link.
+        offsets : (k,) int64
+        connectivity : (2 k,) int64
+        cell_data : dict of str to (k,) float64
+            ``form_factor``, ``error`` (0 without sensors) and ``visibility``.
+        """
+        links = self.links
+        error = np.zeros(len(links)) if self.link_error is None else self.link_error
+        keep = np.argsort(error)[::-1][:links_max] if links_max else np.arange(len(links))
+        c = self.hierarchy.centroid
+        points = np.stack([c[links.receiver[keep]], c[links.source[keep]]], axis=1)
+        return (points.reshape(-1, 3), 2 * np.arange(1, len(keep) + 1, dtype=np.int64),
+                np.arange(2 * len(keep), dtype=np.int64),
+                {"form_factor": links.F[keep], "error": error[keep],
+                 "visibility": links.V[keep]})
+
     def to_polydata(self):
         """The leaves as a ``pyvista.PolyData``, one polygon cell per leaf, metres.
 
@@ -159,13 +204,8 @@ class Solution:
         """
         import pyvista as pv
 
-        poly = self.hierarchy.vertices[self.leaves]
-        n = len(poly)
-        is_tri = self.hierarchy.is_tri[self.leaves]
-        cells = np.column_stack([np.where(is_tri, 3, 4), 4 * np.arange(n)[:, None] + np.arange(4)])
-        mask = np.ones_like(cells, bool)
-        mask[is_tri, 4] = False
-        mesh = pv.PolyData(poly.reshape(-1, 3), faces=cells[mask])
+        points, offsets, connectivity = self.leaf_cells()
+        mesh = pv.PolyData(points, faces=_padded(offsets, connectivity))
         for name, values in self.cell_arrays().items():
             mesh.cell_data[name] = values
         mesh.field_data.update(names_field([s.name for s in self.scene.surfaces]))
@@ -186,17 +226,10 @@ class Solution:
         """
         import pyvista as pv
 
-        links = self.links
-        error = np.zeros(len(links)) if self.link_error is None else self.link_error
-        keep = np.argsort(error)[::-1][:links_max] if links_max else np.arange(len(links))
-        c = self.hierarchy.centroid
-        points = np.stack([c[links.receiver[keep]], c[links.source[keep]]], axis=1)
-        lines = np.column_stack([np.full(len(keep), 2), 2 * np.arange(len(keep)),
-                                 2 * np.arange(len(keep)) + 1])
-        mesh = pv.PolyData(points.reshape(-1, 3), lines=lines.ravel())
-        mesh.cell_data["form_factor"] = links.F[keep]
-        mesh.cell_data["error"] = error[keep]
-        mesh.cell_data["visibility"] = links.V[keep]
+        points, offsets, connectivity, cell_data = self.link_lines(links_max)
+        mesh = pv.PolyData(points, lines=_padded(offsets, connectivity))
+        for name, values in cell_data.items():
+            mesh.cell_data[name] = values
         return mesh
 
     def save(self, folder, links_max=None):
@@ -231,10 +264,11 @@ class Solution:
             The folder cannot be written, or has too little free space; the
             message names the file.
         """
-        contents = {"solution.vtp": vtk_bytes(self.to_polydata()),
+        names = names_field([s.name for s in self.scene.surfaces])
+        contents = {"solution.vtp": polydata_bytes(*self.leaf_cells(), self.cell_arrays(), names),
                     "stats.json": json_bytes(self.stats)}
         if self.link_error is not None:
-            contents["links.vtp"] = vtk_bytes(self.links_polydata(links_max))
+            contents["links.vtp"] = polydata_bytes(*self.link_lines(links_max), cells="Lines")
         for name, image in self.images.items():
             contents[f"image_{name}.npy"] = npy_bytes(image)
         return write_solution_folder(Path(folder), contents)
@@ -323,20 +357,10 @@ def names_from_field(field_data):
     return [raw[a:b].decode("utf-8", "surrogatepass") for a, b in zip(offsets[:-1], offsets[1:])]
 
 
-def vtk_bytes(mesh):
-    """A PolyData as the bytes of a .vtp file, made in memory.
-
-    VTK's file writer crashes the process on a full disk (SIGSEGV inside
-    the writer); written to a string, the disk is Python's to write.
-    """
-    from vtkmodules.vtkIOXML import vtkXMLPolyDataWriter
-
-    writer = vtkXMLPolyDataWriter()
-    writer.SetInputData(mesh)
-    writer.SetWriteToOutputString(True)
-    if not writer.Write():
-        raise OSError("VTK could not encode the solution as a .vtp file")
-    return writer.GetOutputString().encode("ascii")  # appended data is base64
+def _padded(offsets, connectivity):
+    """Cells in pyvista's padded form, each cell's point count before its ids: (c + k,) int64."""
+    sizes = np.diff(offsets, prepend=0)
+    return np.insert(connectivity, offsets - sizes, sizes)
 
 
 def npy_bytes(array):
