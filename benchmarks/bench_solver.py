@@ -224,8 +224,8 @@ def bench_cornell(quick):
             ["time_s.total", f"{total:.3f} s"]]
     rows += [[f"time_s.{k}", f"{v:.3f} s ({100 * v / wall:.0f}% of wall)"]
              for k, v in phases.items() if k != "total"]
-    rows += [["total - named phases (error, transport build, bookkeeping)",
-              f"{total - named:.3f} s ({100 * (total - named) / wall:.0f}% of wall)"],
+    rows += [["total - phases (0 within rounding: time_s.other is the time outside them)",
+              f"{total - named:.3f} s"],
              ["wall - time_s.total (work after the timer's report)",
               f"{wall - total:.3f} s ({100 * (wall - total) / wall:.0f}% of wall)"],
              ["wall of each run", ", ".join(f"{r['wall']:.3f}" for r in runs) + " s"],

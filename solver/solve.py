@@ -113,9 +113,10 @@ def solve_radiosity(state, rtol=None):
         Leaf radiosity; ``state.B_elements`` gets it pulled to every element.
     """
     h = state.h
-    T = Transport.build(h, state.links, state.rho, enclosed=leaf_enclosure(state),
-                        previous=state.clusters, occluders=state.occluders, rng=state.rng,
-                        E_surface=state.E)
+    with state.timer("transport"):
+        T = Transport.build(h, state.links, state.rho, enclosed=leaf_enclosure(state),
+                            previous=state.clusters, occluders=state.occluders, rng=state.rng,
+                            E_surface=state.E)
     state.clusters = T.clusters
     E_leaf = state.E[state.h.surface[T.leaves]]
     with state.timer("solve"):
@@ -249,9 +250,10 @@ def pass_error(state, T, B):
         state.sensors.pass_importance = S, I
         importance, oracle = state.I_elements, config.oracle
         threshold = tol * float((T.leaf_area * S) @ B.mean(axis=1))
-    error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
-    return error, threshold, contact_error(h, state.links, T, state.B_elements, state.contact,
-                                           importance).mean(axis=1)
+    with state.timer("error"):
+        error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
+        return error, threshold, contact_error(h, state.links, T, state.B_elements,
+                                               state.contact, importance).mean(axis=1)
 
 
 def refine_loop(state, min_area, on_pass=None):
@@ -267,10 +269,11 @@ def refine_loop(state, min_area, on_pass=None):
             T, B = solve_radiosity(state, _pass_rtol(config))
             error, threshold, element_error = pass_error(state, T, B)
             if on_pass is not None:
-                snapshot = Solution.from_state(state.scene, config, state, T, B)
-                snapshot.stats.update(solve_stats(state, T))
-                if state.sensors.pass_importance is not None:
-                    attach_importance(snapshot, state, T, *state.sensors.pass_importance)
+                with state.timer("results"):
+                    snapshot = Solution.from_state(state.scene, config, state, T, B)
+                    snapshot.stats.update(solve_stats(state, T))
+                    if state.sensors.pass_importance is not None:
+                        attach_importance(snapshot, state, T, *state.sensors.pass_importance)
                 on_pass(snapshot)
             with state.timer("links"):
                 state.links, report = refine(state.h, state.links, error, threshold,
@@ -335,15 +338,17 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
     >>> solution = solve(load_scene("data/cornell.toml"), method="hr")  # doctest: +SKIP
     >>> solution.save("out/cornell")  # doctest: +SKIP
     """
-    given = {name: value for name, value in (("method", method), ("tol", tol))
-             if value is not None}
-    config = configure(config, **given, **settings)
-    budget = memory.MemoryBudget(config.memory_budget_mb)
-    config = batch_config(config, budget)
-    if not isinstance(scene, Scene):
-        raise SceneError("<code>", f"solve needs a solver.Scene, not {type(scene).__name__}")
-    check_sources(budget, select_sources(scene, config), config.subpixels)
-    state = prepare_state(scene, config, budget)
+    timer = PhaseTimer()
+    with timer("prepare"):
+        given = {name: value for name, value in (("method", method), ("tol", tol))
+                 if value is not None}
+        config = configure(config, **given, **settings)
+        budget = memory.MemoryBudget(config.memory_budget_mb)
+        config = batch_config(config, budget)
+        if not isinstance(scene, Scene):
+            raise SceneError("<code>", f"solve needs a solver.Scene, not {type(scene).__name__}")
+        check_sources(budget, select_sources(scene, config), config.subpixels)
+        state = prepare_state(scene, config, budget, timer)
     h = state.h
     min_area = (config.min_area if config.min_area is not None
                 else config.min_area_fraction * float(h.area.sum()))
@@ -357,14 +362,16 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, **settings):
         refine_loop(state, min_area, on_pass)
     # Solution.transport keeps the operator solved with
     T, B = solve_radiosity(state)
-    solution = Solution.from_state(state.scene, config, state, T, B)
-    if state.sensors.sources:
-        add_sensors(solution, state, T, B)  # its parts time themselves: no phase overlaps
-    solution.stats.update(solve_stats(state, T))
+    with timer("results"):
+        # the sensors' parts are timed as theirs (importance, solve, gather) inside this
+        solution = Solution.from_state(state.scene, config, state, T, B)
+        if state.sensors.sources:
+            add_sensors(solution, state, T, B)
+        solution.stats.update(solve_stats(state, T))
     return solution
 
 
-def prepare_state(scene, config, budget=None):
+def prepare_state(scene, config, budget=None, timer=None):
     """The state a solve starts from: the prepared scene, its root (or cluster)
     hierarchy, the occluders, the materials and the importance sources.
 
@@ -374,6 +381,8 @@ def prepare_state(scene, config, budget=None):
     config : SolverConfig
     budget : MemoryBudget, optional
         What the solve may allocate (``solver.budget``); None: ``config.memory_budget_mb``.
+    timer : PhaseTimer, optional
+        The solve's, started before its checks; None: a new one.
 
     Returns
     -------
@@ -386,7 +395,7 @@ def prepare_state(scene, config, budget=None):
         Method "importance" with no importance source.
     """
     budget = budget or memory.MemoryBudget(config.memory_budget_mb)
-    timer = PhaseTimer()
+    timer = timer or PhaseTimer()
     with timer("prepare"):
         prepared, _ = prepare_scene(scene)
         rho, E = materials(prepared, config.grey_channels)

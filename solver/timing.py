@@ -8,32 +8,55 @@ from contextlib import contextmanager
 
 
 class PhaseTimer:
-    """Accumulates wall seconds per named phase.
+    """Wall seconds per named phase, each second charged to exactly one phase.
+
+    A phase opened inside another takes the time until it closes from the outer
+    one (exclusive time), and time while no phase is open is ``other``: the
+    phases of ``report`` add up to its total whatever nests in what.
+
+    Parameters
+    ----------
+    clock : callable, optional
+        Seconds as a float; ``time.perf_counter`` unless a test gives its own.
 
     Examples
     --------
     >>> timer = PhaseTimer()
     >>> with timer("solve"):
-    ...     pass
-    >>> sorted(timer.seconds)
-    ['solve']
+    ...     with timer("importance"):
+    ...         pass
+    >>> sorted(timer.report())
+    ['importance', 'other', 'solve', 'total']
     """
 
-    def __init__(self):
+    def __init__(self, clock=time.perf_counter):
+        self.clock = clock
         self.seconds = defaultdict(float)
-        self.start = time.perf_counter()
+        self.open = []
+        self.start = self.mark = clock()
+
+    def _charge(self):
+        """Give the seconds since the last change to the innermost open phase."""
+        now = self.clock()
+        self.seconds[self.open[-1] if self.open else "other"] += now - self.mark
+        self.mark = now
 
     @contextmanager
     def __call__(self, phase):
-        t0 = time.perf_counter()
+        self._charge()
+        self.open.append(phase)
         try:
             yield
         finally:
-            self.seconds[phase] += time.perf_counter() - t0
+            self._charge()
+            self.open.pop()
 
     def report(self):
-        """{"total": s, phase: s, ...} rounded to milliseconds."""
-        out = {"total": time.perf_counter() - self.start, **self.seconds}
+        """{"total": s, phase: s, ..., "other": s} in milliseconds' rounding (each of
+        the phases to 0.5 ms, so they add up to the total within 0.5 ms per phase)."""
+        self._charge()
+        out = {"total": self.mark - self.start, **self.seconds}
+        out.setdefault("other", 0.0)
         return {k: round(v, 3) for k, v in out.items()}
 
 
