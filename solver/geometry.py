@@ -8,6 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Points of one ``random_points`` call from which the compiled loop
+#: (``solver.compiled``) draws them: numpy's temporaries take 10 times the time
+#: of the random numbers, but importing numba costs more than a small call.
+COMPILED_POINTS = 1_000_000
+
 
 def cross(a, b):
     """Cross products of broadcast (..., 3) arrays, component by component.
@@ -190,17 +195,48 @@ def random_points(poly, count, rng, shrink=0.0, dtype=np.float64, index=None):
     cumulative = np.cumsum(fan, axis=1)
     rows = np.arange(len(poly)) if index is None else np.asarray(index)
     u, v, pick = rng.random((3, len(rows), count), dtype=dtype)
+    shrink = np.broadcast_to(np.asarray(shrink, dtype=dtype).reshape(-1), (len(rows),))
+    points = points_in_fans
+    if u.size >= COMPILED_POINTS:
+        from . import compiled
+
+        points = compiled.points_in_fans
+    return points(v0.astype(dtype), edges.astype(dtype), cumulative, rows, u, v, pick, shrink)
+
+
+def points_in_fans(v0, edges, cumulative, rows, u, v, pick, shrink):
+    """Points of polygons' fan triangles from uniform numbers, for ``random_points``.
+
+    Parameters
+    ----------
+    v0 : (n, 3) float32 or float64, m
+        Each polygon's first vertex.
+    edges : (n, k - 1, 3), v0's dtype, m
+        The other vertices less v0.
+    cumulative : (n, k - 2) float64, m^2
+        Running sums of twice the fan triangles' areas.
+    rows : (m,) int64
+        The polygon of each row of points.
+    u, v, pick : (m, count), v0's dtype
+        Uniform numbers in [0, 1): the barycentric pair, and the one that picks
+        a fan triangle with its share of the area.
+    shrink : (m,), v0's dtype
+        Each fan triangle shrunk about its centroid by this fraction.
+
+    Returns
+    -------
+    (m, count, 3), v0's dtype, m
+    """
     flip = u + v > 1
     u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
-    shrink = np.asarray(shrink, dtype=dtype).reshape(-1, 1)
+    shrink = shrink[:, None]
     u, v = (1 - shrink) * u + shrink / 3, (1 - shrink) * v + shrink / 3
     # fan triangle t = (v0, v_t+1, v_t+2), picked with its share of the area
     c = cumulative[rows]
     t = (pick[..., None] * c[:, None, -1:] > c[:, None, :]).sum(axis=2)
-    t = np.minimum(t, fan.shape[1] - 1)
-    e = edges.astype(dtype)
+    t = np.minimum(t, cumulative.shape[1] - 1)
     r = rows[:, None]
-    return v0.astype(dtype)[r] + u[..., None] * e[r, t] + v[..., None] * e[r, t + 1]
+    return v0[r] + u[..., None] * edges[r, t] + v[..., None] * edges[r, t + 1]
 
 
 def distance_to_polygon(points, poly):
