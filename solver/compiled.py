@@ -45,3 +45,53 @@ def points_in_fans(v0, edges, cumulative, rows, u, v, pick, shrink):
                                                     shrink))
     _points_in_fans(*contiguous, out)
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _clip_to_front(poly, point, normal, clipped, straddles):
+    L, k = poly.shape[0], poly.shape[1]
+    d = np.empty(k)
+    candidate = np.empty((2 * k, 3))
+    valid = np.empty(2 * k, np.bool_)
+    for row in range(L):
+        behind = False
+        for j in range(k):
+            d[j] = ((poly[row, j, 0] - point[row, 0]) * normal[row, 0]
+                    + (poly[row, j, 1] - point[row, 1]) * normal[row, 1]
+                    + (poly[row, j, 2] - point[row, 2]) * normal[row, 2])
+            behind |= d[j] <= 0
+        straddles[row] = behind
+        if not behind:
+            for q in range(2 * k):
+                clipped[row, q] = poly[row, min(q, k - 1)]
+            continue
+        # clip_above_plane: each vertex if in front, then the cut of its edge if it crosses
+        last = -1
+        for j in range(k):
+            nxt = j + 1 if j + 1 < k else 0
+            crosses = (d[j] > 0) != (d[nxt] > 0)
+            t = d[j] / (d[j] - d[nxt]) if crosses else d[j]
+            for c in range(3):
+                candidate[2 * j, c] = poly[row, j, c]
+                candidate[2 * j + 1, c] = poly[row, j, c] + t * (poly[row, nxt, c]
+                                                                 - poly[row, j, c])
+            valid[2 * j], valid[2 * j + 1] = d[j] > 0, crosses
+            last = 2 * j if d[j] > 0 else last
+            last = 2 * j + 1 if crosses else last
+        # a dropped row repeats the kept one before it, the leading ones the last kept
+        at = max(last, 0)
+        for q in range(2 * k):
+            at = q if valid[q] else at
+            clipped[row, q] = candidate[at]
+
+
+def clip_to_front(poly, point, normal):
+    """``form_factors.clip_to_front`` as one loop over the polygons.
+
+    Parameters and returns as ``form_factors.clip_to_front``.
+    """
+    poly, point, normal = (np.ascontiguousarray(a, np.float64) for a in (poly, point, normal))
+    clipped = np.empty((poly.shape[0], 2 * poly.shape[1], 3))
+    straddles = np.empty(poly.shape[0], np.bool_)
+    _clip_to_front(poly, point, normal, clipped, straddles)
+    return clipped, straddles

@@ -16,6 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 
+#: Polygon vertices (L * k) of one ``clip_to_front`` call from which the compiled
+#: loop (``solver.compiled``) clips them: numpy's masks, copies and fancy indexing
+#: took 11% of an office2 solve, but importing numba costs more than a small call.
+COMPILED_VERTICES = 400_000
+
 
 def clip_above_plane(poly, point, normal):
     """Clip convex polygons to the open half-space in front of a plane.
@@ -98,6 +103,10 @@ def clip_to_front(poly, point, normal):
     straddles : (L,) bool
         Where the plane cut the polygon (or it lies wholly behind).
     """
+    if poly.shape[0] * poly.shape[1] >= COMPILED_VERTICES:
+        from . import compiled
+
+        return compiled.clip_to_front(poly, point, normal)
     height = np.einsum("lkj,lj->lk", poly - point[:, None, :], normal)
     straddles = (height <= 0).any(axis=1)
     k = poly.shape[1]

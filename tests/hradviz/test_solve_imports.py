@@ -15,8 +15,10 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-#: top-level packages the solve path must not import
-FORBIDDEN = ("pyvista", "vtkmodules", "vtk", "dask", "matplotlib", "PIL", "imageio")
+#: top-level packages the solve path must not import; numba only for calls big enough to
+#: repay its import (``geometry.COMPILED_POINTS``), none in this small scene
+FORBIDDEN = ("pyvista", "vtkmodules", "vtk", "dask", "matplotlib", "PIL", "imageio", "numba",
+             "llvmlite")
 
 PROGRAM = """
 import json, sys

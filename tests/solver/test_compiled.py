@@ -1,6 +1,8 @@
 """The compiled kernels (``solver.compiled``) equal their numpy references.
 
-Same inputs, the same random numbers. ``points_in_fans`` in float64 is held to
+Same inputs, the same random numbers. ``clip_to_front`` is held to rtol 1e-12
+(the same arithmetic; a height within rounding of 0 could flip a vertex, and the
+random planes put none there). ``points_in_fans`` in float64 is held to
 rtol 1e-12 (the same products and sums, maybe fused differently), in float32
 to 2 ulp of the coordinates' scale (atol 2.4e-7 m on a unit polygon): float32
 rounding of each product is where a fused multiply-add may differ.
@@ -11,7 +13,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from solver import geometry
+from solver import form_factors, geometry
 
 compiled = pytest.importorskip("solver.compiled")
 
@@ -79,3 +81,42 @@ def test_a_large_call_goes_through_the_compiled_kernel(monkeypatch):
     got = geometry.random_points(poly, 8, np.random.default_rng(5), 1e-4)
     assert calls == [(40, 8)]
     assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+
+
+def _reference_clip(poly, point, normal, monkeypatch):
+    monkeypatch.setattr(form_factors, "COMPILED_VERTICES", np.inf)
+    return form_factors.clip_to_front(poly, point, normal)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_clip_to_front_equals_the_numpy_reference(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    poly = _polygons(rng, 400)
+    point = poly.mean(axis=1) + rng.normal(scale=0.3, size=(400, 3))
+    normal = rng.normal(size=(400, 3))
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    point[:50] -= 10 * normal[:50]  # wholly in front
+    point[50:100] += 10 * normal[50:100]  # wholly behind
+    clipped, straddles = _reference_clip(poly, point, normal, monkeypatch)
+    assert not straddles[:50].any() and straddles[50:100].all() and not straddles[100:].all()
+    got_clipped, got_straddles = compiled.clip_to_front(poly, point, normal)
+    np.testing.assert_array_equal(got_straddles, straddles)
+    assert_allclose(got_clipped, clipped, rtol=1e-12, atol=1e-15)
+
+
+def test_a_large_clip_goes_through_the_compiled_kernel(monkeypatch):
+    rng = np.random.default_rng(6)
+    poly = _polygons(rng, 30)
+    point, normal = poly.mean(axis=1), np.tile([0.0, 0.0, 1.0], (30, 1))
+    expected = _reference_clip(poly, point, normal, monkeypatch)
+    calls, kernel = [], compiled.clip_to_front
+
+    def counted(*args):
+        calls.append(len(args[0]))
+        return kernel(*args)
+    monkeypatch.setattr(compiled, "clip_to_front", counted)
+    monkeypatch.setattr(form_factors, "COMPILED_VERTICES", 30 * 4)
+    got = form_factors.clip_to_front(poly, point, normal)
+    assert calls == [30]
+    for a, b in zip(got, expected):
+        assert_allclose(a, b, rtol=1e-12, atol=1e-15)
