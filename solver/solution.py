@@ -220,18 +220,8 @@ class Solution:
         return mesh
 
     def links_polydata(self, links_max=None):
-        """The links as lines between element centroids, metres.
-
-        Parameters
-        ----------
-        links_max : int, optional
-            Keep only the links of largest error.
-
-        Returns
-        -------
-        pyvista.PolyData
-            Cell arrays ``form_factor``, ``error`` (0 without sensors) and ``visibility``.
-        """
+        """``link_lines(links_max)`` as a ``pyvista.PolyData`` of lines, metres, with its
+        cell arrays."""
         import pyvista as pv
 
         points, offsets, connectivity, cell_data = self.link_lines(links_max)
