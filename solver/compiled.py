@@ -3,8 +3,9 @@
 Each kernel takes the arguments of its numpy reference and returns what it
 returns; the reference stays the tested definition
 (``tests/solver/test_compiled.py`` holds them equal on the same random
-numbers). Importing numba costs 1.6-1.8 s here at load 5 (3.5-3.8 s at load 12), more than the whole solve of a
-small scene, so only a call big enough to repay it imports this module
+numbers). Importing numba costs 1.6-1.8 s here at load 5 (3.5-3.8 s at load
+12), more than the whole solve of a small scene, so only a call big enough to
+repay it imports this module
 (``geometry.COMPILED_POINTS``); ``cache=True`` keeps the machine code beside
 this file, so later processes load it instead of compiling it again.
 """
