@@ -13,6 +13,7 @@ from solver.errors import ConfigError
 from solver.form_factors import point_to_polygon
 from solver.scene import Camera, Scene, ViewVolume
 from solver.views import gather_views, view_cameras
+from tests.solver.test_final_gather import LIGHT_COLUMNS, LIGHT_ROWS, light_in_view
 
 
 def camera(name, eye, target, resolution=(16, 12), fov=40.0):
@@ -77,7 +78,32 @@ def test_a_view_pixel_is_rho_E_F_at_the_point_seen():
     assert_allclose(sol.images["view"][..., 0].ravel(), expected, rtol=1e-6)
 
 
-def test_a_view_inside_the_furnace_sees_E_over_one_minus_rho():
+def test_more_cells_per_pixel_cover_a_light_edge_closer():
+    # a black square light (E = 1) 2 m in front of a view, parallel to its image
+    # (test_final_gather's): each pixel's radiance is E / pi times the share of it the
+    # light covers, exactly known.
+    # Jittered cells estimate that share where an edge crosses a pixel: at 2 x 2 cells a
+    # cell is all or nothing, at 8 x 8 the edge's cells are a quarter as wide and four
+    # times as many: the error's RMS over the image 4.8-5.4x smaller at seeds 0-2
+    scene, _ = light_in_view()
+    view = replace(scene.importance[0], name="view")
+    width, height = view.resolution
+    sol = solve(replace(scene, importance=()), method="hr", tol=1e9)
+
+    def overlap(lo_hi, n):
+        return np.clip(np.minimum(lo_hi[1], np.arange(n) + 1) - np.maximum(lo_hi[0], np.arange(n)),
+                       0, 1)
+    share = overlap(LIGHT_ROWS, height)[:, None] * overlap(LIGHT_COLUMNS, width)
+    error = {s: gather_views(sol, [view], subpixels=s)["view"][..., 0] * np.pi - share
+             for s in (2, 8)}
+    rms = {s: np.sqrt(np.mean(e ** 2)) for s, e in error.items()}
+    assert rms[8] < rms[2] / 4, rms
+    # the light's 876.4 pixels within 1 (0.3 at seeds 0-2)
+    assert_allclose(error[8].sum(), 0.0, atol=1.0)
+
+
+@pytest.mark.parametrize("subpixels", [None, 4])
+def test_a_view_inside_the_furnace_sees_E_over_one_minus_rho(subpixels):
     # every face emits E = 1 W/m^2 with rho = 0.9: the radiance everywhere is
     # E / (pi (1 - rho)); the audience volume's importance is not the view's camera
     scene = load_scene("data/furnace.toml")
@@ -85,11 +111,11 @@ def test_a_view_inside_the_furnace_sees_E_over_one_minus_rho():
                         None, None, 2000)
     view = Camera("view", np.array([0.5, 0.2, 0.35]), np.array([0.6, 1.5, 0.2]),
                   np.array([0.0, 0.0, 1.0]), 80.0, (24, 16))
-    sol = solve(replace(scene, importance=(volume,)), method="importance", tol=0.05,
-                views=[view])
+    sol = solve(replace(scene, importance=(volume,)), method="importance", tol=0.05)
+    gather_views(sol, [view], subpixels)
     # exact but for rounding (1e-8 at seeds 0-2): every indirect ray finds B - E = 9 on
     # the leaves it meets, and the closed-form point factors from a point to the faces
-    # of a closed box sum to 1
+    # of a closed box sum to 1 (at 4 x 4 cells smoothed on every other cell and read back)
     assert_allclose(sol.images["view"], 10.0 / np.pi, rtol=1e-6)
 
 
@@ -124,6 +150,8 @@ def test_an_on_pass_snapshot_gathers_while_its_hook_runs_only():
     ([SEEN], "'camera', an importance source"),
     ([replace(SEEN, name="a"), replace(SEEN, name="a")], "camera 'a' twice"),
     (["camera"], "must hold Camera or CameraPath, not str"),
+    ([ViewVolume("seats", np.zeros(3), np.ones(3), None, None, 10)],
+     "must hold Camera or CameraPath, not ViewVolume"),
 ])
 def test_bad_views_are_refused_before_the_solve(views, message):
     with pytest.raises(ConfigError, match=message):
