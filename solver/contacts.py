@@ -93,7 +93,7 @@ def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18, hover=0.0)
     if twin is not None:
         roots = roots[(twin[roots] < 0) | (roots < twin[roots])]
     parts = [ContactSegments.empty(tol)]
-    ri_all, ti_all = _near_pairs(h, roots, triangles, tol)
+    ri_all, ti_all = _near_pairs(h, roots, triangles, tol, max_pairs)
     for lo in range(0, len(ri_all), max_pairs):
         r, ti = ri_all[lo:lo + max_pairs], ti_all[lo:lo + max_pairs]
         # the pairs whose triangle reaches both sides of the root's plane, or
@@ -141,20 +141,25 @@ def _hover_segments(h, r, tri, s, tol, hover):
     return ContactSegments(r[once], a[once], b[once], tol)
 
 
-def _near_pairs(h, roots, triangles, tol):
+def _near_pairs(h, roots, triangles, tol, max_pairs):
     """(root, triangle) pairs whose bounding spheres meet: (p,) int64 twice.
 
     k-d trees of root and triangle centres per octave of radius, paired by
     ``sparse_distance_matrix`` within the two octaves' largest radii, keep
     the test near-linear in the faces (graz: 28k roots x 27k triangles
     tested pairwise took 80 s), while a few walls do not widen every query.
+    Up to ``max_pairs`` pairs are tested all at once instead: importing
+    scipy.spatial alone takes 0.4-0.8 s, a tenth of a small scene's solve.
     """
-    from scipy.spatial import cKDTree
-
     centre = triangles.mean(axis=1)
     t_radius = np.linalg.norm(triangles - centre[:, None], axis=2).max(axis=1)
     r_centre = h.centroid[roots]
     r_radius = np.linalg.norm(h.vertices[roots] - r_centre[:, None], axis=2).max(axis=1)
+    if len(roots) * len(triangles) <= max_pairs:
+        gap = np.linalg.norm(r_centre[:, None] - centre[None], axis=2)
+        ri, ti = np.nonzero(gap <= r_radius[:, None] + t_radius[None] + tol)
+        return roots[ri], ti
+    from scipy.spatial import cKDTree
 
     def octaves(radius):
         key = np.floor(np.log2(np.maximum(radius, tol + 1e-300))).astype(np.int64)

@@ -85,6 +85,20 @@ def test_both_sides_of_a_two_sided_floor_share_its_contact_lines():
     np.testing.assert_allclose(shared.a[order[1]], plain.a[order[0]], atol=1e-12)
 
 
+@pytest.mark.parametrize("z0, z1", [(0.0, 1.0), (-0.5, 0.5)])
+def test_pairs_tested_at_once_give_the_segments_the_k_d_trees_give(z0, z1):
+    h, tris, _ = room_with_box(z0, z1)
+    # max_pairs 1: every (root, triangle) pair goes through the k-d trees
+    at_once, trees = (contact_segments(h, tris.triangles, TOL, max_pairs=m)
+                      for m in (1 << 18, 1))
+    assert len(at_once) > 0
+
+    def rows(s):
+        return np.unique(np.column_stack([s.root, s.a, s.b]), axis=0)
+    # the same triangles cut the same planes: the same arithmetic, to the last bit
+    np.testing.assert_array_equal(rows(at_once), rows(trees))
+
+
 def test_a_room_alone_has_no_contact_lines():
     h, tris, _ = room_with_box(1.0, 2.0)  # the box floats
     assert len(contact_segments(h, tris.triangles, TOL)) == 0
