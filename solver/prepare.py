@@ -20,7 +20,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-import pymeshlab
 
 from .config import TOLERANCES
 from .errors import SceneError
@@ -139,6 +138,10 @@ def prepare_surface(surface, diagonal, tolerances=TOLERANCES, path=IN_CODE):
     -------
     Surface, SurfaceReport
     """
+    # imported here, not with the module: 0.3 s that commands which never
+    # prepare a scene (plots of saved results) should not pay
+    import pymeshlab
+
     min_area = tolerances.min_face_area * diagonal ** 2
     tiny = area_normal(surface.vertices[surface.faces])[0] <= min_area
     if tiny.all():
@@ -190,6 +193,8 @@ def _triangles(meshes):
 
 def _clean(meshes, merge_distance):
     """Run the cleaning filters on the current mesh; returns what each removed."""
+    import pymeshlab
+
     faces0, vertices0 = _size(meshes)
     meshes.meshing_merge_close_vertices(threshold=pymeshlab.PureValue(merge_distance))
     faces1, vertices1 = _size(meshes)
