@@ -56,10 +56,94 @@ def view_spec(name):
     return ("mgf", (str(MGF / f"{name}.mgf"), sides, eye, target, near))
 
 
+# the image blocks of the spread (pixels a side), and the blocks left out as too dark to
+# measure: those whose traced mean is below this share of the mean over all blocks
+BLOCK = 5
+SIGNAL = 0.1
+
+
 def sensor_error(direct, reference):
     """Mean over RGB of |direct - reference| / reference."""
     d, r = np.asarray(direct, float), np.asarray(reference, float)
     return float(np.mean(np.abs(d - r) / r))
+
+
+def block_means(image, block=BLOCK):
+    """Means of ``block`` x ``block`` pixels of an image's mean over its channels.
+
+    Parameters
+    ----------
+    image : (h, w, c) float64, W/(m^2 sr)
+    block : int
+        Pixels a side; the rows and columns past the last whole block are left out.
+
+    Returns
+    -------
+    (h // block, w // block) float64, W/(m^2 sr)
+    """
+    grey = np.asarray(image, float).mean(axis=-1)
+    rows, columns = (size - size % block for size in grey.shape)
+    return grey[:rows, :columns].reshape(rows // block, block, columns // block,
+                                         block).mean(axis=(1, 3))
+
+
+def block_spread(image, traced, other):
+    """How far an image's block ratios to a traced image spread, and the tracer's own.
+
+    Over the ``BLOCK`` x ``BLOCK`` blocks where both traced images have signal
+    (each block's mean at least ``SIGNAL`` times the traced image's mean
+    block), the standard deviation of log(image / traced), and that of
+    log(other / traced) for the second, independent traced image of as many
+    paths: the spread two path tracers show by noise alone. A log ratio's
+    standard deviation is the relative spread to first order, and does not
+    count a bias common to all blocks (``sensor_error`` does).
+
+    Parameters
+    ----------
+    image, traced, other : (h, w, c) float64, W/(m^2 sr)
+
+    Returns
+    -------
+    spread, traced_spread : float
+        Standard deviations of the natural log of the ratios.
+    blocks : int
+        Blocks with signal.
+    """
+    a, t, o = (block_means(x) for x in (image, traced, other))
+    keep = np.minimum(t, o) >= SIGNAL * t.mean()
+    # a block the solution leaves black where the tracer sees light counts, as a ratio
+    # of 1e-6, rather than dropping out of the measure
+    ratio = np.maximum(a[keep], 1e-6 * t[keep]) / t[keep]
+    return float(np.std(np.log(ratio))), float(np.std(np.log(o[keep] / t[keep]))), int(keep.sum())
+
+
+def accuracy(run, folder):
+    """The accuracy columns of a solve of a scene's view against its references.
+
+    Parameters
+    ----------
+    run : dict
+        ``run_scene``'s result: ``sensors["view"]`` and ``images["view"]``.
+    folder : pathlib.Path
+        The scene's references (``make_references``).
+
+    Returns
+    -------
+    list of str
+        The ``<S,B>`` and the final gather's errors, % (the reference's
+        relative standard error), and the block spreads of the gathered and
+        of the second traced image, % (their ratio, the blocks).
+    """
+    ref = json.loads((folder / "reference.json").read_text())
+    sensor = run["sensors"]["view"]
+    spread = f" (± {100 * np.mean(np.divide(ref['stderr'], ref['mean'])):.2f})"
+    errors = [f"{100 * sensor_error(sensor[k], ref['mean']):.2f}{spread}"
+              for k in ("direct", "gathered")]
+    gathered, traced, blocks = block_spread(run["images"]["view"],
+                                            np.load(folder / "traced.npy"),
+                                            np.load(folder / "traced_other.npy"))
+    return [*errors, f"{100 * gathered:.1f} / {100 * traced:.1f} ({gathered / traced:.2f}x, "
+            f"{blocks} blocks)"]
 
 
 def run_scene(name, **settings):
@@ -73,12 +157,8 @@ def scaling(names, references=None, tol=None, seed=0):
     for name in names:
         r = runs[name] = run_scene(name, tol=tol, seed=seed)
         sensor = r["sensors"]["view"]
-        errors = ["-", "-"]
-        if references is not None:
-            ref = json.loads((Path(references) / name / "reference.json").read_text())
-            spread = f" (± {100 * np.mean(np.divide(ref['stderr'], ref['mean'])):.2f})"
-            errors = [f"{100 * sensor_error(sensor[k], ref['mean']):.2f}{spread}"
-                      for k in ("direct", "gathered")]
+        errors = (["-"] * 3 if references is None else
+                  accuracy(r, Path(references) / name))
         rows.append([name, f"{r['polygons']:,}", f"{r['roots']:,}", f"{r['links']:,}",
                      f"{r['leaves']:,}", f"{r['rays']:,}", r["passes"], f"{r['wall']:.1f}",
                      f"{r['peak_mb']:.0f}", f"{r['bytes_per_link']:.0f}",
@@ -93,7 +173,8 @@ def scaling(names, references=None, tol=None, seed=0):
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
                     "|<S,B>/<I,E> - 1|", "final gather", "<S,B> error % (± reference)",
-                    "final gather error %"], rows), ""]
+                    "final gather error %",
+                    "block spread % gathered / traced"], rows), ""]
     if len(runs) >= 2:
         faces = np.log([r["polygons"] for r in runs.values()])
         for key, label in (("wall", "time"), ("links", "links")):
@@ -126,30 +207,60 @@ def plot(runs, path, tol=None):
     figure.savefig(path, dpi=100)
 
 
-def make_references(names, out, samples=256, batch=64):
-    """Path-trace each scene's sensor into ``out/<name>/reference.json``.
+def _traced_image(scene, camera, seeds, batch):
+    """The mean of ``trace_sensor`` runs of ``batch`` paths per pixel, one per seed.
 
-    ``solver.path_tracing``: the exact sensor of the scene's diffuse model
-    with no elements, links or clusters in it, in batches of ``batch`` paths
-    per pixel (seeds 1, 2, ...) to bound memory; mean and standard error.
+    Returns
+    -------
+    image : (h, w, c) float64, W/(m^2 sr)
+    mean, stderr : (c,) float64, W/(m^2 sr)
+    paths, rays : int
     """
-    from bench_solver import build_scene
     from solver.path_tracing import trace_sensor
 
+    runs = [trace_sensor(scene, camera, samples=batch, seed=seed) for seed in seeds]
+    width, height = camera.resolution
+    image = np.mean([r.image for r in runs], axis=0).reshape(height, width, -1)
+    stderr = np.sqrt(np.sum([r.stderr ** 2 for r in runs], axis=0)) / len(runs)
+    return (image, image.mean(axis=(0, 1)), stderr, sum(r.paths for r in runs),
+            sum(r.rays for r in runs))
+
+
+def make_references(names, out, samples=256, batch=64):
+    """Path-trace each scene's view twice, independently, into ``out/<name>/``.
+
+    ``solver.path_tracing``: the exact sensor of the scene's diffuse model
+    with no elements, links or clusters in it. Two images of ``samples``
+    paths per pixel each, in runs of ``batch`` (seeds 1 to k for the first,
+    k + 1 to 2k for the second): ``traced.npy`` is the reference image,
+    ``traced_other.npy`` the second, whose block spread against the first
+    is the tracer's own (``block_spread``). ``reference.json`` holds the
+    sensor, the mean of the two (2 ``samples`` paths per pixel), and its
+    standard error.
+    """
+    from bench_solver import build_scene
+
+    from solver.solution import json_bytes, npy_bytes, write_atomically
+
+    k = samples // batch
     for name in names:
         t0 = time.perf_counter()
         scene = build_scene(view_spec(name))
-        runs = [trace_sensor(scene, scene.importance[0], samples=batch, seed=seed)
-                for seed in range(1, samples // batch + 1)]
-        mean = np.mean([r.mean for r in runs], axis=0)
-        stderr = np.sqrt(np.sum([r.stderr ** 2 for r in runs], axis=0)) / len(runs)
+        camera = scene.importance[0]
+        first, second = (_traced_image(scene, camera, range(1 + i * k, 1 + (i + 1) * k), batch)
+                         for i in range(2))
         folder = Path(out) / name
         folder.mkdir(parents=True, exist_ok=True)
-        record = {"mean": mean.tolist(), "stderr": stderr.tolist(), "samples": samples,
-                  "paths": int(sum(r.paths for r in runs)),
-                  "rays": int(sum(r.rays for r in runs)),
+        mean = (first[1] + second[1]) / 2
+        stderr = np.hypot(first[2], second[2]) / 2
+        record = {"mean": mean.tolist(), "stderr": stderr.tolist(), "samples": 2 * samples,
+                  "images": {"traced.npy": samples, "traced_other.npy": samples},
+                  "paths": int(first[3] + second[3]), "rays": int(first[4] + second[4]),
                   "seconds": time.perf_counter() - t0}
-        (folder / "reference.json").write_text(json.dumps(record, indent=1))
+        contents = {"traced.npy": npy_bytes(first[0]), "traced_other.npy": npy_bytes(second[0]),
+                    "reference.json": json_bytes(record)}
+        write_atomically(folder, {file: lambda path, data=data: path.write_bytes(data)
+                                  for file, data in contents.items()})
         print(f"{name} reference: {mean.round(6).tolist()} +- "
               f"{100 * np.mean(stderr / mean):.2f}%, {record['seconds']:.0f} s", file=sys.stderr)
 
@@ -162,7 +273,8 @@ def main(argv=None):
                         help="importance tolerance (default: the method's default)")
     parser.add_argument("--references", metavar="DIR",
                         help="folder of path-traced references, DIR/<scene>/reference.json")
-    parser.add_argument("--seed", type=int, default=0, help="the solver's seed")
+    parser.add_argument("--seed", default="0",
+                        help="the solver's seed, or comma-separated seeds: a table for each")
     parser.add_argument("--plot", metavar="PNG", help="draw time and links against faces")
     parser.add_argument("--make-references", metavar="DIR",
                         help="path-trace the references into DIR and stop")
@@ -172,10 +284,13 @@ def main(argv=None):
         make_references(names, args.make_references)
         return
     out = header(sys.argv if argv is None else ["benchmarks/bench_scenes.py", *argv])
-    lines, runs = scaling(names, args.references, args.tol, args.seed)
-    if args.plot:
-        plot(runs, args.plot, args.tol)
-    print("\n".join(out + lines))
+    seeds = [int(seed) for seed in args.seed.split(",")]
+    for seed in seeds:
+        lines, runs = scaling(names, args.references, args.tol, seed)
+        out += lines
+        if args.plot and seed == seeds[0]:
+            plot(runs, args.plot, args.tol)
+    print("\n".join(out))
 
 
 if __name__ == "__main__":

@@ -150,7 +150,8 @@ def _solve_job(spec, method, tol, seed, settings):
             "polygons": polygon_count(scene),
             **{k: st.get(k) for k in ("links", "leaves", "elements", "roots", "rays", "passes",
                                       "iterations", "budget_reached", "time_s", "surfaces",
-                                      "sensors", "bytes_per_link")}}
+                                      "sensors", "bytes_per_link")},
+            "images": sol.images}
 
 
 def solve_fresh(spec, method="hr", tol=None, seed=0, **settings):
