@@ -87,7 +87,30 @@ def block_means(image, block=BLOCK):
                                          block).mean(axis=(1, 3))
 
 
-def block_spread(image, traced, other):
+def emitter_pixels(name, subpixels=4):
+    """(h, w) bool: the pixels of a scene's view that see an emitter at one of their cells.
+
+    Their block ratios measure the sampling of an edge 100-1000 times brighter
+    than the rest (the solver's 2 x 2 cells per pixel against the tracer's
+    256 points), not the solution: ``block_spread`` leaves their blocks out.
+    """
+    from bench_solver import build_scene
+
+    from solver.cameras import pixel_means
+    from solver.importance_sources import sensor_hits
+    from solver.solve import prepare_state, configure
+
+    scene = build_scene(view_spec(name))
+    state = prepare_state(scene, configure(method="importance"))
+    camera = state.sensors.sources[0]
+    hits = sensor_hits(camera, state.scene, state.h, state.tris, state.occluders,
+                       state.sensors.rng, subpixels)[0]
+    emits = np.zeros((hits.n_rays, 1))
+    emits[hits.ray, 0] = state.E[state.h.surface[hits.node]].max(axis=1) > 0
+    return pixel_means(emits, camera, subpixels)[..., 0] > 0
+
+
+def block_spread(image, traced, other, emitters=None):
     """How far an image's block ratios to a traced image spread, and the tracer's own.
 
     Over the ``BLOCK`` x ``BLOCK`` blocks where both traced images have signal
@@ -101,6 +124,8 @@ def block_spread(image, traced, other):
     Parameters
     ----------
     image, traced, other : (h, w, c) float64, W/(m^2 sr)
+    emitters : (h, w) bool, optional
+        Pixels whose blocks are left out (``emitter_pixels``).
 
     Returns
     -------
@@ -111,13 +136,15 @@ def block_spread(image, traced, other):
     """
     a, t, o = (block_means(x) for x in (image, traced, other))
     keep = np.minimum(t, o) >= SIGNAL * t.mean()
+    if emitters is not None:
+        keep &= block_means(emitters[..., None]) == 0
     # a block the solution leaves black where the tracer sees light counts, as a ratio
     # of 1e-6, rather than dropping out of the measure
     ratio = np.maximum(a[keep], 1e-6 * t[keep]) / t[keep]
     return float(np.std(np.log(ratio))), float(np.std(np.log(o[keep] / t[keep]))), int(keep.sum())
 
 
-def accuracy(run, folder):
+def accuracy(run, folder, emitters=None):
     """The accuracy columns of a solve of a scene's view against its references.
 
     Parameters
@@ -126,6 +153,8 @@ def accuracy(run, folder):
         ``run_scene``'s result: ``sensors["view"]`` and ``images["view"]``.
     folder : pathlib.Path
         The scene's references (``make_references``).
+    emitters : (h, w) bool, optional
+        ``emitter_pixels`` of the view.
 
     Returns
     -------
@@ -141,7 +170,7 @@ def accuracy(run, folder):
               for k in ("direct", "gathered")]
     gathered, traced, blocks = block_spread(run["images"]["view"],
                                             np.load(folder / "traced.npy"),
-                                            np.load(folder / "traced_other.npy"))
+                                            np.load(folder / "traced_other.npy"), emitters)
     return [*errors, f"{100 * gathered:.1f} / {100 * traced:.1f} ({gathered / traced:.2f}x, "
             f"{blocks} blocks)"]
 
@@ -158,7 +187,7 @@ def scaling(names, references=None, tol=None, seed=0):
         r = runs[name] = run_scene(name, tol=tol, seed=seed)
         sensor = r["sensors"]["view"]
         errors = (["-"] * 3 if references is None else
-                  accuracy(r, Path(references) / name))
+                  accuracy(r, Path(references) / name, emitter_pixels(name)))
         rows.append([name, f"{r['polygons']:,}", f"{r['roots']:,}", f"{r['links']:,}",
                      f"{r['leaves']:,}", f"{r['rays']:,}", r["passes"], f"{r['wall']:.1f}",
                      f"{r['peak_mb']:.0f}", f"{r['bytes_per_link']:.0f}",

@@ -74,6 +74,14 @@ class Tolerances:
     weight_share : float
         Roots holding less than this share of a cluster link's weight cast
         no visibility rays for it (``visibility.visible_weights``).
+    seen_share : float
+        The importance method splits the leaves a sensor's rays see in part,
+        largest ``refinement.seen_error`` first, until the rest add up to no
+        more than this share of the sensor ``<S, B>`` (graz's view: ``<S, B>``
+        11.8-12.9% below the path tracer with the final gather within 1.1%).
+    seen_rays : int
+        Rays from each seen leaf's mean seen point to every source its link
+        saw only partly (``refinement.seen_error``).
     gather_share : float
         In the final gather, a partly hidden link whose unoccluded share of
         a point's irradiance is below this keeps the link's visible fraction
@@ -133,6 +141,8 @@ class Tolerances:
     cluster_size: int = 8
     cluster_separation: float = 1.5
     factor_level: int = 1
+    seen_share: float = 0.01
+    seen_rays: int = 16
     gather_share: float = 1e-3
     gather_blur: float = 0.02
     weight_share: float = 1e-3

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clusters import split_self_links
+from .final_gather import gather_at
 from .form_factors import clip_to_front, point_factors
 from .links import Links, evaluate_batches
 
@@ -158,6 +159,67 @@ def contact_error(h, links, T, B, contact, importance=None):
     gathered = np.stack([np.bincount(links.receiver[on], unoccluded[:, k], minlength=len(h))
                          for k in range(unoccluded.shape[1])], axis=1)
     return np.where(contact[:, None], h.area[:, None] * _density(T, importance) * gathered, 0.0)
+
+
+def seen_error(h, links, T, B, frames, occluders, rng, rays):
+    """e_i = A_i S_i rho_i |H_i(seen) - H_i| for the leaves a sensor's rays see.
+
+    Why: ``<S, B>`` weights each leaf's mean radiosity by the share of the
+    sensor's rays that land on it, as if its radiosity were even over it.
+    Where a leaf is seen only in part, and its irradiance varies, the part
+    seen is not the mean: graz's camera sees the lit floor in front of a desk,
+    not the shadow under it, and ``<S, B>`` was 12% below the path tracer. No
+    link's error tells: each is held to the threshold alone, while these
+    errors share a sign over the leaves a camera sees and add up.
+    H_i(seen) is gathered over the leaf's links (``final_gather.gather_at``,
+    point factors and, where a link is partly hidden, ``rays`` rays) at the
+    mean of the leaf's hit points, which the leaf's mean irradiance H_i
+    stands for in ``<S, B>``; A_i S_i is the share of the rays the leaf takes,
+    over pi.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+        The links ``T`` was built from.
+    T : Transport
+    B : (n_l, c) float64, W/m^2
+        Leaf radiosity on ``T.leaves``.
+    frames : list of Hits
+        Every frame of the sensors, located on the current leaves.
+    occluders : Occluders
+    rng : numpy.random.Generator
+    rays : int
+
+    Returns
+    -------
+    (n,) float64
+        The channels' mean; zero off the seen leaves.
+    """
+    share = np.zeros(len(T.leaves))
+    x = np.zeros((len(T.leaves), 3))
+    for frame in frames:
+        row = np.searchsorted(T.leaves, frame.node)
+        share += np.bincount(row, minlength=len(share)) / (np.pi * frame.n_rays)
+        x += np.stack([np.bincount(row, frame.points[:, k], minlength=len(share))
+                       for k in range(3)], axis=1) / (np.pi * frame.n_rays)
+    seen = np.flatnonzero(share > 0)
+    out = np.zeros(len(h))
+    if not len(seen):
+        return out
+    H_seen = gather_at(h, links, T, B, T.leaves[seen], x[seen] / share[seen, None], occluders,
+                       rng, rays)
+    out[T.leaves[seen]] = (share[seen, None] * T.rho[seen]
+                           * np.abs(H_seen - T.irradiance(B)[seen])).mean(axis=1)
+    return out
+
+
+def over_share(error, total, share):
+    """(n,) bool: the largest errors, past which the rest add up to ``share * total`` at most."""
+    order = np.argsort(error)
+    over = np.zeros(len(error), bool)
+    over[order[np.cumsum(error[order]) > share * total]] = True
+    return over
 
 
 def _link_ends(h, links, T, B, importance):

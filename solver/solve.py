@@ -14,10 +14,10 @@ from . import budget as memory
 from .config import BYTES_PER_LINK, DEFAULT_TOL, TOLERANCES, SolverConfig, check_config
 from .errors import BudgetError, ConfigError, SceneError
 from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene, warm_start
-from .importance_sources import combine_sources
+from .importance_sources import Hits, combine_sources
 from .links import Links, evaluate_batches
 from .prepare import prepare_scene
-from .refinement import contact_error, link_error, refine
+from .refinement import contact_error, link_error, over_share, refine, seen_error
 from .sampling import streams
 from .scene import Scene, materials
 from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
@@ -233,7 +233,9 @@ def pass_error(state, T, B):
     error : (L,) float64
     threshold : float
     element_error : (n,) float64
-        Each element's ``refinement.contact_error``, held to the same threshold.
+        Each element's ``refinement.contact_error``, held to the same threshold; with
+        importance, over it too for the seen leaves ``refinement.over_share`` picks by
+        their ``seen_error``.
     """
     config, h = state.config, state.h
     tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
@@ -250,8 +252,17 @@ def pass_error(state, T, B):
         importance, oracle = state.I_elements, config.oracle
         threshold = tol * float((T.leaf_area * S) @ B.mean(axis=1))
     error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
-    return error, threshold, contact_error(h, state.links, T, state.B_elements, state.contact,
-                                           importance).mean(axis=1)
+    element = contact_error(h, state.links, T, state.B_elements, state.contact,
+                            importance).mean(axis=1)
+    if importance is not None:
+        # the seen leaves' errors share a sign at the sensor: held to a share of it together
+        frames = [f for frames in state.sensors.hits for f in frames if isinstance(f, Hits)]
+        seen = seen_error(h, state.links, T, B, frames, state.occluders, state.rng,
+                          TOLERANCES.seen_rays)
+        over = over_share(seen, float((T.leaf_area * S) @ B.mean(axis=1)),
+                          TOLERANCES.seen_share)
+        element = np.where(over, np.maximum(element, threshold + seen), element)
+    return error, threshold, element
 
 
 def refine_loop(state, min_area, on_pass=None):

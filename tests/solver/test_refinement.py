@@ -1,0 +1,37 @@
+"""Refinement's criteria: the seen leaves held to a share of the sensor."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from solver import solve
+from solver.config import TOLERANCES
+from solver.path_tracing import trace_sensor
+from solver.refinement import over_share
+
+from tests.solver.test_final_gather import camera, shadowed_floor
+
+
+def test_over_share_picks_the_largest_errors_past_the_share():
+    # sorted 1, 1, 3, 5 add up to 1, 2, 5, 10: with 2 allowed, 3 and 5 are over
+    error = np.array([5.0, 1.0, 3.0, 1.0])
+    assert over_share(error, 100.0, 0.02).tolist() == [True, False, True, False]
+    assert not over_share(error, 100.0, 0.1).any()
+    assert over_share(error, 100.0, 0.0).all()
+
+
+@pytest.mark.parametrize("tol", [1.0, 0.1])
+def test_sensor_of_a_leaf_seen_in_part_meets_the_seen_share(tol):
+    # the camera sees the lit right half of a floor whose left half a plate shadows; at
+    # these tolerances the links stop refining with <S, B> 18% (tol 1) and 3.5% (0.1)
+    # low, the floor's leaves averaging the shadow in; the seen leaves must be split
+    # until their errors add up to seen_share of the sensor
+    cam = camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)
+    scene = shadowed_floor(cam)
+    direct = np.array(solve(scene, method="importance", tol=tol, seed=0)
+                      .stats["sensors"]["camera"]["direct"])
+    traced = trace_sensor(scene, cam, samples=64, seed=0)
+    assert (traced.stderr < 0.003 * traced.mean).all()
+    # seen_share, estimated at each leaf's mean seen point, plus 4 of the tracer's errors
+    bound = TOLERANCES.seen_share * traced.mean + 4 * traced.stderr
+    assert (np.abs(direct - traced.mean) < bound).all()
