@@ -115,11 +115,13 @@ def block_spread(image, traced, other, emitters=None):
 
     Over the ``BLOCK`` x ``BLOCK`` blocks where both traced images have signal
     (each block's mean at least ``SIGNAL`` times the traced image's mean
-    block), the standard deviation of log(image / traced), and that of
-    log(other / traced) for the second, independent traced image of as many
-    paths: the spread two path tracers show by noise alone. A log ratio's
-    standard deviation is the relative spread to first order, and does not
-    count a bias common to all blocks (``sensor_error`` does).
+    block), the standard deviation of image / traced, and that of
+    other / traced for the second, independent traced image of as many
+    paths: the spread two path tracers show by noise alone. Blocks with an
+    emitter pixel are left out. The ratios' standard deviation does not
+    count a bias common to all blocks (``sensor_error`` does); ratios rather
+    than their logs, so that a block the solution leaves black counts as a
+    ratio of 0, not as minus infinity.
 
     Parameters
     ----------
@@ -130,7 +132,7 @@ def block_spread(image, traced, other, emitters=None):
     Returns
     -------
     spread, traced_spread : float
-        Standard deviations of the natural log of the ratios.
+        Standard deviations of the ratios.
     blocks : int
         Blocks with signal.
     """
@@ -138,10 +140,7 @@ def block_spread(image, traced, other, emitters=None):
     keep = np.minimum(t, o) >= SIGNAL * t.mean()
     if emitters is not None:
         keep &= block_means(emitters[..., None]) == 0
-    # a block the solution leaves black where the tracer sees light counts, as a ratio
-    # of 1e-6, rather than dropping out of the measure
-    ratio = np.maximum(a[keep], 1e-6 * t[keep]) / t[keep]
-    return float(np.std(np.log(ratio))), float(np.std(np.log(o[keep] / t[keep]))), int(keep.sum())
+    return float(np.std(a[keep] / t[keep])), float(np.std(o[keep] / t[keep])), int(keep.sum())
 
 
 def accuracy(run, folder, emitters=None):
