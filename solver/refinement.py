@@ -161,7 +161,7 @@ def contact_error(h, links, T, B, contact, importance=None):
     return np.where(contact[:, None], h.area[:, None] * _density(T, importance) * gathered, 0.0)
 
 
-def seen_error(h, links, T, B, frames, occluders, rng, rays):
+def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
     """e_i = A_i S_i rho_i |H_i(seen) - H_i| for the leaves a sensor's rays see.
 
     Why: ``<S, B>`` weights each leaf's mean radiosity by the share of the
@@ -174,8 +174,10 @@ def seen_error(h, links, T, B, frames, occluders, rng, rays):
     H_i(seen) is gathered over the leaf's links (``final_gather.gather_at``,
     point factors and, where a link is partly hidden, ``rays`` rays) at the
     mean of the leaf's hit points, which the leaf's mean irradiance H_i
-    stands for in ``<S, B>``; A_i S_i is the share of the rays the leaf takes,
-    over pi.
+    stands for in ``<S, B>``; the emitted light's cluster links too, root by
+    root of the lights (graz's lamps reach its walls mostly over cluster
+    links: without them the criterion split 27 of its 28,673 leaves and left
+    ``<S, B>`` as low). A_i S_i is the share of the rays the leaf takes, over pi.
 
     Parameters
     ----------
@@ -183,8 +185,8 @@ def seen_error(h, links, T, B, frames, occluders, rng, rays):
     links : Links
         The links ``T`` was built from.
     T : Transport
-    B : (n_l, c) float64, W/m^2
-        Leaf radiosity on ``T.leaves``.
+    B, E : (n_l, c) float64, W/m^2
+        Leaf radiosity and emission on ``T.leaves``.
     frames : list of Hits
         Every frame of the sensors, located on the current leaves.
     occluders : Occluders
@@ -207,8 +209,9 @@ def seen_error(h, links, T, B, frames, occluders, rng, rays):
     out = np.zeros(len(h))
     if not len(seen):
         return out
-    H_seen = gather_at(h, links, T, B, T.leaves[seen], x[seen] / share[seen, None], occluders,
-                       rng, rays)
+    leaf, x = T.leaves[seen], x[seen] / share[seen, None]
+    H_seen = (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
+              + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
     out[T.leaves[seen]] = (share[seen, None] * T.rho[seen]
                            * np.abs(H_seen - T.irradiance(B)[seen])).mean(axis=1)
     return out

@@ -258,8 +258,8 @@ def pass_error(state, T, B):
     if importance is not None:
         # the seen leaves' errors share a sign at the sensor: held to a share of it together
         frames = [f for frames in state.sensors.hits for f in frames if isinstance(f, Hits)]
-        seen = seen_error(h, state.links, T, B, frames, state.occluders, state.rng,
-                          TOLERANCES.seen_rays)
+        seen = seen_error(h, state.links, T, B, state.E[h.surface[T.leaves]], frames,
+                          state.occluders, state.rng, TOLERANCES.seen_rays)
         over = over_share(seen, float((T.leaf_area * S) @ B.mean(axis=1)),
                           TOLERANCES.seen_share)
         element = np.where(over, np.maximum(element, threshold + seen), element)
