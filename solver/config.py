@@ -77,8 +77,8 @@ class Tolerances:
     seen_share : float
         The importance method splits the leaves a sensor's rays see in part,
         largest ``refinement.seen_error`` first, until the rest add up to no
-        more than this share of the sensor ``<S, B>`` (graz's view: ``<S, B>``
-        11.8-12.9% below the path tracer with the final gather within 1.1%).
+        more than this share of the sensor ``<S, B>`` (a floor seen in its lit
+        half: ``<S, B>`` 3.5% -> 0.2% low at tol 0.1; docs/design.md section 13).
     seen_rays : int
         Rays from each seen leaf's mean seen point to every source its link
         saw only partly (``refinement.seen_error``).
