@@ -489,7 +489,8 @@ def find_camera(result, camera):
         return camera
     if not isinstance(camera, str):
         raise TypeError(f"camera must be a name, a Camera or None, not {type(camera).__name__}")
-    for src in result.sources:
+    # the views (solver.views) are cameras the solver gathered images at, too
+    for src in [*result.sources, *result.views]:
         cams = src.cameras()
         if camera in cams:
             return cams[camera]

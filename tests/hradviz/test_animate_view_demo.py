@@ -13,7 +13,7 @@ from PIL import Image
 
 import solver
 from hradviz.cli import main
-from hradviz.cli.animate import gathered_frames
+from hradviz.cli.animate import draw, gathered_frames, gathered_pass, pass_exposure, pass_view
 from hradviz.cli.demo import DEMOS, data_folder
 from hradviz.cli.view import KEYS, KEYS_TEXT, LINKS_TITLE, VIEW_LINKS, build_viewer
 from hradviz.results import Result
@@ -175,6 +175,65 @@ def test_animate_walk_frames_are_the_final_gather_at_each_camera(tiny_scene, tmp
     assert not np.array_equal(walk[0], walk[-1])
 
 
+def test_animate_pass_frames_are_each_pass_final_gather(tiny_scene, tmp_path):
+    out = tmp_path / "passes.gif"
+    assert animate(tiny_scene, out, "--camera", "eye") == 0
+    scene = solver.load_scene(str(tiny_scene))
+    at = pass_view(next(s for s in scene.importance if s.name == "eye"))
+    seen = []
+
+    def keep(snapshot):
+        solver.gather_views(snapshot, [at])
+        seen.append(Result.from_solution(snapshot))
+    solver.solve(scene, method="importance", tol=float(TOL), on_pass=keep)
+    exposure = pass_exposure(seen, at)
+    with Image.open(out) as gif:
+        assert gif.n_frames == len(seen)
+        got = []
+        for k in range(gif.n_frames):
+            gif.seek(k)
+            got.append(np.asarray(gif.convert("RGB"), int))
+    for k, (frame, result) in enumerate(zip(got, seen)):
+        title = (f"pass {k + 1} of {len(seen)}: {result.stats['leaves']} elements, "
+                 f"{result.stats['links']} links")
+        want = gathered_pass(result, at, (96, 96), exposure, title).astype(int)
+        leaves = draw(result, "radiosity", at, (96, 96), exposure, None, title).astype(int)
+        # the lower half is picture, under the title; GIF's 256-colour palette moves a pixel
+        # by a few levels, while the leaves' picture of the same pass is far off
+        assert np.abs(frame[48:] - want[48:]).mean() < 3
+        assert np.abs(frame[48:] - leaves[48:]).mean() > 6
+
+
+def test_solve_views_gathers_path_frames_and_render_shows_them(tiny_scene, tmp_path, capsys):
+    from hradviz import load_result
+    from hradviz.figures import radiance_view
+    from hradviz.plotting import find_camera
+    from hradviz.sweep import Job, Screenshot
+
+    out = tmp_path / "solved"
+    # a camera source is gathered anyway: naming it is no error, and no view of its name
+    assert main(["solve", str(tiny_scene), "--tol", TOL, "--quiet", "--out", str(out),
+                 "--views", "walk[1]", "eye"]) == 0
+    result = load_result(out)
+    assert [v.name for v in result.views] == ["walk[1]"]
+    assert (out / "image_walk[1].npy").is_file()
+    image, how = radiance_view(result, find_camera(result, "walk[1]"), (48, 48))
+    assert how == "final gather"
+    assert radiance_view(result, find_camera(result, "walk[2]"), (48, 48))[1] != "final gather"
+    for bad in ("nowhere", "isometric"):
+        assert main(["solve", str(tiny_scene), "--quiet", "--out", str(tmp_path / bad),
+                     "--views", bad]) == 2
+        assert f"--views {bad!r}" in capsys.readouterr().err
+    # batch: the solve gathers where a radiance screenshot looks from
+    job = Job(scene=str(tiny_scene), method="importance", tol=None, level=None,
+              importance=(), seed=0, out=str(out), screenshots=(
+                  Screenshot("a.png", camera="walk[3]"), Screenshot("b.png", "importance",
+                                                                    camera="walk[0]"),
+                  Screenshot("c.png", camera="isometric")))
+    command = job.command()
+    assert command[command.index("--views") + 1:] == ["walk[3]"]
+
+
 def test_gathered_frames_keep_the_aspect_and_one_exposure(passes):
     cam = Camera("c", np.zeros(3), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]), 50.0, (8, 4))
     dim = replace(cam, name="dim")
@@ -281,6 +340,49 @@ def test_view_build_viewer_off_screen(passes, tmp_path):
         assert "s  save a screenshot" in state.messages[-1]
         # the key list is drawn
         assert "f field" in plotter.renderers[1].actors[KEYS_TEXT].input
+    finally:
+        plotter.close()
+
+
+def display_point(renderer, point):
+    """Where a world point (3,) m is drawn in the window: VTK display (x, y), y up."""
+    renderer.SetWorldPoint(*point, 1.0)
+    renderer.WorldToDisplay()
+    return renderer.GetDisplayPoint()[:2]
+
+
+def test_view_picks_the_leaf_under_a_point_and_draws_its_links(passes):
+    from hradviz.serve import element_links
+
+    result = Result.from_solution(passes[1])
+    # opened on the camera's final gather: a pick turns to the leaves, which are picked
+    plotter, state = build_viewer(result, off_screen=True, camera="eye", size=(300, 300))
+    try:
+        assert state.gathered
+        on_floor = np.array([1.2, 0.4, 0.0])
+        leaf = int(result.mesh.find_closest_cell(on_floor))
+        x, y = display_point(plotter.renderers[0], on_floor)
+        assert state.pick(x, y) == leaf and state.picked == leaf and not state.gathered
+        expected = len(element_links(result, leaf))
+        assert expected > 0, "the tiny scene's floor leaves receive links"
+        outline, links = state.pick_actors
+        assert links.mapper.dataset.n_cells == expected
+        assert outline.mapper.dataset.n_cells == result.mesh.get_cell(leaf).n_edges
+        text = plotter.renderers[1].actors[KEYS_TEXT].input
+        assert f"picked leaf {leaf} (floor), {expected} links ending on it" in text
+        importance = float(np.mean(result.mesh.cell_data["importance"][leaf]))
+        assert f"importance, 1/(sr m²): {importance:.3g}" in text
+        # p at the mouse pointer is the same pick; above the walls there is no leaf, and
+        # what was picked is cleared
+        plotter.iren.interactor.SetEventPosition(int(round(x)), int(round(y)))
+        state.keys["p"]()
+        assert state.picked == leaf and state.messages[-1].startswith(f"picked leaf {leaf}")
+        x, y = display_point(plotter.renderers[0], [1.0, 2.0, 3.5])
+        plotter.iren.interactor.SetEventPosition(int(round(x)), int(round(y)))
+        state.keys["p"]()
+        assert state.picked == -1 and state.pick_actors == []
+        assert state.messages[-1] == "no leaf there"
+        assert "p over a leaf" in plotter.renderers[1].actors[KEYS_TEXT].input
     finally:
         plotter.close()
 

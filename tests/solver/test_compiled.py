@@ -1,0 +1,122 @@
+"""The compiled kernels (``solver.compiled``) equal their numpy references.
+
+Same inputs, the same random numbers. ``clip_to_front`` is held to rtol 1e-12
+(the same arithmetic; a height within rounding of 0 could flip a vertex, and the
+random planes put none there). ``points_in_fans`` in float64 is held to
+rtol 1e-12 (the same products and sums, maybe fused differently), in float32
+to 2 ulp of the coordinates' scale (atol 2.4e-7 m on a unit polygon): float32
+rounding of each product is where a fused multiply-add may differ.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from solver import form_factors, geometry
+
+compiled = pytest.importorskip("solver.compiled")
+
+
+def _polygons(rng, n):
+    """Random convex quads in the unit cube, every third a triangle (its last vertex
+    repeated), every fifth of zero area at one fan triangle (two vertices the same)."""
+    centre, u, v = rng.random((n, 3)), rng.normal(size=(n, 3)), rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    v -= (u * v).sum(axis=1, keepdims=True) * u
+    v /= np.linalg.norm(v, axis=1, keepdims=True)
+    angle = np.sort(rng.random((n, 4)) * 2 * np.pi, axis=1)
+    radius = 0.5 * rng.random((n, 1, 1)) + 0.01
+    poly = centre[:, None] + radius * (np.cos(angle)[..., None] * u[:, None]
+                                       + np.sin(angle)[..., None] * v[:, None])
+    poly[::3, 3] = poly[::3, 2]
+    poly[1::5, 1] = poly[1::5, 0]
+    return poly
+
+
+def _both(poly, count, dtype, index, shrink, seed):
+    """(numpy, compiled) points on the same random numbers."""
+    out = []
+    for kernel in (geometry.points_in_fans, compiled.points_in_fans):
+        rng = np.random.default_rng(seed)
+        original, geometry.points_in_fans = geometry.points_in_fans, kernel
+        try:
+            out.append(geometry.random_points(poly, count, rng, shrink, dtype, index))
+        finally:
+            geometry.points_in_fans = original
+    return out
+
+
+@pytest.mark.parametrize("dtype, tol", [(np.float64, {"rtol": 1e-12, "atol": 1e-15}),
+                                        (np.float32, {"rtol": 0, "atol": 2.4e-7})])
+@pytest.mark.parametrize("indexed", [False, True])
+def test_points_in_fans_equal_the_numpy_reference(dtype, tol, indexed):
+    rng = np.random.default_rng(0)
+    poly = _polygons(rng, 300)
+    index = rng.integers(0, len(poly), 500) if indexed else None
+    rows = len(poly) if index is None else len(index)
+    shrink = rng.random(rows) * 0.01
+    expected, got = _both(poly, 16, dtype, index, shrink, seed=1)
+    assert got.dtype == expected.dtype == dtype
+    assert expected.shape == (rows, 16, 3)
+    assert_allclose(got, expected, **tol)
+
+
+def test_a_scalar_shrink_and_one_point_per_polygon():
+    poly = _polygons(np.random.default_rng(2), 50)
+    expected, got = _both(poly, 1, np.float64, None, 1e-4, seed=3)
+    assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+
+
+def test_a_large_call_goes_through_the_compiled_kernel(monkeypatch):
+    poly = _polygons(np.random.default_rng(4), 40)
+    expected = geometry.random_points(poly, 8, np.random.default_rng(5), 1e-4)
+    calls, kernel = [], compiled.points_in_fans
+
+    def counted(*args):
+        calls.append(args[4].shape)
+        return kernel(*args)
+    monkeypatch.setattr(compiled, "points_in_fans", counted)
+    monkeypatch.setattr(geometry, "COMPILED_POINTS", 40 * 8)
+    got = geometry.random_points(poly, 8, np.random.default_rng(5), 1e-4)
+    assert calls == [(40, 8)]
+    assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+
+
+def _reference_clip(poly, point, normal, monkeypatch):
+    monkeypatch.setattr(form_factors, "COMPILED_VERTICES", np.inf)
+    return form_factors.clip_to_front(poly, point, normal)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_clip_to_front_equals_the_numpy_reference(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    poly = _polygons(rng, 400)
+    point = poly.mean(axis=1) + rng.normal(scale=0.3, size=(400, 3))
+    normal = rng.normal(size=(400, 3))
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    point[:50] -= 10 * normal[:50]  # wholly in front
+    point[50:100] += 10 * normal[50:100]  # wholly behind
+    clipped, straddles = _reference_clip(poly, point, normal, monkeypatch)
+    assert not straddles[:50].any() and straddles[50:100].all() and not straddles[100:].all()
+    got_clipped, got_straddles = compiled.clip_to_front(poly, point, normal)
+    np.testing.assert_array_equal(got_straddles, straddles)
+    assert_allclose(got_clipped, clipped, rtol=1e-12, atol=1e-15)
+
+
+def test_a_large_clip_goes_through_the_compiled_kernel(monkeypatch):
+    rng = np.random.default_rng(6)
+    poly = _polygons(rng, 30)
+    point, normal = poly.mean(axis=1), np.tile([0.0, 0.0, 1.0], (30, 1))
+    expected = _reference_clip(poly, point, normal, monkeypatch)
+    calls, kernel = [], compiled.clip_to_front
+
+    def counted(*args):
+        calls.append(len(args[0]))
+        return kernel(*args)
+    monkeypatch.setattr(compiled, "clip_to_front", counted)
+    monkeypatch.setattr(form_factors, "COMPILED_VERTICES", 30 * 4)
+    got = form_factors.clip_to_front(poly, point, normal)
+    assert calls == [30]
+    for a, b in zip(got, expected):
+        assert_allclose(a, b, rtol=1e-12, atol=1e-15)
