@@ -78,11 +78,6 @@ class Tolerances:
     weight_share : float
         Roots holding less than this share of a cluster link's weight cast
         no visibility rays for it (``visibility.visible_weights``).
-    seen_share : float
-        The importance method splits the leaves a sensor's rays see in part,
-        largest ``refinement.seen_error`` first, until the rest add up to no
-        more than this share of the sensor ``<S, B>`` (a floor seen in its lit
-        half: ``<S, B>`` 3.5% -> 0.2% low at tol 0.1; docs/design.md section 13).
     seen_rays : int
         Rays from each seen leaf's mean seen point to every source its link
         saw only partly (``refinement.seen_error``).
@@ -145,7 +140,6 @@ class Tolerances:
     cluster_size: int = 8
     cluster_separation: float = 1.5
     factor_level: int = 1
-    seen_share: float = 0.01
     seen_rays: int = 16
     gather_share: float = 1e-3
     gather_blur: float = 0.02
@@ -249,6 +243,13 @@ class SolverConfig:
     object_points : int
         Points over an object importance source at which its ``gathered``
         sensor is gathered (``sensors.gathered_sensor``).
+    seen_share : float or None
+        With ``importance``: split the leaves a sensor's rays see in part,
+        largest ``refinement.seen_error`` first, until the rest add up to no
+        more than this share of the sensor ``<S, B>`` (0.01: a floor seen in
+        its lit half, ``<S, B>`` 18% -> 0.2% low at tol 1). None: off, the
+        default, because on office2 it made the gathered sensor worse
+        (1.2% -> 1.8-2.2% off the path tracer; docs/design.md section 13).
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -286,6 +287,7 @@ class SolverConfig:
     indirect_rays: int = 16
     subpixels: int = 2
     object_points: int = 4096
+    seen_share: float | None = None
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of
@@ -343,6 +345,7 @@ _CHECKS = {
     "grey_channels": _one_of((True, False)), "clusters": _one_of((True, False), optional=True),
     "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
     "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
+    "seen_share": _real(0, False, optional=True),
 }
 
 

@@ -236,8 +236,8 @@ def pass_error(state, T, B):
     threshold : float
     element_error : (n,) float64
         Each element's ``refinement.contact_error``, held to the same threshold; with
-        importance, over it too for the seen leaves ``refinement.over_share`` picks by
-        their ``seen_error``.
+        importance and ``config.seen_share``, over it too for the seen leaves
+        ``refinement.over_share`` picks by their ``seen_error``.
     """
     config, h = state.config, state.h
     tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
@@ -257,13 +257,13 @@ def pass_error(state, T, B):
         error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
         element = contact_error(h, state.links, T, state.B_elements, state.contact,
                                 importance).mean(axis=1)
-        if importance is not None:
+        if importance is not None and config.seen_share is not None:
             # the seen leaves' errors share a sign at the sensor: held to a share of it together
             frames = [f for frames in state.sensors.hits for f in frames if isinstance(f, Hits)]
             seen = seen_error(h, state.links, T, B, state.E[h.surface[T.leaves]], frames,
                               state.occluders, state.rng, TOLERANCES.seen_rays)
             over = over_share(seen, float((T.leaf_area * S) @ B.mean(axis=1)),
-                              TOLERANCES.seen_share)
+                              config.seen_share)
             element = np.where(over, np.maximum(element, threshold + seen), element)
         return error, threshold, element
 

@@ -5,7 +5,6 @@ import numpy as np
 import pytest
 
 from solver import solve
-from solver.config import TOLERANCES
 from solver.path_tracing import trace_sensor
 from solver.refinement import over_share
 
@@ -20,6 +19,9 @@ def test_over_share_picks_the_largest_errors_past_the_share():
     assert over_share(error, 100.0, 0.0).all()
 
 
+SEEN_SHARE = 0.01
+
+
 @pytest.mark.parametrize("tol", [1.0, 0.1])
 def test_sensor_of_a_leaf_seen_in_part_meets_the_seen_share(tol):
     # the camera sees the lit right half of a floor whose left half a plate shadows; at
@@ -28,10 +30,13 @@ def test_sensor_of_a_leaf_seen_in_part_meets_the_seen_share(tol):
     # until their errors add up to seen_share of the sensor
     cam = camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)
     scene = shadowed_floor(cam)
-    direct = np.array(solve(scene, method="importance", tol=tol, seed=0)
-                      .stats["sensors"]["camera"]["direct"])
+    def direct(**options):
+        return np.array(solve(scene, method="importance", tol=tol, seed=0, **options)
+                        .stats["sensors"]["camera"]["direct"])
     traced = trace_sensor(scene, cam, samples=64, seed=0)
     assert (traced.stderr < 0.003 * traced.mean).all()
     # seen_share, estimated at each leaf's mean seen point, plus 4 of the tracer's errors
-    bound = TOLERANCES.seen_share * traced.mean + 4 * traced.stderr
-    assert (np.abs(direct - traced.mean) < bound).all()
+    bound = SEEN_SHARE * traced.mean + 4 * traced.stderr
+    assert (np.abs(direct(seen_share=SEEN_SHARE) - traced.mean) < bound).all()
+    # off (the default) the same solve misses it: the criterion is what meets it
+    assert (np.abs(direct() - traced.mean) > bound).all()
