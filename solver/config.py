@@ -71,10 +71,6 @@ class Tolerances:
         A vertex closer to a face's plane than this fraction of the scene
         diagonal lies on it: an object resting on a floor touches it along
         a contact line (``solver.contacts``).
-    hover : float
-        A face nearer than this fraction of its longest edge in front of a
-        parallel face hides the part of it behind: its outline there is a
-        contact line (``contacts.contact_segments``).
     weight_share : float
         Roots holding less than this share of a cluster link's weight cast
         no visibility rays for it (``visibility.visible_weights``).
@@ -145,7 +141,6 @@ class Tolerances:
     gather_blur: float = 0.02
     weight_share: float = 1e-3
     contact: float = 1e-6
-    hover: float = 0.1
     gmres_restart: int = 40
     max_scale: float = 4.0
     normalise_sweeps: int = 3
@@ -243,6 +238,12 @@ class SolverConfig:
     object_points : int
         Points over an object importance source at which its ``gathered``
         sensor is gathered (``sensors.gathered_sensor``).
+    hover : float
+        A face nearer than this fraction of its longest edge in front of a
+        parallel face hides the part of it behind: its outline there is a
+        contact line (``contacts.contact_segments``). 0 (the default): none;
+        0.1 took the gallery's walk from 6.9% to 4.6% low, but office2's
+        gathered sensor from 1.4-1.6% to 2.1-2.3% off (docs/design.md section 13).
     seen_share : float or None
         With ``importance``: split the leaves a sensor's rays see in part,
         largest ``refinement.seen_error`` first, until the rest add up to no
@@ -287,6 +288,7 @@ class SolverConfig:
     indirect_rays: int = 16
     subpixels: int = 2
     object_points: int = 4096
+    hover: float = 0.0
     seen_share: float | None = None
 
 
@@ -345,7 +347,7 @@ _CHECKS = {
     "grey_channels": _one_of((True, False)), "clusters": _one_of((True, False), optional=True),
     "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
     "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
-    "seen_share": _real(0, False, optional=True),
+    "hover": _real(0, False), "seen_share": _real(0, False, optional=True),
 }
 
 

@@ -369,7 +369,7 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, views=(), **s
             state.contacts = contact_segments(h, state.tris.triangles,
                                               TOLERANCES.contact * state.occluders.diagonal,
                                               state.tris.twins(len(h.roots)),
-                                              hover=TOLERANCES.hover)
+                                              hover=config.hover)
             state.contact = crossed(h, np.arange(len(h)), state.contacts)
         refine_loop(state, min_area, on_pass)
     # Solution.transport keeps the operator solved with

@@ -71,6 +71,9 @@ def add_parser(subparsers):
     parser.add_argument("--subpixels", type=positive(int, 1), default=SolverConfig.subpixels,
                         help="a camera's pixels are each seen through N x N jittered rays, "
                              "for its importance and its images (1: one ray per pixel centre)")
+    parser.add_argument("--hover", type=positive(float, 0), default=SolverConfig.hover,
+                        metavar="F", help="a face within F of its longest edge in front of "
+                        "a parallel face gives its outline there as a contact line (0: off)")
     parser.add_argument("--seen-share", type=positive(float, 0), default=None, metavar="S",
                         help="importance: also split the leaves the sensor sees in part until "
                              "the rest hold at most S of its <S,B> (default off)")
@@ -219,7 +222,7 @@ def run(args):
                      progress=not args.quiet, clusters=CLUSTERS[args.clusters],
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
                      indirect_rays=args.indirect_rays, subpixels=args.subpixels,
-                     seen_share=args.seen_share,
+                     hover=args.hover, seen_share=args.seen_share,
                      memory_budget_mb=args.memory_budget,
                      importance=None if args.importance is None else tuple(args.importance),
                      views=views)

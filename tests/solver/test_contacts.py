@@ -1,14 +1,10 @@
 """Contact lines found from the geometry (solver.contacts)."""
 from __future__ import annotations
 
-import importlib
-from dataclasses import replace
-
 import numpy as np
 import pytest
 
 from solver import analytic, geometry, make_surface, solve
-from solver.config import TOLERANCES
 from solver.contacts import contact_segments, crossed, crosses_interior, extend_crossed
 from solver.hierarchy import roots_from_scene
 from solver.prepare import prepare_scene
@@ -16,8 +12,8 @@ from solver.scene import Scene
 from solver.visibility import Occluders
 
 TOL = 1e-6
-# the module (``solver.solve`` the attribute is the function)
-solve_module = importlib.import_module("solver.solve")
+# a hovering face's reach (SolverConfig.hover): the panel below is 1 cm over a 0.6 m side
+HOVER = 0.1
 
 
 def room_with_box(z0, z1, lo=(1.2, 1.4), hi=(2.2, 2.4)):
@@ -156,13 +152,13 @@ def test_a_face_hovering_over_the_floor_gives_its_outline_there():
     # contact line (each edge once, no diagonal); a metre up it hides nothing
     h, tris, names = room_with_box(0.01, 1.0)
     assert len(contact_segments(h, tris.triangles, TOL)) == 0, "it touches nothing"
-    segments = contact_segments(h, tris.triangles, TOL, hover=0.1)
+    segments = contact_segments(h, tris.triangles, TOL, hover=HOVER)
     assert segment_surfaces(h, segments, names) == ["floor"]
     assert np.allclose(np.concatenate([segments.a, segments.b])[:, 2], 0.0)
     length = np.linalg.norm(segments.b - segments.a, axis=1)
     assert length.sum() == pytest.approx(4.0) and length.max() == pytest.approx(1.0)
     h, tris, _ = room_with_box(1.0, 2.0)
-    assert len(contact_segments(h, tris.triangles, TOL, hover=0.1)) == 0
+    assert len(contact_segments(h, tris.triangles, TOL, hover=HOVER)) == 0
 
 
 def hidden_power(solution, tris, points=16):
@@ -175,7 +171,7 @@ def hidden_power(solution, tris, points=16):
     return (solution.area[:, None] * solution.B * hidden[:, None]).sum(axis=0)
 
 
-def test_leaves_under_a_hovering_panel_do_not_send_its_share_into_its_back(monkeypatch):
+def test_leaves_under_a_hovering_panel_do_not_send_its_share_into_its_back():
     # a 0.6 m panel 1 cm over a 2 m floor under a light: the floor's leaves that straddle
     # its outline spread their radiosity over the hidden part too, and send that part's
     # share into the panel's black back (1.9% of the floor's power at hr 1e-3). Split
@@ -190,11 +186,10 @@ def test_leaves_under_a_hovering_panel_do_not_send_its_share_into_its_back(monke
                             make_surface("light", [light], 0.0, 100.0)))
     _, tris = roots_from_scene(prepare_scene(scene)[0])
     sent = {}
-    for hover in (0.0, TOLERANCES.hover):
-        monkeypatch.setattr(solve_module, "TOLERANCES", replace(TOLERANCES, hover=hover))
-        solution = solve(scene, method="hr", tol=1e-3)
+    for hover in (0.0, HOVER):
+        solution = solve(scene, method="hr", tol=1e-3, hover=hover)
         on = solution.surface == 0
         sent[hover] = hidden_power(solution, tris) / (
             solution.area[on, None] * solution.B[on]).sum(axis=0)
     assert (sent[0.0] > 0.015).all(), "without the outline the floor leaks into the back"
-    assert (sent[TOLERANCES.hover] < 0.8 * sent[0.0]).all()
+    assert (sent[HOVER] < 0.8 * sent[0.0]).all()
