@@ -190,17 +190,17 @@ def scene_views(scene, names):
     """
     from hradviz.plotting import camera_names, find_camera
     from hradviz.results import Result, ResultError
-    from solver.scene import Camera, CameraPath
 
     sources = {source.name: source for source in scene.importance}
     probe = Result(None, None, sources=list(scene.importance))
     views = []
     for name in names:
         source = sources.get(name)
-        if isinstance(source, Camera):
-            continue
+        if source is not None and source.makes_image:
+            continue  # a camera source's image is gathered anyway
         try:
-            views.append(source if isinstance(source, CameraPath) else
+            # a source offering cameras (a path: its frames) is a view as it is
+            views.append(source if source is not None and source.cameras() else
                          find_camera(probe, name))
         except ResultError:
             raise UsageError(f"--views {name!r}: no camera or camera path of that name in "
