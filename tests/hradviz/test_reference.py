@@ -6,8 +6,10 @@ import pytest
 
 from hradviz.reference import (PILOT, around, cache_paths, emitter_pixels, pixel_error, plan,
                                traced_reference)
-from solver import analytic, make_surface
-from solver.scene import Camera, ObjectImportance, Scene, ViewVolume
+from solver import analytic
+from solver.scene import ObjectImportance, ViewVolume
+
+from tests.solver.test_final_gather import light_square
 
 # A traced value must land within this many of its standard errors of the truth:
 # by chance once in ~16,000 runs.
@@ -58,17 +60,9 @@ COLUMNS, ROWS, WIDTH, HEIGHT = (10.3, 20.7), (5.3, 12.7), 40, 30
 
 
 def light_facing(facing):
-    """A square light 2 m before a camera, parallel to its image plane, its front towards
+    """``light_square`` over COLUMNS x ROWS of a WIDTH x HEIGHT camera, its front towards
     the camera (``facing`` 1) or away (-1): the scene and its camera."""
-    half = np.tan(np.radians(20.0))
-    pixel = 2 * half / HEIGHT  # a pixel's side on the image plane at distance 1
-    (x0, x1), (y1, y0) = ((-half * WIDTH / HEIGHT + np.array(COLUMNS) * pixel) * 2,
-                          (half - np.array(ROWS) * pixel) * 2)
-    light = np.array([[x0, y0, -2], [x1, y0, -2], [x1, y1, -2], [x0, y1, -2]], float)
-    cam = Camera("camera", np.zeros(3), np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]),
-                 40.0, (WIDTH, HEIGHT))
-    surface = make_surface("light", [light if facing > 0 else light[::-1]], 0.0, 1.0)
-    return Scene("light", (surface,), importance=(cam,)), cam
+    return light_square(COLUMNS, ROWS, WIDTH, HEIGHT, facing)
 
 
 def test_emitter_pixels_are_those_the_light_covers():

@@ -144,19 +144,28 @@ def test_smoothing_averages_within_a_surface_and_never_across():
 LIGHT_COLUMNS, LIGHT_ROWS, WIDTH, HEIGHT = (10.45, 40.05), (8.45, 38.05), 64, 48
 
 
-def light_in_view():
-    """A square light 2 m in front of a camera, facing it; nothing else. Returns the
-    scene and the pixels it covers, its projection on the image plane (exact: it is
-    parallel to it) over a pixel's area there."""
+def light_square(columns, rows, width, height, facing=1):
+    """A square light 2 m before a camera of width x height pixels, parallel to its image
+    plane, over the pixel ``columns`` and ``rows`` (pixel units, exact: it is parallel to
+    the image plane), its front towards the camera (``facing`` 1) or away (-1); nothing
+    else. Returns the scene and its camera."""
     half = np.tan(np.radians(20.0))
-    pixel = 2 * half / HEIGHT  # a pixel's side on the image plane at distance 1
-    (x0, x1), (y1, y0) = ((-half * WIDTH / HEIGHT + np.array(LIGHT_COLUMNS) * pixel) * 2,
-                          (half - np.array(LIGHT_ROWS) * pixel) * 2)
+    pixel = 2 * half / height  # a pixel's side on the image plane at distance 1
+    (x0, x1), (y1, y0) = ((-half * width / height + np.array(columns) * pixel) * 2,
+                          (half - np.array(rows) * pixel) * 2)
     light = np.array([[x0, y0, -2], [x1, y0, -2], [x1, y1, -2], [x0, y1, -2]], float)
     cam = Camera("camera", np.zeros(3), np.array([0.0, 0.0, -1.0]), np.array([0.0, 1.0, 0.0]),
-                 40.0, (WIDTH, HEIGHT))
-    covered = np.ptp(LIGHT_COLUMNS) * np.ptp(LIGHT_ROWS)
-    return Scene("light", (make_surface("light", [light], 0.0, 1.0),), importance=(cam,)), covered
+                 40.0, (width, height))
+    surface = make_surface("light", [light if facing > 0 else light[::-1]], 0.0, 1.0)
+    return Scene("light", (surface,), importance=(cam,)), cam
+
+
+def light_in_view():
+    """``light_square`` over LIGHT_COLUMNS x LIGHT_ROWS facing the camera. Returns the
+    scene and the pixels it covers, its projection on the image plane over a pixel's area
+    there."""
+    scene, _ = light_square(LIGHT_COLUMNS, LIGHT_ROWS, WIDTH, HEIGHT)
+    return scene, np.ptp(LIGHT_COLUMNS) * np.ptp(LIGHT_ROWS)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
