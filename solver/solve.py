@@ -252,7 +252,8 @@ def pass_error(state, T, B):
         state.I_elements = T.pull(I)
         state.sensors.pass_importance = S, I
         importance, oracle = state.I_elements, config.oracle
-        threshold = tol * float((T.leaf_area * S) @ B.mean(axis=1))
+        response = float((T.leaf_area * S) @ B.mean(axis=1))  # <S, B>
+        threshold = tol * response
     with state.timer("error"):
         error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
         element = contact_error(h, state.links, T, state.B_elements, state.contact,
@@ -262,8 +263,7 @@ def pass_error(state, T, B):
             frames = [f for frames in state.sensors.hits for f in frames if isinstance(f, Hits)]
             seen = seen_error(h, state.links, T, B, state.E[h.surface[T.leaves]], frames,
                               state.occluders, state.rng, TOLERANCES.seen_rays)
-            over = over_share(seen, float((T.leaf_area * S) @ B.mean(axis=1)),
-                              config.seen_share)
+            over = over_share(seen, response, config.seen_share)
             element = np.where(over, np.maximum(element, threshold + seen), element)
         return error, threshold, element
 
