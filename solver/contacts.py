@@ -13,14 +13,10 @@ Segments along an element's edge do not count (a wall meeting the floor along
 the floor's boundary, a box's side meeting the floor along the side's bottom
 edge): no element straddles them.
 
-A face hovering just in front of another, parallel to it (a picture 1 cm off a
-wall, a light 5 cm below the ceiling), touches nothing, but the part of the
-face behind it is as dark as the inside of a box resting on it: light reaches
-it only through the gap. Its outline, projected onto the face, is a contact
-line too. Without it a leaf straddles the outline with its mean radiosity
-spread over the hidden part as well, and sends that part's share into the
-hovering face's black back: the gallery's walls and ceiling lost 5% of the
-emitted power so (docs/design.md section 13).
+A face hovering just in front of another (a picture 1 cm off a wall) touches
+nothing; the outline it casts there is cut into the face when the scene is
+prepared (``prepare.imprint_hovering``), so it runs along root edges and needs
+no contact line.
 """
 from __future__ import annotations
 
@@ -30,6 +26,7 @@ import numpy as np
 
 from .geometry import inward_edges
 from .hierarchy import ranks
+from .polygons import near_pairs
 
 
 @dataclass(frozen=True)
@@ -60,7 +57,7 @@ class ContactSegments:
         return cls(np.zeros(0, np.int64), z, z.copy(), tol)
 
 
-def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18, hover=0.0):
+def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18):
     """Where the occluder triangles meet the roots' planes inside the roots.
 
     Parameters
@@ -78,11 +75,6 @@ def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18, hover=0.0)
     max_pairs : int
         (root, triangle) pairs tested per chunk (bounds the temporaries,
         about 100 bytes per pair); only pairs whose bounding spheres meet.
-    hover : float
-        A triangle whose vertices all lie in front of a root's plane, nearer
-        than this fraction of its longest edge (and farther than ``tol``),
-        hovers over it: its edges projected onto the plane are segments, but
-        for those two hovering triangles share (a quad's diagonal). 0: none.
 
     Returns
     -------
@@ -100,8 +92,6 @@ def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18, hover=0.0)
         # touches it with an edge
         s = np.einsum("pkj,pj->pk", triangles[ti], h.normal[r]) - np.einsum(
             "pj,pj->p", h.normal[r], h.vertices[r, 0])[:, None]
-        if hover > 0:
-            parts.append(_hover_segments(h, r, triangles[ti], s, tol, hover))
         on = np.abs(s) <= tol
         above, below = (s > tol).any(axis=1), (s < -tol).any(axis=1)
         meets = (above & below) | ((above | below) & (on.sum(axis=1) == 2))
@@ -121,60 +111,13 @@ def contact_segments(h, triangles, tol, twin=None, max_pairs=1 << 18, hover=0.0)
     return ContactSegments(segments.root[order], segments.a[order], segments.b[order], tol)
 
 
-def _hover_segments(h, r, tri, s, tol, hover):
-    """The outlines of the triangles ``tri`` (p, 3, 3) hovering over roots ``r`` (p,),
-    projected onto the roots' planes: ``ContactSegments`` (heights ``s`` (p, 3), m)."""
-    nxt = np.roll(np.arange(3), -1)
-    longest = np.linalg.norm(tri - tri[:, nxt], axis=2).max(axis=1)
-    over = ((s > tol) & (s <= hover * longest[:, None])).all(axis=1)
-    r, flat = r[over], tri[over] - s[over, :, None] * h.normal[r[over]][:, None]
-    r, a, b = np.repeat(r, 3), flat.reshape(-1, 3), flat[:, nxt].reshape(-1, 3)
-    keep = crosses_interior(h.vertices[r], h.normal[r], a, b, tol)
-    r, a, b = r[keep], a[keep], b[keep]
-    # an edge two hovering triangles share lies inside their face: found twice, dropped
-    qa, qb = (np.round(x / max(tol, 1e-300)).astype(np.int64) for x in (a, b))
-    diff = qa - qb
-    swap = diff[np.arange(len(diff)), np.argmax(diff != 0, axis=1)] > 0
-    key = np.column_stack([r, np.where(swap[:, None], qb, qa), np.where(swap[:, None], qa, qb)])
-    _, inverse, count = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    once = count[inverse.ravel()] == 1
-    return ContactSegments(r[once], a[once], b[once], tol)
-
-
 def _near_pairs(h, roots, triangles, tol, max_pairs):
-    """(root, triangle) pairs whose bounding spheres meet: (p,) int64 twice.
-
-    k-d trees of root and triangle centres per octave of radius, paired by
-    ``sparse_distance_matrix`` within the two octaves' largest radii, keep
-    the test near-linear in the faces (graz: 28k roots x 27k triangles
-    tested pairwise took 80 s), while a few walls do not widen every query.
-    Up to ``max_pairs`` pairs are tested all at once instead: importing
-    scipy.spatial alone takes 0.4-0.8 s, a tenth of a small scene's solve.
-    """
+    """(root, triangle) pairs whose bounding spheres meet: (p,) int64 twice."""
     centre = triangles.mean(axis=1)
     t_radius = np.linalg.norm(triangles - centre[:, None], axis=2).max(axis=1)
-    r_centre = h.centroid[roots]
-    r_radius = np.linalg.norm(h.vertices[roots] - r_centre[:, None], axis=2).max(axis=1)
-    if len(roots) * len(triangles) <= max_pairs:
-        gap = np.linalg.norm(r_centre[:, None] - centre[None], axis=2)
-        ri, ti = np.nonzero(gap <= r_radius[:, None] + t_radius[None] + tol)
-        return roots[ri], ti
-    from scipy.spatial import cKDTree
-
-    def octaves(radius):
-        key = np.floor(np.log2(np.maximum(radius, tol + 1e-300))).astype(np.int64)
-        return [np.flatnonzero(key == k) for k in np.unique(key)]
-    t_groups = [(g, cKDTree(centre[g]), t_radius[g].max()) for g in octaves(t_radius)]
-    ri, ti = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
-    for rg in octaves(r_radius):
-        r_tree, r_max = cKDTree(r_centre[rg]), r_radius[rg].max()
-        for tg, t_tree, t_max in t_groups:
-            found = r_tree.sparse_distance_matrix(t_tree, r_max + t_max + tol,
-                                                  output_type="ndarray")
-            near = found["v"] <= r_radius[rg][found["i"]] + t_radius[tg][found["j"]] + tol
-            ri.append(rg[found["i"][near]])
-            ti.append(tg[found["j"][near]])
-    return roots[np.concatenate(ri)], np.concatenate(ti)
+    r_radius = np.linalg.norm(h.vertices[roots] - h.centroid[roots][:, None], axis=2).max(axis=1)
+    ri, ti = near_pairs(h.centroid[roots], r_radius, centre, t_radius, tol, max_pairs)
+    return roots[ri], ti
 
 
 def _plane_cut(tri, s, on):

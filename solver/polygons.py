@@ -13,6 +13,7 @@ import numpy as np
 
 from .config import TOLERANCES
 from .geometry import area_normal
+from .hierarchy import ranks
 
 
 @dataclass(frozen=True)
@@ -323,3 +324,227 @@ def _plane_basis(normal):
     u = np.cross(normal, np.eye(3)[np.argmin(np.abs(normal))])
     u /= np.linalg.norm(u)
     return np.stack([u, np.cross(normal, u)])
+
+
+def near_pairs(a_centre, a_radius, b_centre, b_radius, tol, max_pairs):
+    """Pairs of spheres from two sets that meet: (p,) int64 indices into each.
+
+    k-d trees of the centres per octave of radius, paired by
+    ``sparse_distance_matrix`` within the two octaves' largest radii, keep
+    the test near-linear in the faces (graz: 28k roots x 27k triangles
+    tested pairwise took 80 s), while a few walls do not widen every query.
+    Up to ``max_pairs`` pairs are tested all at once instead: importing
+    scipy.spatial alone takes 0.4-0.8 s, a tenth of a small scene's solve.
+
+    Parameters
+    ----------
+    a_centre, b_centre : (n, 3) and (m, 3) float64, m
+    a_radius, b_radius : (n,) and (m,) float64, m
+    tol : float, m
+        Spheres this far apart still meet.
+    max_pairs : int
+
+    Returns
+    -------
+    ia, ib : (p,) int64
+    """
+    if len(a_centre) * len(b_centre) <= max_pairs:
+        gap = np.linalg.norm(a_centre[:, None] - b_centre[None], axis=2)
+        return np.nonzero(gap <= a_radius[:, None] + b_radius[None] + tol)
+    from scipy.spatial import cKDTree
+
+    def octaves(radius):
+        key = np.floor(np.log2(np.maximum(radius, tol + 1e-300))).astype(np.int64)
+        return [np.flatnonzero(key == k) for k in np.unique(key)]
+    b_groups = [(g, cKDTree(b_centre[g]), b_radius[g].max()) for g in octaves(b_radius)]
+    ia, ib = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
+    for ag in octaves(a_radius):
+        a_tree, a_max = cKDTree(a_centre[ag]), a_radius[ag].max()
+        for bg, b_tree, b_max in b_groups:
+            found = a_tree.sparse_distance_matrix(b_tree, a_max + b_max + tol,
+                                                  output_type="ndarray")
+            near = found["v"] <= a_radius[ag][found["i"]] + b_radius[bg][found["j"]] + tol
+            ia.append(ag[found["i"][near]])
+            ib.append(bg[found["j"][near]])
+    return np.concatenate(ia), np.concatenate(ib)
+
+
+def hovering_pairs(poly, reach, tol, max_pairs=1 << 18):
+    """Which faces hover just in front of which: (base, face) pairs.
+
+    A face hovers over a base when every vertex of it lies in front of the
+    base's plane, farther than ``tol`` and nearer than ``reach`` times the
+    face's longest edge (a picture 1 cm off a wall, a light 5 cm below the
+    ceiling). Whether its outline falls on the base is for :func:`imprint` to find.
+
+    Parameters
+    ----------
+    poly : (f, 4, 3) float64, m
+        Every face of the scene; triangles repeat their last vertex.
+    reach : float
+    tol : float, m
+    max_pairs : int
+        Pairs of faces whose bounding spheres meet, tested per chunk.
+
+    Returns
+    -------
+    base, face : (p,) int64
+        Sorted by base.
+    """
+    _, normal = area_normal(poly)
+    centre = poly.mean(axis=1)
+    radius = np.linalg.norm(poly - centre[:, None], axis=2).max(axis=1)
+    longest = np.linalg.norm(poly - np.roll(poly, -1, axis=1), axis=2).max(axis=1)
+    b_all, f_all = near_pairs(centre, radius, centre, radius, tol, max_pairs)
+    keep = []
+    for lo in range(0, len(b_all), max_pairs):
+        b, f = b_all[lo:lo + max_pairs], f_all[lo:lo + max_pairs]
+        s = np.einsum("pkj,pj->pk", poly[f] - poly[b, :1], normal[b])
+        keep.append(((s > tol) & (s <= reach * longest[f, None])).all(axis=1) & (b != f))
+    keep = np.concatenate([np.zeros(0, bool)] + keep)
+    order = np.argsort(b_all[keep], kind="stable")
+    return b_all[keep][order], f_all[keep][order]
+
+
+def imprint(poly, base, face, tol, min_area):
+    """Cut each base face along the outlines of the faces hovering over it.
+
+    The part of a face under one hovering just in front of it is nearly as
+    dark as the inside of a box: light reaches it only through the gap. A
+    leaf straddling the outline would spread its mean radiosity over the dark
+    part as well and send that part's share into the hovering face's back
+    (the gallery's walls and ceiling lost 5% of the emitted power so,
+    docs/design.md section 13 item 5). Cut along the projected outline, the
+    dark part is faces of its own, which receive and so send next to nothing.
+    Each outline cuts a convex piece P into P inside it and, for each of its
+    edges e_k, P inside e_1 .. e_k-1 and outside e_k (all convex).
+
+    Parameters
+    ----------
+    poly : (f, 4, 3) float64, m
+        Every face; triangles repeat their last vertex; convex,
+        counter-clockwise about their normals.
+    base, face : (p,) int64
+        ``hovering_pairs``: sorted by base.
+    tol : float, m
+        A vertex this near a cutting line lies on it.
+    min_area : float, m^2
+        Pieces of this area or less are dropped (a cut along a base's edge).
+
+    Returns
+    -------
+    owner : (q,) int64
+        The base face each piece comes from.
+    pieces : (q, n, 3) float64, m
+        Convex pieces, counter-clockwise like their base, vertices past
+        ``count`` repeating the last.
+    count : (q,) int64
+        Vertices of each piece (3 or more).
+    """
+    area, normal = area_normal(poly)
+    e1 = poly[:, 1] - poly[:, 0]
+    e1 /= np.linalg.norm(e1, axis=1)[:, None]
+    basis = np.stack([e1, np.cross(normal, e1)], axis=1)              # (f, 2, 3)
+
+    def flat(points, b):
+        return np.einsum("pkj,pij->pki", points - poly[b, :1], basis[b])
+    sides = 4 - np.all(poly[:, 3] == poly[:, 2], axis=1)
+    owner = np.unique(base)
+    xy, count = flat(poly[owner], owner), sides[owner]
+    outline = _counter_clockwise(flat(poly[face], base), sides[face])
+    rank = np.arange(len(base)) - np.searchsorted(base, base)
+    for j in range(rank.max() + 1 if len(rank) else 0):
+        which = np.full(len(poly), -1)
+        which[base[rank == j]] = np.flatnonzero(rank == j)
+        cut = which[owner] >= 0
+        o, x, c = _cut(owner[cut], xy[cut], count[cut], outline[which[owner[cut]]],
+                       sides[face[which[owner[cut]]]], tol, min_area)
+        owner, xy, count = (np.concatenate([a[~cut], b]) for a, b in
+                            ((owner, o), (_pad(xy, x.shape[1]), _pad(x, xy.shape[1])),
+                             (count, c)))
+    pieces = poly[owner, :1] + np.einsum("pki,pij->pkj", xy, basis[owner])
+    return owner, pieces, count
+
+
+def _counter_clockwise(xy, count):
+    """2D polygons (p, 4, 2) of ``count`` (p,) vertices, reversed where clockwise."""
+    k = np.arange(xy.shape[1])
+    reverse = np.where(k < count[:, None], count[:, None] - 1 - k, k)
+    clockwise = _area2(xy, count) < 0
+    return np.where(clockwise[:, None, None], np.take_along_axis(xy, reverse[..., None], 1), xy)
+
+
+def _cut(owner, xy, count, outline, sides, tol, min_area):
+    """Pieces (q, n, 2) of the convex polygons ``xy`` cut by ``outline`` (p, 4, 2) of
+    ``sides`` (p,) vertices: (owner (q,), xy, count (q,)), those left whole as they were."""
+    rest, parts = (xy, count), []
+    for k in range(4):
+        a, b = outline[:, k], np.take_along_axis(
+            outline, ((k + 1) % sides)[:, None, None].repeat(2, axis=2), axis=1)[:, 0]
+        m = np.stack([a[:, 1] - b[:, 1], b[:, 0] - a[:, 0]], axis=1)
+        m /= np.where(k < sides, np.linalg.norm(m, axis=1), np.inf)[:, None]
+        d = np.einsum("pki,pi->pk", rest[0] - a[:, None], m)
+        d = np.where(k < sides[:, None], d, 1.0)       # a triangle has no fourth edge
+        parts.append(_clip(*rest, -d, tol))
+        rest = _clip(*rest, d, tol)
+    hidden = _area2(*rest) > 2 * min_area
+    pieces = [(np.flatnonzero(~hidden), xy[~hidden], count[~hidden])]
+    for x, c in parts + [rest]:
+        big = hidden & (_area2(x, c) > 2 * min_area)
+        pieces.append((np.flatnonzero(big), x[big], c[big]))
+    width = max(p[1].shape[1] for p in pieces)
+    at = np.concatenate([p[0] for p in pieces])
+    return (owner[at], np.concatenate([_pad(p[1], width) for p in pieces]),
+            np.concatenate([p[2] for p in pieces]))
+
+
+def _clip(xy, count, d, tol):
+    """Convex 2D polygons (q, n, 2) of ``count`` (q,) vertices clipped to where the
+    signed distance ``d`` (q, n), m, of their vertices is >= 0 (Sutherland-Hodgman).
+    Returns the clipped (q, n', 2) and their counts (q,); fewer than 3: nothing left."""
+    k = np.arange(xy.shape[1])
+    valid = k < count[:, None]
+    nxt = np.where(k + 1 < count[:, None], k + 1, 0)
+    d = np.where(np.abs(d) <= tol, 0.0, d)
+    dn = np.take_along_axis(d, nxt, axis=1)
+    vn = np.take_along_axis(xy, nxt[..., None], axis=1)
+    crossing = valid & (d * dn < 0)
+    t = np.where(crossing, d / np.where(crossing, d - dn, 1.0), 0.0)
+    points = np.stack([xy, xy + t[..., None] * (vn - xy)], axis=2).reshape(len(xy), -1, 2)
+    kept = np.stack([valid & (d >= 0), crossing], axis=2).reshape(len(xy), -1)
+    order = np.argsort(~kept, axis=1, kind="stable")
+    new_count = kept.sum(axis=1)
+    width = max(int(new_count.max(initial=0)), 3)
+    out = np.take_along_axis(points, order[:, :width, None], axis=1)
+    last = np.take_along_axis(out, np.maximum(new_count - 1, 0)[:, None, None], axis=1)
+    out = np.where((np.arange(width) < new_count[:, None])[..., None], out, last)
+    return out, np.where(new_count >= 3, new_count, 0)
+
+
+def _area2(xy, count):
+    """(q,) float64, m^2: twice the signed area of 2D polygons (q, n, 2) of ``count`` vertices."""
+    k = np.arange(xy.shape[1])
+    nxt = np.take_along_axis(xy, np.where(k + 1 < count[:, None], k + 1, 0)[..., None], axis=1)
+    return np.where(k < count[:, None], _cross2(xy, nxt), 0.0).sum(axis=1)
+
+
+def _pad(xy, width):
+    """(q, n, 2) polygons widened to ``width`` vertices by repeating the last."""
+    return np.concatenate([xy, xy[:, -1:].repeat(max(width - xy.shape[1], 0), axis=1)], axis=1)
+
+
+def fan_faces(count):
+    """Convex polygons of ``count`` (q,) vertices as fans of quads from their first vertex.
+
+    Returns
+    -------
+    piece : (k,) int64
+        The polygon each face comes from.
+    faces : (k, 4) int64
+        Vertex numbers within the polygon; a last triangle repeats its last vertex.
+    """
+    n = (count - 1) // 2
+    piece = np.repeat(np.arange(len(count)), n)
+    j = 2 * ranks(n) + 1
+    last = np.minimum(j + 2, count[piece] - 1)
+    return piece, np.stack([np.zeros_like(j), j, j + 1, last], axis=1)

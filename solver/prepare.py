@@ -24,7 +24,8 @@ import numpy as np
 from .config import TOLERANCES
 from .errors import SceneError
 from .geometry import area_normal
-from .polygons import Polygons, bounding_diagonal, polygon_faces
+from .polygons import (Polygons, bounding_diagonal, fan_faces, hovering_pairs, imprint,
+                       polygon_faces)
 from .scene_loader import IN_CODE
 
 
@@ -93,14 +94,18 @@ def _plural(count, noun):
     return f"{count} {noun[:-2] + 'ices' if noun.endswith('ex') else noun + 's'}"
 
 
-def prepare_scene(scene, tolerances=TOLERANCES):
+def prepare_scene(scene, tolerances=TOLERANCES, hover=0.0):
     """Clean (and remesh where asked) every surface of a scene.
 
     Parameters
     ----------
     scene : Scene
     tolerances : Tolerances
-        ``min_face_area`` and ``merge_distance`` are used.
+        ``min_face_area``, ``merge_distance`` and ``contact`` are used.
+    hover : float
+        Faces are then cut along the outlines of the faces hovering in front
+        of them, nearer than this fraction of their longest edge
+        (:func:`imprint_hovering`); 0: not.
 
     Returns
     -------
@@ -118,8 +123,60 @@ def prepare_scene(scene, tolerances=TOLERANCES):
     diagonal = bounding_diagonal(surface.vertices for surface in scene.surfaces)
     prepared = [prepare_surface(surface, diagonal, tolerances, scene.path or IN_CODE)
                 for surface in scene.surfaces]
-    return (replace(scene, surfaces=tuple(surface for surface, _ in prepared)),
-            [report for _, report in prepared])
+    surfaces = tuple(surface for surface, _ in prepared)
+    if hover > 0:
+        surfaces = imprint_hovering(surfaces, hover, tolerances.contact * diagonal,
+                                    tolerances.min_face_area * diagonal ** 2)
+    return replace(scene, surfaces=surfaces), [report for _, report in prepared]
+
+
+def imprint_hovering(surfaces, reach, tol, min_area):
+    """Surfaces with their faces cut along the outlines of the faces hovering over them.
+
+    Parameters
+    ----------
+    surfaces : tuple of Surface
+    reach : float
+        A face nearer than this fraction of its longest edge in front of
+        another hovers over it (``polygons.hovering_pairs``).
+    tol : float, m
+    min_area : float, m^2
+        Pieces of this area or less are dropped.
+
+    Returns
+    -------
+    tuple of Surface
+        A face with a hovering face's outline across it is replaced by its
+        pieces (``polygons.imprint``), as quads and triangles after the
+        surface's other faces, their vertices appended.
+
+    Examples
+    --------
+    >>> from solver import make_surface
+    >>> wall = make_surface("wall", [[[0, 0, 0], [4, 0, 0], [4, 4, 0], [0, 4, 0]]], 0.5)
+    >>> square = [[1, 1, 0.01], [2, 1, 0.01], [2, 2, 0.01], [1, 2, 0.01]]
+    >>> picture = make_surface("picture", [square], 0.5)
+    >>> [len(s.faces) for s in imprint_hovering((wall, picture), 0.1, 1e-6, 1e-9)]
+    [5, 1]
+    """
+    poly = np.concatenate([s.vertices[s.faces] for s in surfaces])
+    surface = np.repeat(np.arange(len(surfaces)), [len(s.faces) for s in surfaces])
+    base, face = hovering_pairs(poly, reach, tol)
+    if not len(base):
+        return surfaces
+    owner, pieces, count = imprint(poly, base, face, tol, min_area)
+    piece, local = fan_faces(count)
+    first = np.cumsum([0] + [len(s.faces) for s in surfaces])
+    out = []
+    for i, s in enumerate(surfaces):
+        mine = surface[owner] == i
+        rank = np.cumsum(mine) - 1
+        faces = piece[mine[piece]]
+        cut = np.isin(first[i] + np.arange(len(s.faces)), owner)
+        out.append(replace(s, vertices=np.concatenate([s.vertices, pieces[mine].reshape(-1, 3)]),
+                           faces=np.concatenate([s.faces[~cut], len(s.vertices) + rank[faces, None]
+                                                 * pieces.shape[1] + local[mine[piece]]])))
+    return tuple(out)
 
 
 def prepare_surface(surface, diagonal, tolerances=TOLERANCES, path=IN_CODE):

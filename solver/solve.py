@@ -368,8 +368,7 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, views=(), **s
         with state.timer("prepare"):
             state.contacts = contact_segments(h, state.tris.triangles,
                                               TOLERANCES.contact * state.occluders.diagonal,
-                                              state.tris.twins(len(h.roots)),
-                                              hover=config.hover)
+                                              state.tris.twins(len(h.roots)))
             state.contact = crossed(h, np.arange(len(h)), state.contacts)
         refine_loop(state, min_area, on_pass)
     # Solution.transport keeps the operator solved with
@@ -413,7 +412,7 @@ def prepare_state(scene, config, budget=None, timer=None):
     budget = budget or memory.MemoryBudget(config.memory_budget_mb)
     timer = timer or PhaseTimer()
     with timer("prepare"):
-        prepared, _ = prepare_scene(scene)
+        prepared, _ = prepare_scene(scene, hover=config.hover)
         rho, E = materials(prepared, config.grey_channels)
         h, triangles = roots_from_scene(prepared)
         if use_clusters(config, len(h)):
