@@ -485,8 +485,8 @@ def _cut(owner, xy, count, outline, sides, tol, min_area):
         m /= np.where(k < sides, np.linalg.norm(m, axis=1), np.inf)[:, None]
         d = np.einsum("pki,pi->pk", rest[0] - a[:, None], m)
         d = np.where(k < sides[:, None], d, 1.0)       # a triangle has no fourth edge
-        parts.append(_clip(*rest, -d, tol))
-        rest = _clip(*rest, d, tol)
+        parts.append(_clip_half_plane(*rest, -d, tol))
+        rest = _clip_half_plane(*rest, d, tol)
     hidden = _area2(*rest) > 2 * min_area
     pieces = [(np.flatnonzero(~hidden), xy[~hidden], count[~hidden])]
     for x, c in parts + [rest]:
@@ -498,7 +498,7 @@ def _cut(owner, xy, count, outline, sides, tol, min_area):
             np.concatenate([p[2] for p in pieces]))
 
 
-def _clip(xy, count, d, tol):
+def _clip_half_plane(xy, count, d, tol):
     """Convex 2D polygons (q, n, 2) of ``count`` (q,) vertices clipped to where the
     signed distance ``d`` (q, n), m, of their vertices is >= 0 (Sutherland-Hodgman).
     Returns the clipped (q, n', 2) and their counts (q,); fewer than 3: nothing left."""
