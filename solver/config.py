@@ -239,11 +239,12 @@ class SolverConfig:
         Points over an object importance source at which its ``gathered``
         sensor is gathered (``sensors.gathered_sensor``).
     hover : float
-        A face nearer than this fraction of its longest edge in front of a
-        parallel face hides the part of it behind: its outline there is a
-        contact line (``contacts.contact_segments``). 0 (the default): none;
-        0.1 took the gallery's walk from 6.9% to 4.6% low, but office2's
-        gathered sensor from 1.4-1.6% to 2.1-2.3% off (docs/design.md section 13).
+        A face nearer than this fraction of its longest edge in front of
+        another hides the part of it behind: the scene is prepared with that
+        part cut out along the face's outline (``prepare.imprint_hovering``),
+        so that no leaf spreads its radiosity over it and sends that share
+        into the hovering face's back. 0: not cut. 0.1 took the gallery's walk
+        from 6.9% to 1.2% low (docs/design.md section 13 item 5).
     seen_share : float or None
         With ``importance``: split the leaves a sensor's rays see in part,
         largest ``refinement.seen_error`` first, until the rest add up to no
@@ -288,7 +289,7 @@ class SolverConfig:
     indirect_rays: int = 16
     subpixels: int = 2
     object_points: int = 4096
-    hover: float = 0.0
+    hover: float = 0.1
     seen_share: float | None = None
 
 

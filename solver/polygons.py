@@ -482,9 +482,11 @@ def _cut(owner, xy, count, outline, sides, tol, min_area):
         a, b = outline[:, k], np.take_along_axis(
             outline, ((k + 1) % sides)[:, None, None].repeat(2, axis=2), axis=1)[:, 0]
         m = np.stack([a[:, 1] - b[:, 1], b[:, 0] - a[:, 0]], axis=1)
-        m /= np.where(k < sides, np.linalg.norm(m, axis=1), np.inf)[:, None]
-        d = np.einsum("pki,pi->pk", rest[0] - a[:, None], m)
-        d = np.where(k < sides[:, None], d, 1.0)       # a triangle has no fourth edge
+        length = np.linalg.norm(m, axis=1)
+        # a triangle has no fourth edge, and a repeated vertex bounds nothing
+        real = (k < sides) & (length > 0)
+        m /= np.where(real, length, 1.0)[:, None]
+        d = np.where(real[:, None], np.einsum("pki,pi->pk", rest[0] - a[:, None], m), 1.0)
         parts.append(_clip_half_plane(*rest, -d, tol))
         rest = _clip_half_plane(*rest, d, tol)
     hidden = _area2(*rest) > 2 * min_area

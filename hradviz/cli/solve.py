@@ -73,7 +73,7 @@ def add_parser(subparsers):
                              "for its importance and its images (1: one ray per pixel centre)")
     parser.add_argument("--hover", type=positive(float, 0), default=SolverConfig.hover,
                         metavar="F", help="a face within F of its longest edge in front of "
-                        "a parallel face gives its outline there as a contact line (0: off)")
+                        "another cuts its outline into it, the part behind on its own (0: off)")
     parser.add_argument("--seen-share", type=positive(float, 0), default=None, metavar="S",
                         help="importance: also split the leaves the sensor sees in part until "
                              "the rest hold at most S of its <S,B> (default off)")

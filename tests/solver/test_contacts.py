@@ -4,16 +4,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver import analytic, geometry, make_surface, solve
+from solver import analytic, make_surface
 from solver.contacts import contact_segments, crossed, crosses_interior, extend_crossed
 from solver.hierarchy import roots_from_scene
 from solver.prepare import prepare_scene
 from solver.scene import Scene
-from solver.visibility import Occluders
 
 TOL = 1e-6
-# a hovering face's reach (SolverConfig.hover): the panel below is 1 cm over a 0.6 m side
-HOVER = 0.1
 
 
 def room_with_box(z0, z1, lo=(1.2, 1.4), hi=(2.2, 2.4)):
@@ -145,51 +142,3 @@ def test_crosses_interior_rejects_boundary_and_outside_segments():
     for name, (a, b, want) in cases.items():
         got = crosses_interior(square, n, np.array([a], float), np.array([b], float), TOL)[0]
         assert got == want, name
-
-
-def test_a_face_hovering_over_the_floor_gives_its_outline_there():
-    # the box's bottom 1 cm over the floor hides the floor under it: its outline is a
-    # contact line (each edge once, no diagonal); a metre up it hides nothing
-    h, tris, names = room_with_box(0.01, 1.0)
-    assert len(contact_segments(h, tris.triangles, TOL)) == 0, "it touches nothing"
-    segments = contact_segments(h, tris.triangles, TOL, hover=HOVER)
-    assert segment_surfaces(h, segments, names) == ["floor"]
-    assert np.allclose(np.concatenate([segments.a, segments.b])[:, 2], 0.0)
-    length = np.linalg.norm(segments.b - segments.a, axis=1)
-    assert length.sum() == pytest.approx(4.0) and length.max() == pytest.approx(1.0)
-    h, tris, _ = room_with_box(1.0, 2.0)
-    assert len(contact_segments(h, tris.triangles, TOL, hover=HOVER)) == 0
-
-
-def hidden_power(solution, tris, points=16):
-    """(c,) float64, W: what the leaves send from their parts under a face within 5 cm."""
-    h, rng = solution.hierarchy, np.random.default_rng(0)
-    x = geometry.random_points(h.vertices[solution.leaves], points, rng, shrink=1e-6)
-    n = np.repeat(h.normal[solution.leaves], points, axis=0)
-    _, t = Occluders(tris.triangles).first_hits(x.reshape(-1, 3) + 1e-6 * n, n)
-    hidden = (t < 0.05).reshape(len(solution.leaves), points).mean(axis=1)
-    return (solution.area[:, None] * solution.B * hidden[:, None]).sum(axis=0)
-
-
-def test_leaves_under_a_hovering_panel_do_not_send_its_share_into_its_back():
-    # a 0.6 m panel 1 cm over a 2 m floor under a light: the floor's leaves that straddle
-    # its outline spread their radiosity over the hidden part too, and send that part's
-    # share into the panel's black back (1.9% of the floor's power at hr 1e-3). Split
-    # along the outline, the leaves that still straddle it are smaller: 1.3% (the
-    # outline runs off the dyadic grid lines, so some leaf always straddles it)
-    floor = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0]], float)
-    panel = np.array([[0.55, 0.65, 0.01], [1.15, 0.65, 0.01], [1.15, 1.25, 0.01],
-                      [0.55, 1.25, 0.01]])
-    light = np.array([[0.8, 0.8, 1.5], [0.8, 1.2, 1.5], [1.2, 1.2, 1.5], [1.2, 0.8, 1.5]])
-    scene = Scene("panel", (make_surface("floor", [floor], 0.5),
-                            make_surface("panel", [panel], 0.5),
-                            make_surface("light", [light], 0.0, 100.0)))
-    _, tris = roots_from_scene(prepare_scene(scene)[0])
-    sent = {}
-    for hover in (0.0, HOVER):
-        solution = solve(scene, method="hr", tol=1e-3, hover=hover)
-        on = solution.surface == 0
-        sent[hover] = hidden_power(solution, tris) / (
-            solution.area[on, None] * solution.B[on]).sum(axis=0)
-    assert (sent[0.0] > 0.015).all(), "without the outline the floor leaks into the back"
-    assert (sent[HOVER] < 0.8 * sent[0.0]).all()

@@ -1,16 +1,20 @@
-"""Geometry preparation: cleaning counts, remeshing, quads kept."""
+"""Geometry preparation: cleaning counts, remeshing, quads kept, hovering outlines cut in."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import pyvista as pv
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
+from solver import solve
+from solver.audit import power_ledger
 from solver.errors import SceneError
-from solver.geometry import area_normal
+from solver.geometry import area_normal, random_points
+from solver.hierarchy import roots_from_scene
 from solver.prepare import SurfaceReport, prepare_scene
 from solver.scene import Scene, Surface
 from solver.scene_loader import load_scene, make_surface
+from solver.visibility import Occluders
 
 
 def mesh_scene(vertices, faces, remesh=None):
@@ -117,3 +121,118 @@ def test_an_isolated_fold_is_undone_by_an_edge_flip():
     surface = prepared.surfaces[0]
     assert report.folded_faces == 2 and len(surface.faces) == len(scene.surfaces[0].faces)
     assert (area_normal(surface.vertices[surface.faces])[1][:, 2] > 0).all()
+
+
+# A hovering face's reach (SolverConfig.hover): the panels below are 1 cm over a floor
+# with sides of 0.4-0.6 m.
+HOVER = 0.1
+FLOOR = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0]], float)
+PANELS = {
+    "a square inside": [[[0.55, 0.65, 0.01], [1.15, 0.65, 0.01], [1.15, 1.25, 0.01],
+                         [0.55, 1.25, 0.01]]],
+    "a triangle inside": [[[0.3, 0.3, 0.01], [0.9, 0.4, 0.01], [0.5, 0.8, 0.01]]],
+    "a turned square over the edge": [[[1.7, 1.0, 0.01], [2.1, 1.3, 0.01], [1.8, 1.7, 0.01],
+                                       [1.4, 1.4, 0.01]]],
+    "a square facing the floor": [[[0.55, 1.25, 0.01], [1.15, 1.25, 0.01],
+                                   [1.15, 0.65, 0.01], [0.55, 0.65, 0.01]]],
+    "two overlapping squares": [[[0.5, 0.5, 0.01], [1.1, 0.5, 0.01], [1.1, 1.1, 0.01],
+                                 [0.5, 1.1, 0.01]],
+                                [[0.8, 0.7, 0.02], [1.3, 0.9, 0.02], [1.1, 1.4, 0.02],
+                                 [0.6, 1.2, 0.02]]],
+}
+
+
+def inside(poly, points):
+    """(k, n) bool: whether each xy point (n, 3) lies in each convex polygon (k, 4, 3) of
+    the z = 0 plane (counter-clockwise from above or below), 1e-9 m in from its edges."""
+    edge = np.roll(poly, -1, axis=1) - poly
+    side = (edge[:, :, None, 0] * (points[None, None, :, 1] - poly[:, :, None, 1])
+            - edge[:, :, None, 1] * (points[None, None, :, 0] - poly[:, :, None, 0]))
+    length = np.linalg.norm(edge, axis=2)[:, :, None]
+    real = length > 0
+    turn = np.sign(area_normal(poly)[1][:, 2])[:, None, None]
+    return np.where(real, turn * side > 1e-9 * length, True).all(axis=1)
+
+
+def imprinted_floor(panels, hover=HOVER):
+    """The floor's faces (k, 4, 3) prepared with ``panels`` hovering over it."""
+    surfaces = (make_surface("floor", [FLOOR], 0.5),
+                *(make_surface(f"panel{i}", [p], 0.5) for i, p in enumerate(panels)))
+    prepared, _ = prepare_scene(Scene("panels", surfaces), hover=hover)
+    floor = prepared.surfaces[0]
+    return floor.vertices[floor.faces]
+
+
+@pytest.mark.parametrize("name", PANELS)
+def test_a_hovering_face_cuts_the_face_behind_it_along_its_outline(name):
+    panels = np.array(PANELS[name], float)
+    faces = imprinted_floor(panels)
+    assert len(faces) > 1
+    area, normal = area_normal(faces)
+    # the pieces are planar convex polygons facing up that tile the floor: its area to
+    # rounding, and every point of it in exactly one of them
+    assert_allclose(area.sum(), 4.0, rtol=1e-12)
+    assert_allclose(normal, np.tile([0.0, 0.0, 1.0], (len(faces), 1)), atol=1e-12)
+    assert_allclose(faces[..., 2], 0.0, atol=1e-15)
+    points = np.column_stack([np.random.default_rng(0).random((20000, 2)) * 2, np.zeros(20000)])
+    holder = inside(faces, points)
+    assert_array_equal(holder.sum(axis=0), 1)
+    # no piece straddles an outline: a point is under a panel just when the centroid
+    # of the piece holding it is
+    centroid = faces.mean(axis=1)
+    under = inside(panels, points).any(axis=0)
+    under_piece = inside(panels, centroid).any(axis=0)
+    assert_array_equal(under_piece[np.argmax(holder, axis=0)], under)
+    assert under.any()
+
+
+@pytest.mark.parametrize("name, panel", [
+    ("beyond its reach", [[0.5, 0.5, 0.2], [1.1, 0.5, 0.2], [1.1, 1.1, 0.2], [0.5, 1.1, 0.2]]),
+    ("behind the floor", [[0.5, 0.5, -0.01], [1.1, 0.5, -0.01], [1.1, 1.1, -0.01],
+                          [0.5, 1.1, -0.01]]),
+    ("lying on it", [[0.5, 0.5, 0], [1.1, 0.5, 0], [1.1, 1.1, 0], [0.5, 1.1, 0]]),
+    ("tilted", [[0.5, 0.5, 0.01], [1.1, 0.5, 0.01], [1.1, 1.1, 0.3], [0.5, 1.1, 0.3]]),
+    ("beside it", [[2.5, 0.5, 0.01], [3.1, 0.5, 0.01], [3.1, 1.1, 0.01], [2.5, 1.1, 0.01]]),
+])
+def test_a_face_that_does_not_hover_over_another_leaves_it_whole(name, panel):
+    assert_array_equal(imprinted_floor([panel]), imprinted_floor([panel], hover=0.0))
+
+
+def hidden_power(solution, tris, points=16):
+    """(c,) float64, W: what the leaves send from their parts under a face within 5 cm."""
+    h, rng = solution.hierarchy, np.random.default_rng(0)
+    x = random_points(h.vertices[solution.leaves], points, rng, shrink=1e-6)
+    n = np.repeat(h.normal[solution.leaves], points, axis=0)
+    _, t = Occluders(tris.triangles).first_hits(x.reshape(-1, 3) + 1e-6 * n, n)
+    hidden = (t < 0.05).reshape(len(solution.leaves), points).mean(axis=1)
+    return (solution.area[:, None] * solution.B * hidden[:, None]).sum(axis=0)
+
+
+def test_leaves_under_a_hovering_panel_do_not_send_its_share_into_its_back():
+    # a 0.6 m panel 1 cm over a 2 m floor under a light: the floor's leaves that straddle
+    # its outline spread their radiosity over the hidden part too, and send that part's
+    # share into the panel's black back (1.9% of the floor's power at hr 1e-3). Cut along
+    # the outline, the part under the panel is lit through the 1 cm gap alone
+    panel = PANELS["a square inside"][0]
+    light = np.array([[0.8, 0.8, 1.5], [0.8, 1.2, 1.5], [1.2, 1.2, 1.5], [1.2, 0.8, 1.5]])
+    scene = Scene("panel", (make_surface("floor", [FLOOR], 0.5),
+                            make_surface("panel", [panel], 0.5),
+                            make_surface("light", [light], 0.0, 100.0)))
+    _, tris = roots_from_scene(prepare_scene(scene)[0])
+    sent, backs = {}, {}
+    for hover in (0.0, HOVER):
+        solution = solve(scene, method="hr", tol=1e-3, hover=hover)
+        on = solution.surface == 0
+        sent[hover] = hidden_power(solution, tris) / (
+            solution.area[on, None] * solution.B[on]).sum(axis=0)
+        ledger = power_ledger(solution, rays=256, seed=1)
+        backs[hover] = ledger.onto_backs / ledger.emitted
+        # emitted = absorbed + escaped + onto backs - added + reciprocity, to the residual
+        assert_allclose(ledger.balance(), 0.0, atol=1e-5 * ledger.emitted.max())
+    assert (sent[0.0] > 0.015).all(), "without the cut the floor leaks into the back"
+    # what the gap lets in: a share of the floor's power 20 times smaller (0 measured:
+    # no link of the pieces under the panel sees the light past its edge)
+    assert (sent[HOVER] < 0.05 * sent[0.0]).all()
+    # the books: 0.29% of the emitted power onto backs, 0.07% once cut (what is left
+    # goes onto the light's black back, which the floor and the panel's front see)
+    assert (backs[HOVER] < 0.3 * backs[0.0]).all()
