@@ -243,8 +243,10 @@ class SolverConfig:
         another hides the part of it behind: the scene is prepared with that
         part cut out along the face's outline (``prepare.imprint_hovering``),
         so that no leaf spreads its radiosity over it and sends that share
-        into the hovering face's back. 0: not cut. 0.1 took the gallery's walk
-        from 6.9% to 1.2% low (docs/design.md section 13 item 5).
+        into the hovering face's back. 0: not cut. 0.06 took the gallery's walk
+        from 6.9% to 1.2% low (docs/design.md section 13 item 5); 0.1 would also
+        cut the museum's ceiling above its lights (10 cm below it, 1.2 m wide, so
+        light reaches far under them), which made its visitor 0.1-0.4% worse.
     seen_share : float or None
         With ``importance``: split the leaves a sensor's rays see in part,
         largest ``refinement.seen_error`` first, until the rest add up to no
@@ -289,7 +291,7 @@ class SolverConfig:
     indirect_rays: int = 16
     subpixels: int = 2
     object_points: int = 4096
-    hover: float = 0.1
+    hover: float = 0.06
     seen_share: float | None = None
 
 

@@ -8,6 +8,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 
 from solver import solve
 from solver.audit import power_ledger
+from solver.config import SolverConfig
 from solver.errors import SceneError
 from solver.geometry import area_normal, random_points
 from solver.hierarchy import roots_from_scene
@@ -123,9 +124,8 @@ def test_an_isolated_fold_is_undone_by_an_edge_flip():
     assert (area_normal(surface.vertices[surface.faces])[1][:, 2] > 0).all()
 
 
-# A hovering face's reach (SolverConfig.hover): the panels below are 1 cm over a floor
-# with sides of 0.4-0.6 m.
-HOVER = 0.1
+# A hovering face's reach: the panels below are 1 cm over a floor with sides of 0.4-0.6 m.
+HOVER = SolverConfig.hover
 FLOOR = np.array([[0, 0, 0], [2, 0, 0], [2, 2, 0], [0, 2, 0]], float)
 PANELS = {
     "a square inside": [[[0.55, 0.65, 0.01], [1.15, 0.65, 0.01], [1.15, 1.25, 0.01],
