@@ -536,7 +536,12 @@ def _pad(xy, width):
 
 
 def fan_faces(count):
-    """Convex polygons of ``count`` (q,) vertices as fans of quads from their first vertex.
+    """Convex polygons as fans of quads from their first vertex (a triangle last if odd).
+
+    Parameters
+    ----------
+    count : (q,) int64
+        Vertices of each polygon, 3 or more.
 
     Returns
     -------
