@@ -12,7 +12,7 @@ from itertools import combinations
 import numpy as np
 
 from .config import TOLERANCES
-from .geometry import area_normal
+from .geometry import area_normal, inward_edges
 from .hierarchy import ranks
 
 
@@ -326,7 +326,7 @@ def _plane_basis(normal):
     return np.stack([u, np.cross(normal, u)])
 
 
-def near_pairs(a_centre, a_radius, b_centre, b_radius, tol, max_pairs):
+def near_pairs(a_centre, a_radius, b_centre, b_radius, tol, max_pairs, limit=None):
     """Pairs of spheres from two sets that meet: (p,) int64 indices into each.
 
     k-d trees of the centres per octave of radius, paired by
@@ -343,10 +343,15 @@ def near_pairs(a_centre, a_radius, b_centre, b_radius, tol, max_pairs):
     tol : float, m
         Spheres this far apart still meet.
     max_pairs : int
+    limit : int, optional
+        When the octaves' pairs within their largest radii (an upper bound on
+        p) come to more than this, None is returned instead, before any pair is
+        made.
 
     Returns
     -------
     ia, ib : (p,) int64
+        Or None (``limit``).
     """
     if len(a_centre) * len(b_centre) <= max_pairs:
         gap = np.linalg.norm(a_centre[:, None] - b_centre[None], axis=2)
@@ -357,9 +362,13 @@ def near_pairs(a_centre, a_radius, b_centre, b_radius, tol, max_pairs):
         key = np.floor(np.log2(np.maximum(radius, tol + 1e-300))).astype(np.int64)
         return [np.flatnonzero(key == k) for k in np.unique(key)]
     b_groups = [(g, cKDTree(b_centre[g]), b_radius[g].max()) for g in octaves(b_radius)]
+    a_groups = [(g, cKDTree(a_centre[g]), a_radius[g].max()) for g in octaves(a_radius)]
+    if limit is not None and sum(a_tree.count_neighbors(b_tree, a_max + b_max + tol)
+                                 for _, a_tree, a_max in a_groups
+                                 for _, b_tree, b_max in b_groups) > limit:
+        return None
     ia, ib = [np.zeros(0, np.int64)], [np.zeros(0, np.int64)]
-    for ag in octaves(a_radius):
-        a_tree, a_max = cKDTree(a_centre[ag]), a_radius[ag].max()
+    for ag, a_tree, a_max in a_groups:
         for bg, b_tree, b_max in b_groups:
             found = a_tree.sparse_distance_matrix(b_tree, a_max + b_max + tol,
                                                   output_type="ndarray")
@@ -389,21 +398,41 @@ def hovering_pairs(poly, reach, tol, max_pairs=1 << 18):
     Returns
     -------
     base, face : (p,) int64
-        Sorted by base.
+        Sorted by base. None when the faces' bounding spheres meet more than
+        ``max_pairs`` + 64 times per face (a stack of thousands of copies of one
+        face would make millions of pairs; no scene of ``data/`` or the MGF
+        scenes comes near it): such a scene is left uncut.
     """
     _, normal = area_normal(poly)
     centre = poly.mean(axis=1)
     radius = np.linalg.norm(poly - centre[:, None], axis=2).max(axis=1)
     longest = np.linalg.norm(poly - np.roll(poly, -1, axis=1), axis=2).max(axis=1)
-    b_all, f_all = near_pairs(centre, radius, centre, radius, tol, max_pairs)
+    near = near_pairs(centre, radius, centre, radius, tol, max_pairs,
+                      limit=max_pairs + 64 * len(poly))
+    if near is None:
+        return None
+    b_all, f_all = near
     keep = []
     for lo in range(0, len(b_all), max_pairs):
         b, f = b_all[lo:lo + max_pairs], f_all[lo:lo + max_pairs]
         s = np.einsum("pkj,pj->pk", poly[f] - poly[b, :1], normal[b])
-        keep.append(((s > tol) & (s <= reach * longest[f, None])).all(axis=1) & (b != f))
+        over = ((s > tol) & (s <= reach * longest[f, None])).all(axis=1) & (b != f)
+        over[over] = ~_covers(poly[f[over]] - s[over, :, None] * normal[b[over], None],
+                              normal[b[over]], poly[b[over]], tol)
+        keep.append(over)
     keep = np.concatenate([np.zeros(0, bool)] + keep)
     order = np.argsort(b_all[keep], kind="stable")
     return b_all[keep][order], f_all[keep][order]
+
+
+def _covers(outline, normal, poly, tol):
+    """(p,) bool: whether each convex outline (p, 4, 3), in the plane of ``normal`` (p, 3),
+    holds every vertex of ``poly`` (p, 4, 3) within ``tol``: then it cuts nothing (a stack
+    of copies of one face, each over the next, would otherwise be cut once per copy)."""
+    facing = np.sign(np.einsum("pj,pj->p", area_normal(outline)[1], normal))
+    inward, real = inward_edges(outline, facing[:, None] * normal)
+    d = np.einsum("pqkj,pkj->pqk", poly[:, :, None] - outline[:, None], inward)
+    return ((d >= -tol) | ~real[:, None]).all(axis=(1, 2))
 
 
 def imprint(poly, base, face, tol, min_area):

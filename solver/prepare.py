@@ -161,9 +161,10 @@ def imprint_hovering(surfaces, reach, tol, min_area):
     """
     poly = np.concatenate([s.vertices[s.faces] for s in surfaces])
     surface = np.repeat(np.arange(len(surfaces)), [len(s.faces) for s in surfaces])
-    base, face = hovering_pairs(poly, reach, tol)
-    if not len(base):
+    pairs = hovering_pairs(poly, reach, tol)
+    if pairs is None or not len(pairs[0]):
         return surfaces
+    base, face = pairs
     owner, pieces, count = imprint(poly, base, face, tol, min_area)
     piece, local = fan_faces(count)
     first = np.cumsum([0] + [len(s.faces) for s in surfaces])

@@ -193,6 +193,9 @@ def test_a_hovering_face_cuts_the_face_behind_it_along_its_outline(name):
     ("lying on it", [[0.5, 0.5, 0], [1.1, 0.5, 0], [1.1, 1.1, 0], [0.5, 1.1, 0]]),
     ("tilted", [[0.5, 0.5, 0.01], [1.1, 0.5, 0.01], [1.1, 1.1, 0.3], [0.5, 1.1, 0.3]]),
     ("beside it", [[2.5, 0.5, 0.01], [3.1, 0.5, 0.01], [3.1, 1.1, 0.01], [2.5, 1.1, 0.01]]),
+    # its outline holds the whole floor: a copy of it, or of a stack of copies, cuts nothing
+    ("over all of it", [[-0.1, -0.1, 0.01], [2.1, -0.1, 0.01], [2.1, 2.1, 0.01],
+                        [-0.1, 2.1, 0.01]]),
 ])
 def test_a_face_that_does_not_hover_over_another_leaves_it_whole(name, panel):
     assert_array_equal(imprinted_floor([panel]), imprinted_floor([panel], hover=0.0))
