@@ -192,17 +192,53 @@ def camera_rays(camera, subpixels=1, jitter=None):
     """
     width, height = camera.resolution
     W, H = width * subpixels, height * subpixels
-    eye, forward, right, up = camera_frame(camera)
-    half = np.tan(np.radians(camera.fov) / 2)
     jx, jy = (0.5, 0.5) if jitter is None else jitter
     # rows are the slow index: y varies over rows, x within a row
-    x = (2 * (np.arange(W) + jx) / W - 1) * half * width / height * np.ones((H, 1))
-    y = (1 - 2 * (np.arange(H)[:, None] + jy) / H) * half * np.ones(W)
+    u = (np.arange(W) + jx) / W * np.ones((H, 1))
+    v = (np.arange(H)[:, None] + jy) / H * np.ones(W)
+    return _image_rays(camera, u, v)
+
+
+def _image_rays(camera, u, v):
+    """Rays through points of a camera's image given as shares of its width ``u`` (to the
+    right) and height ``v`` (down) from the top left, arrays of one shape: (N, 3) float64
+    origins (m) on the near plane and unit directions, in the arrays' order."""
+    width, height = camera.resolution
+    eye, forward, right, up = camera_frame(camera)
+    half = np.tan(np.radians(camera.fov) / 2)
+    x = (2 * u - 1) * half * width / height
+    y = (1 - 2 * v) * half
     d = forward + x[..., None] * right + y[..., None] * up
     d = d.reshape(-1, 3)
     d /= np.linalg.norm(d, axis=1)[:, None]
     near = camera.near / (d @ forward)
     return eye + near[:, None] * d, d
+
+
+def pixel_cell_rays(camera, pixels, cells, rng):
+    """Rays through a grid of ``cells`` x ``cells`` cells in each of some pixels, each ray
+    jittered uniformly in its cell: stratified samples of those pixels' areas.
+
+    Parameters
+    ----------
+    camera : Camera
+    pixels : (p,) int64
+        Row-major pixel indices (row * width + column).
+    cells : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    origins, directions : (p * cells**2, 3) float64
+        As ``camera_rays``: pixel by pixel, each pixel's cells row-major.
+    """
+    width, height = camera.resolution
+    row, col = np.divmod(np.asarray(pixels, np.int64), width)
+    k = np.arange(cells)
+    jx, jy = rng.random((2, len(row), cells, cells))
+    u = (col[:, None, None] + (k + jx) / cells) / width
+    v = (row[:, None, None] + (k[:, None] + jy) / cells) / height
+    return _image_rays(camera, u, v)
 
 
 def pixel_means(values, camera, subpixels):

@@ -87,6 +87,13 @@ class Tolerances:
         width: 3 at 160 pixels (graz at 16 rays: the pixel noise 35% of the
         mean unsmoothed, 7% at 3 pixels), 13 at 640, where 3 left the walls
         mottled.
+    edge_cells : int
+        Most cells per side of a pixel an edge crosses (``final_gather.edge_cells``),
+        whose stratified rays measure each surface's share of it in the gathered
+        image (``sensors.edge_values``).
+    edge_error : float
+        The error a crossing edge's share may leave in its pixel, in means of the
+        image (``final_gather.edge_cells``): 4 x 4 cells for an edge of contrast 1.
     factor_level : int
         Levels below each visibility cell of a link between faces at which
         the closed-form point factor is integrated (``links._cell_factors``).
@@ -136,6 +143,8 @@ class Tolerances:
     cluster_size: int = 8
     cluster_separation: float = 1.5
     factor_level: int = 1
+    edge_cells: int = 16
+    edge_error: float = 0.05
     seen_rays: int = 16
     gather_share: float = 1e-3
     gather_blur: float = 0.02

@@ -249,6 +249,71 @@ def representatives(root, shape, subpixels, rng):
     return stand
 
 
+def edge_cells(key, normal, value, shape, subpixels):
+    """How many cells per side each pixel needs for the shares of the surfaces it sees.
+
+    A pixel's cells give each surface in it the share of cells that see it,
+    which at 2 x 2 cells is off by up to a quarter of the pixel where an edge
+    crosses it: a light a few pixels in size, 700 times brighter than the
+    image's mean, was 6% off the path tracer in the sensor. A pixel an edge
+    may cross (one of its cells sees another surface than a cell beside it,
+    in the pixel or the next, or the same surface facing elsewhere; or a
+    neighbour's does) takes m x m stratified cells, whose share of a straight edge is
+    off by about 0.4 m^-1.5 of the pixel (Bernoulli cells along it); times
+    the edge's contrast c (the range of the cells' values around the pixel
+    over the image's mean) that is the pixel's error, held to
+    ``TOLERANCES.edge_error`` by m = (0.4 c / edge_error)^(2/3), at most
+    ``TOLERANCES.edge_cells``.
+
+    Parameters
+    ----------
+    key : (H * W,) int64
+        The surface each cell sees, -1 for none, in ``camera_rays(camera,
+        subpixels)`` order.
+    normal : (H * W, 3) float64
+        Its normal there (any, where it sees none).
+    value : (H * W,) float64, W/(m^2 sr)
+        Each cell's radiance (its channels' mean).
+    shape : (int, int)
+        The image's (height, width) in pixels; H = height * subpixels.
+    subpixels : int
+
+    Returns
+    -------
+    (height, width) int64
+        Cells per side: ``subpixels`` where the cells suffice.
+    """
+    height, width = shape
+    s = subpixels
+    key, normal = key.reshape(height * s, width * s), normal.reshape(height * s, width * s, 3)
+    # cells that see another surface than a cell beside them, or the same one facing
+    # elsewhere: the edge lies between the two, in either's pixel
+    cut = np.zeros(key.shape, bool)
+    for here, there in (((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
+                        ((slice(None, -1), slice(None)), (slice(1, None), slice(None)))):
+        differ = ((key[here] != key[there])
+                  | ((key[here] >= 0)
+                     & (np.einsum("ijk,ijk->ij", normal[here], normal[there]) < _ALIKE)))
+        cut[here] |= differ
+        cut[there] |= differ
+    cut = cut.reshape(height, s, width, s).any(axis=(1, 3))
+    value = np.moveaxis(value.reshape(height, s, width, s), 2, 1).reshape(height, width, -1)
+    contrast = (_around(value.max(axis=-1), np.max) - _around(value.min(axis=-1), np.min)) / max(
+        value.mean(), np.finfo(float).tiny)
+    m = np.ceil((0.4 * contrast / TOLERANCES.edge_error) ** (2 / 3))
+    # with its neighbours, where a thin face can fall between the cells
+    return np.where(_around(cut, np.max), np.clip(m, s, TOLERANCES.edge_cells), s).astype(
+        np.int64)
+
+
+def _around(a, reduce):
+    """(height, width): ``reduce`` (np.max or np.min) of each pixel of ``a`` and its 8
+    neighbours (those inside the image)."""
+    padded = np.pad(a, 1, mode="edge")
+    return reduce([padded[i:i + a.shape[0], j:j + a.shape[1]] for i in range(3)
+                   for j in range(3)], axis=0)
+
+
 def smooth_over_surfaces(H, key, normal, radius):
     """Average each pixel's value with its neighbours on the same surface, facing alike.
 

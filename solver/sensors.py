@@ -11,11 +11,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cameras import pixel_means
+from .cameras import pixel_cell_rays, pixel_means
 from .config import TOLERANCES
-from .final_gather import gather_at, indirect_at, representatives, smooth_over_surfaces
+from .final_gather import (_RAY_CHUNK, edge_cells, gather_at, indirect_at, representatives,
+                           smooth_over_surfaces)
 from .hierarchy import warm_start
-from .importance_sources import combine_sources, direct_importance, locate, sensor_hits
+from .importance_sources import (combine_sources, direct_importance, locate, sensor_hits,
+                                 trace_leaves)
 from .refinement import link_error
 from .solution import rgb
 from .timing import progress_bar
@@ -149,11 +151,110 @@ def leaf_image(state, T, B, camera, hits, subpixels):
 def gathered_camera(state, T, B, camera, hits, rng, subpixels):
     """(height, width, 3) float64, W/(m^2 sr): a camera's image by final gather
     (``gathered_image``), averaged over each pixel's cells; as ``leaf_image``, with
-    ``rng`` the final gather's stream."""
+    ``rng`` the final gather's stream. With several cells per pixel, the pixels an edge
+    may cross take their surfaces' shares from ``TOLERANCES.edge_cells``^2 cells
+    (``edge_values``)."""
     width, height = camera.resolution
     cells = gathered_image(state, T, B, hits, (height * subpixels, width * subpixels), rng,
                            subpixels)
-    return pixel_means(rgb(cells.reshape(-1, cells.shape[-1])), camera, subpixels)
+    cells = cells.reshape(-1, cells.shape[-1])
+    image = pixel_means(rgb(cells), camera, subpixels)
+    if subpixels > 1 and len(hits.ray):
+        pixels, values = edge_values(state, T, B, camera, hits, cells, rng, subpixels)
+        image.reshape(-1, 3)[pixels] = rgb(values)
+    return image
+
+
+def _cell_roots(h, hits):
+    """(n_rays,) int64: the root each of a frame's rays sees, -1 for none."""
+    root = np.full(hits.n_rays, -1, np.int64)
+    root[hits.ray] = h.root[hits.node]
+    return root
+
+
+def edge_values(state, T, B, camera, hits, cells, rng, subpixels):
+    """The pixels an edge may cross, from many stratified cells each.
+
+    In a pixel, each face its cells see has one gathered value
+    (``final_gather.representatives``); what the cells leave uncertain is how
+    much of the pixel each face covers. Where an edge may cross, m x m
+    jittered rays through the pixel (``final_gather.edge_cells``,
+    ``cameras.pixel_cell_rays``) measure it: each takes the value its face
+    has in the pixel, and a face the pixel's cells missed is gathered at one
+    of the rays that see it, drawn at random (its reflected light
+    unsmoothed: such faces are few and thin).
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+    B : (n_l, c) float64, W/m^2
+    camera : Camera
+    hits : Hits
+        Its cells' (``camera_rays(camera, subpixels)`` order).
+    cells : (n_rays, c) float64, W/(m^2 sr)
+        The gathered value of each cell (``gathered_image``).
+    rng : numpy.random.Generator
+        The final gather's stream: the rays' jitter and the draws.
+    subpixels : int
+
+    Returns
+    -------
+    pixels : (p,) int64
+        Row-major pixel indices.
+    values : (p, c) float64, W/(m^2 sr)
+    """
+    h, (width, height) = state.h, camera.resolution
+    root = _cell_roots(h, hits)
+    seen = np.maximum(root, 0)
+    m = edge_cells(np.where(root >= 0, h.surface[seen], -1), h.normal[seen], cells.mean(axis=1),
+                   (height, width), subpixels).ravel()
+    pixels = np.flatnonzero(m > subpixels)
+    if not len(pixels):
+        return pixels, np.zeros((0, B.shape[1]))
+    # each (pixel, root) the cells see, and the value its cells hold
+    span = len(h) + 1
+    row, col = np.divmod(np.arange(hits.n_rays), width * subpixels)
+    pixel = (row // subpixels) * width + col // subpixels
+    on = (m[pixel] > subpixels) & (root >= 0)
+    known, first = np.unique(pixel[on] * span + root[on] + 1, return_index=True)
+    with state.timer("gather"):
+        chunks, keys, new = [], [], []
+        for chunk in _by_cells(pixels, m[pixels]):
+            cells_side = m[chunk[0]]
+            ray_root, _, points = trace_leaves(h, state.tris, state.occluders,
+                                               *pixel_cell_rays(camera, chunk, cells_side, rng),
+                                               descend=False)
+            seen = ray_root >= 0
+            key = np.repeat(chunk, cells_side ** 2)[seen] * span + ray_root[seen] + 1
+            missed = ~np.isin(key, known)
+            chunks.append(chunk)
+            keys.append(np.where(seen, np.repeat(chunk, cells_side ** 2) * span + ray_root + 1,
+                                 -1).reshape(len(chunk), -1))
+            new.append((key[missed], ray_root[seen][missed], points[missed]))
+        key, new_root, points = (np.concatenate(a) for a in zip(*new))
+        # a face the cells missed: gathered at one of its rays, drawn at random
+        order = rng.permutation(len(key))
+        added, at = np.unique(key[order], return_index=True)
+        at = order[at]
+        gathered = (gathered_at(state, T, B, locate(h, new_root[at], points[at]), points[at], rng)
+                    if len(at) else np.zeros((0, B.shape[1])))
+    known = np.concatenate([known, added])
+    value = np.concatenate([cells[on][first], gathered])[np.argsort(known)]
+    known = np.sort(known)
+
+    def mean(key):
+        # a ray that sees nothing is black
+        found = np.minimum(np.searchsorted(known, key), len(known) - 1)
+        return np.where((key >= 0)[..., None], value[found], 0.0).mean(axis=1)
+    return np.concatenate(chunks), np.concatenate([mean(k) for k in keys])
+
+
+def _by_cells(pixels, m):
+    """The pixels in batches of one cell count each, of at most ``_RAY_CHUNK`` * 4 rays."""
+    for count in np.unique(m):
+        group = pixels[m == count]
+        yield from np.array_split(group, max(1, len(group) * count ** 2 // (4 * _RAY_CHUNK)))
 
 
 def gathered_image(state, T, B, hits, shape, rng, subpixels):
@@ -170,7 +271,7 @@ def gathered_image(state, T, B, hits, shape, rng, subpixels):
             return np.zeros((*shape, B.shape[1]))
         seen = np.full(hits.n_rays, -1, np.int64)
         seen[hits.ray] = np.arange(len(hits.ray))
-        root = np.where(seen >= 0, h.root[hits.node[np.maximum(seen, 0)]], -1)
+        root = _cell_roots(h, hits)
         stand = seen[representatives(root, (shape[0] // s, shape[1] // s), s, rng)[hits.ray]]
         at, take = np.unique(stand, return_inverse=True)
         # a view's hits are on their roots: only the cells gathered need their leaf

@@ -5,11 +5,11 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from solver import analytic, make_surface, solve
 from solver.cameras import camera_rays
-from solver.final_gather import indirect_at, representatives, smooth_over_surfaces
+from solver.final_gather import edge_cells, indirect_at, representatives, smooth_over_surfaces
 from solver.form_factors import point_to_polygon
 from solver.hierarchy import roots_from_scene
 from solver.path_tracing import trace_sensor
@@ -179,6 +179,52 @@ def test_a_light_covers_its_projected_area_in_the_pixels(seed):
     centres = solve(scene, method="hr", tol=1e9, subpixels=1).stats["sensors"]["camera"]
     assert_allclose(np.array(centres["gathered"]) * np.pi * WIDTH * HEIGHT, 900.0, rtol=1e-9,
                     err_msg="one ray per pixel centre counts whole pixels")
+
+
+# A thin light like the MGF cube's (a 1 m square seen edge-on, 7.4 pixels): columns
+# 20.3-28.9 and rows 14.6-15.7, 9.46 pixels, every pixel it touches cut by an edge. At 2 x 2
+# cells their shares were off by 7% of the light (standard deviation); at 16 x 16 cells in the
+# pixels an edge crosses (``final_gather.edge_cells``) by about 0.3%, so 1% is 3 of them.
+THIN_COLUMNS, THIN_ROWS = (20.3, 28.9), (14.6, 15.7)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_a_thin_light_covers_its_projected_area_in_the_gathered_image(seed):
+    scene, _ = light_square(THIN_COLUMNS, THIN_ROWS, WIDTH, HEIGHT)
+    sensor = solve(scene, method="hr", tol=1e9, seed=seed).stats["sensors"]["camera"]
+    assert_allclose(np.array(sensor["gathered"]) * np.pi * WIDTH * HEIGHT,
+                    np.ptp(THIN_COLUMNS) * np.ptp(THIN_ROWS), rtol=0.01)
+
+
+def test_edge_pixels_take_cells_by_contrast():
+    # a 4 x 6 pixel image at 2 x 2 cells: surface 1 on the left, 2 on the right from column 3,
+    # pixel (1, 3) cut by a step of the edge inside it
+    s, (height, width) = 2, (4, 6)
+    key = np.where(np.arange(width * s) < 3 * s, 1, 2) * np.ones((height * s, 1), np.int64)
+    key[2, 6] = 1
+    normal = np.broadcast_to([0.0, 0.0, 1.0], (*key.shape, 3)).reshape(-1, 3)
+    dim = np.where(key == 1, 1.0, 1.5)
+    bright = np.ones(key.shape)
+    bright[2, 6] = 1e4
+    # the right side 1.5 times the left: contrast 0.5 / 1.25 of the mean, m = ceil((0.4 *
+    # 0.4 / 0.05)^(2/3)) = 3 in the pixels either side of the edge (on their border, between
+    # their cells) and around the step; one cell 1e4 times the rest: 0.4 * 96 / 0.05 cells
+    # (at most 16) around it, and none where nothing differs in value
+    around_step, border = (slice(0, 3), slice(2, 5)), (slice(None), slice(2, 4))
+    for value, cells, cut in ((dim, 3, (around_step, border)), (bright, 16, (around_step,))):
+        m = edge_cells(key.ravel(), normal, value.ravel(), (height, width), s)
+        expected = np.full((height, width), s)
+        for where in cut:
+            expected[where] = cells
+        assert_array_equal(m, expected)
+    # one surface facing two ways is cut too; one surface facing one way is not
+    turned = normal.reshape(height * s, width * s, 3).copy()
+    turned[:, 9:] = [1.0, 0.0, 0.0]
+    one = np.ones(key.size, np.int64)
+    m = edge_cells(one, turned.reshape(-1, 3), np.where(turned[..., 0] > 0, 9.0, 1.0).ravel(),
+                   (height, width), s)
+    assert (m[:, 3:] > s).all() and (m[:, :3] == s).all()
+    assert (edge_cells(one, normal, np.ones(key.size), (height, width), s) == s).all()
 
 
 def test_a_pixel_gathers_once_per_root_it_sees():

@@ -78,13 +78,14 @@ def test_a_view_pixel_is_rho_E_F_at_the_point_seen():
     assert_allclose(sol.images["view"][..., 0].ravel(), expected, rtol=1e-6)
 
 
-def test_more_cells_per_pixel_cover_a_light_edge_closer():
+def test_pixels_a_light_edge_crosses_take_cells_enough_at_any_subpixels():
     # a black square light (E = 1) 2 m in front of a view, parallel to its image
     # (test_final_gather's): each pixel's radiance is E / pi times the share of it the
     # light covers, exactly known.
-    # Jittered cells estimate that share where an edge crosses a pixel: at 2 x 2 cells a
-    # cell is all or nothing, at 8 x 8 the edge's cells are a quarter as wide and four
-    # times as many: the error's RMS over the image 4.8-5.4x smaller at seeds 0-2
+    # Jittered cells estimate that share where an edge crosses a pixel. The pixels an edge
+    # crosses take m x m cells whatever the view's subpixels (``final_gather.edge_cells``;
+    # m = 10 for this light's contrast), so the error's RMS over the image at 2 x 2 cells
+    # is about that at 8 x 8 (1.09x), where the 2 x 2 cells alone left it 4.8-5.4x larger
     scene, _ = light_in_view()
     view = replace(scene.importance[0], name="view")
     width, height = view.resolution
@@ -97,8 +98,9 @@ def test_more_cells_per_pixel_cover_a_light_edge_closer():
     error = {s: gather_views(sol, [view], subpixels=s)["view"][..., 0] * np.pi - share
              for s in (2, 8)}
     rms = {s: np.sqrt(np.mean(e ** 2)) for s, e in error.items()}
-    assert rms[8] < rms[2] / 4, rms
+    assert rms[2] < 1.5 * rms[8], rms
     # the light's 876.4 pixels within 1 (0.3 at seeds 0-2)
+    assert_allclose(error[2].sum(), 0.0, atol=1.0)
     assert_allclose(error[8].sum(), 0.0, atol=1.0)
 
 
