@@ -13,8 +13,7 @@ import numpy as np
 
 from .cameras import pixel_cell_rays, pixel_means
 from .config import TOLERANCES
-from .final_gather import (_RAY_CHUNK, edge_cells, gather_at, indirect_at, representatives,
-                           smooth_over_surfaces)
+from .final_gather import edge_cells, gather_at, indirect_at, representatives, smooth_over_surfaces
 from .hierarchy import warm_start
 from .importance_sources import (combine_sources, direct_importance, locate, sensor_hits,
                                  trace_leaves)
@@ -22,6 +21,9 @@ from .refinement import link_error
 from .solution import rgb
 from .timing import progress_bar
 from .transport import solve_fixed_point
+
+# rays per batch of the edge cells (``edge_values``): bounds their hits' (rays, 3) float64
+_EDGE_RAYS = 1 << 18
 
 
 @dataclass
@@ -152,7 +154,7 @@ def gathered_camera(state, T, B, camera, hits, rng, subpixels):
     """(height, width, 3) float64, W/(m^2 sr): a camera's image by final gather
     (``gathered_image``), averaged over each pixel's cells; as ``leaf_image``, with
     ``rng`` the final gather's stream. With several cells per pixel, the pixels an edge
-    may cross take their surfaces' shares from ``TOLERANCES.edge_cells``^2 cells
+    may cross take their surfaces' shares from up to ``TOLERANCES.edge_cells``^2 cells
     (``edge_values``)."""
     width, height = camera.resolution
     cells = gathered_image(state, T, B, hits, (height * subpixels, width * subpixels), rng,
@@ -225,13 +227,12 @@ def edge_values(state, T, B, camera, hits, cells, rng, subpixels):
             ray_root, _, points = trace_leaves(h, state.tris, state.occluders,
                                                *pixel_cell_rays(camera, chunk, cells_side, rng),
                                                descend=False)
-            seen = ray_root >= 0
-            key = np.repeat(chunk, cells_side ** 2)[seen] * span + ray_root[seen] + 1
-            missed = ~np.isin(key, known)
+            hit = ray_root >= 0
+            key = np.where(hit, np.repeat(chunk, cells_side ** 2) * span + ray_root + 1, -1)
             chunks.append(chunk)
-            keys.append(np.where(seen, np.repeat(chunk, cells_side ** 2) * span + ray_root + 1,
-                                 -1).reshape(len(chunk), -1))
-            new.append((key[missed], ray_root[seen][missed], points[missed]))
+            keys.append(key.reshape(len(chunk), -1))
+            missed = ~np.isin(key[hit], known)
+            new.append((key[hit][missed], ray_root[hit][missed], points[missed]))
         key, new_root, points = (np.concatenate(a) for a in zip(*new))
         # a face the cells missed: gathered at one of its rays, drawn at random
         order = rng.permutation(len(key))
@@ -251,10 +252,10 @@ def edge_values(state, T, B, camera, hits, cells, rng, subpixels):
 
 
 def _by_cells(pixels, m):
-    """The pixels in batches of one cell count each, of at most ``_RAY_CHUNK`` * 4 rays."""
+    """The pixels in batches of one cell count each, of at most ``_EDGE_RAYS`` rays."""
     for count in np.unique(m):
         group = pixels[m == count]
-        yield from np.array_split(group, max(1, len(group) * count ** 2 // (4 * _RAY_CHUNK)))
+        yield from np.array_split(group, max(1, len(group) * count ** 2 // _EDGE_RAYS))
 
 
 def gathered_image(state, T, B, hits, shape, rng, subpixels):
