@@ -243,7 +243,9 @@ class SolverConfig:
         jittered subpixels x subpixels grid of rays, for its importance S and
         its images, so that a small light or a thin edge gets the share of a
         pixel it covers (one ray per pixel centre gave the Cornell light 88
-        pixels where it covers 95.7).
+        pixels where it covers 95.7); in the gathered image, with more than one,
+        the pixels an edge may cross take up to ``Tolerances.edge_cells``^2 rays
+        (``final_gather.edge_cells``).
     object_points : int
         Points over an object importance source at which its ``gathered``
         sensor is gathered (``sensors.gathered_sensor``).
