@@ -299,8 +299,9 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     split as a receiver, taking all its links to its children, once none of
     its links asks for a split of its own.
 
-    Receivers are kept at the leaves: when a receiver is split, every link it
-    holds moves to its four children, not only the one that asked. Each leaf
+    Receivers are kept at the leaves: when a face is split, as a receiver or as
+    a source, every link it receives moves to its four children, not only the
+    one that asked. Each leaf
     then gathers its whole hemisphere at its own quadrature points, so the
     form factors of a leaf sum to exactly the covered solid angle (1 in a
     closed scene). Links held at an ancestor would be integrated over the
@@ -354,17 +355,15 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     over = error > threshold
     chosen = np.flatnonzero(over & possible)
     order = chosen[np.argsort(error[chosen])[::-1]]
-    # each split receiver takes all its links down: count them before choosing
-    moved = np.bincount(links.receiver, minlength=len(h))
+    # each split face takes all the links it receives down: count them before choosing
+    moved = np.where(h.is_cluster, 0, np.bincount(links.receiver, minlength=len(h)))
+    split_end = np.where(split_receiver[order], links.receiver[order], links.source[order])
     first = np.zeros(len(order), bool)
-    by_r = np.where(split_receiver[order], links.receiver[order], -1)
-    first[np.unique(by_r, return_index=True)[1]] = True
+    first[np.unique(split_end, return_index=True)[1]] = True
     # a face splits into four; a cluster into the children it has
     extra = np.where(h.is_cluster, h.n_children, 4) - 1
-    split_end = np.where(split_receiver[order], links.receiver[order], links.source[order])
     cost = np.where(own[order], (extra[split_end] + 1) ** 2 - 1,
-                    extra[split_end] * np.where(split_receiver[order],
-                                                moved[links.receiver[order]] * first, 1))
+                    extra[split_end] * (moved[split_end] * first + ~split_receiver[order]))
     room = max(0, max_links - len(links))
     budget_reached = cost.sum() > room
     if budget_reached:
@@ -372,7 +371,12 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     by_self = np.zeros(len(links), bool)
     by_self[order[own[order]]] = True
     order = order[~own[order]]
-    receivers = np.unique(links.receiver[order[split_receiver[order]]])
+    # a face split as a source takes the links it receives down too: left at the parent,
+    # they would hand its children its mean (the museum's pedestal top under the sculpture:
+    # 0.04 m^2 leaves at 10.3 W/m^2 where the path tracer finds 7.2-12.3)
+    split_source = links.source[order[~split_receiver[order]]]
+    receivers = np.unique(np.concatenate([links.receiver[order[split_receiver[order]]],
+                                          split_source[~h.is_cluster[split_source]]]))
     by_receiver = np.isin(links.receiver, receivers) & ~own
     by_source = np.zeros(len(links), bool)
     by_source[order[~split_receiver[order]]] = True

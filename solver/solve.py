@@ -361,8 +361,11 @@ def solve(scene, method=None, tol=None, config=None, on_pass=None, views=(), **s
         check_sources(budget, (*select_sources(scene, config), *cameras), config.subpixels)
         state = prepare_state(scene, config, budget, timer)
     h = state.h
+    # the faces' area: a cluster's area is its faces', so h.area.sum() would count each
+    # face once per cluster level above it (the museum's 8x: its 0.64 m^2 pedestal top
+    # under the sculpture could not be split, docs/design.md section 13 item 7)
     min_area = (config.min_area if config.min_area is not None
-                else config.min_area_fraction * float(h.area.sum()))
+                else config.min_area_fraction * float(h.area[~h.is_cluster].sum()))
     initial_links(state)
     if config.method != "uniform":
         with state.timer("prepare"):
