@@ -228,7 +228,7 @@ def sensor_value(sensors, sensor, key="direct"):
 
     ``key`` "direct" is the sensor's ``<S, B>``, except for a camera path,
     whose ``frames_mean`` (the mean of its frames' ``<S, B>``) is the value
-    of what it shows; "gathered" is a camera's final gather, "error_estimate"
+    of what it shows; "gathered" is the final gather (a camera's, an object's), "error_estimate"
     the solver's estimate of the error of ``<S, B>``.
     """
     record = (sensors or {}).get(sensor) or {}
@@ -366,7 +366,8 @@ def table(rows, is_camera):
     seeds = len({r["seed"] for r in rows}) > 1
     head = ["method", "parameter"] + (["seed"] if seeds else []) + [
         "time s", "peak MB", "links", "rays", "sensor", "rel. error", "estimate",
-        "est./err."] + (["gathered err.", "image RMS"] if is_camera else []) + ["status"]
+        "est./err."] + (["gathered err."] if is_camera or gathers(rows) else []) + (
+        ["image RMS"] if is_camera else []) + ["status"]
     lines = []
     for r in rows:
         value = (f"level {r['value']}" if r["parameter"] == "level" else
@@ -384,8 +385,8 @@ def table(rows, is_camera):
                  _fmt(r["links"], ","), _fmt(r["rays"], ","), _fmt(r["sensor_value"], ".5g"),
                  _fmt(r["sensor_error"], ".2e"), _fmt(r["error_estimate"], ".2e"),
                  _fmt(r["estimate_ratio"], ".3g")]
-        cells += ([_fmt(r["gathered_error"], ".2e"), _fmt(r["image_rms_error"], ".2e")]
-                  if is_camera else [])
+        cells += ([_fmt(r["gathered_error"], ".2e")] if is_camera or gathers(rows) else []) + (
+            [_fmt(r["image_rms_error"], ".2e")] if is_camera else [])
         lines.append(cells + [status])
     widths = [max(len(str(c)) for c in column) for column in zip(head, *lines)]
     out = ["  ".join(f"{c:<{w}}" if k in (0, 1, len(head) - 1) else f"{c:>{w}}"
@@ -517,6 +518,12 @@ def estimate_summary(rows):
             f"{np.median(ratio):.3g}, range {ratio.min():.3g}-{ratio.max():.3g})")
 
 
+def gathers(rows):
+    """Whether any run has a final-gathered sensor (an object's or a volume's, too)."""
+    return any(math.isfinite(float(r["gathered_error"])) for r in rows
+               if r["gathered_error"] not in (None, ""))
+
+
 def draw(rows, sensor, is_camera, caption, out):
     """The two log-log panels, error against time and against links, written to ``out``."""
     from matplotlib.figure import Figure
@@ -527,9 +534,11 @@ def draw(rows, sensor, is_camera, caption, out):
     axes = fig.subplots(1, 2)
     fig.subplots_adjust(left=0.07, right=0.985, top=0.84, bottom=0.25, wspace=0.22)
     measures = [("sensor_error", "-", f"mean response <S,B> of '{sensor}'")]
+    if is_camera or gathers(rows):
+        measures.append(("gathered_error", ":", "gathered image's mean" if is_camera else
+                         "final gather at its points"))
     if is_camera:
-        measures += [("gathered_error", ":", "gathered image's mean"),
-                     ("image_rms_error", "--", "gathered image's RMS over pixels")]
+        measures.append(("image_rms_error", "--", "gathered image's RMS over pixels"))
     sweep = [r for r in rows if r["role"] == "sweep" and not r["error"]]
     methods = list(dict.fromkeys(r["method"] for r in sweep))
     for ax, key, label in [(axes[0], "time_s", "solve wall time, s (stats.json time_s.total)"),
@@ -673,7 +682,9 @@ def run(args):
                              "mean (dashed"
                              + (f"; the reference image's own noise is {reference.noise:.2g}"
                                 if math.isfinite(reference.noise) else "") + ")"
-                             if is_camera else "")
+                             if is_camera else
+                             ", and of the final gather at its points (dotted)"
+                             if gathers(results) else "")
         + (f"; bars: {SIGMAS:g} reference standard errors" if reference.stderr else "")
         + f". {estimate_summary(results)}.",
         f"Machine: {machine()}; "
