@@ -279,16 +279,20 @@ def smooth_over_surfaces(H, key, normal, radius):
 
 def _smooth_along(H, key, normal, radius, axis):
     """One pass of ``smooth_over_surfaces`` along image axis 0 (columns) or 1 (rows)."""
+    if axis == 0:
+        return _smooth_along(H.swapaxes(0, 1), key.T, normal.swapaxes(0, 1), radius,
+                             1).swapaxes(0, 1)
     total, count = np.zeros_like(H), np.zeros(key.shape)
+    width = key.shape[1]
     for shift in range(-radius, radius + 1):
-        # np.roll wraps around; the wrapped pixels are masked off below
-        k, n, value = (np.roll(a, shift, axis=axis) for a in (key, normal, H))
-        index = np.arange(key.shape[axis]) - shift
-        inside = ((index >= 0) & (index < key.shape[axis])).reshape(
-            (-1, 1) if axis == 0 else (1, -1))
-        alike = inside & (k == key) & (key >= 0) & (np.einsum("ijk,ijk->ij", n, normal) > _ALIKE)
-        total += np.where(alike[..., None], value, 0.0)
-        count += alike
+        # pixel j takes its neighbour j - shift where there is one: slices of the overlap,
+        # not np.roll's wrapped copies of all three arrays
+        to = slice(max(shift, 0), width + min(shift, 0))
+        fro = slice(max(-shift, 0), width + min(-shift, 0))
+        alike = ((key[:, fro] == key[:, to]) & (key[:, to] >= 0)
+                 & (np.einsum("ijk,ijk->ij", normal[:, fro], normal[:, to]) > _ALIKE))
+        total[:, to] += np.where(alike[..., None], H[:, fro], 0.0)
+        count[:, to] += alike
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)
 
 

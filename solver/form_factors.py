@@ -72,11 +72,14 @@ def point_to_polygon(x, n, poly):
     (L, m) float64
         Form factor dA(x) -> polygon; negative where x sees the polygon's back.
     """
-    r = poly[:, None, :, :] - x[:, :, None, :]
-    r /= np.sqrt(np.einsum("lmkj,lmkj->lmk", r, r))[..., None]
-    r_next = np.roll(r, -1, axis=2)
+    # component-major (3, L, m, k + 1) with the first vertex again at the end: each
+    # component and the next vertex's are contiguous views, not np.roll's copies
+    closed = np.concatenate([poly, poly[:, :1]], axis=1).transpose(2, 0, 1)
+    r = closed[:, :, None, :] - x.transpose(2, 0, 1)[..., None]
+    # the squared length summed in einsum's order (x + z) + y: the same bits as before
+    r /= np.sqrt((r[0] * r[0] + r[2] * r[2]) + r[1] * r[1])
+    a, b = r[..., :-1], r[..., 1:]
     # n . (r x r') and |r x r'| component by component: np.cross is slower here
-    a, b = [r[..., j] for j in range(3)], [r_next[..., j] for j in range(3)]
     c = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
     sin = np.sqrt(c[0] ** 2 + c[1] ** 2 + c[2] ** 2)
     cos = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]

@@ -24,16 +24,18 @@ def _edge_planes(h):
 
     Returns
     -------
-    inward : (n, 4, 3) float64
-        Unit, in the element's plane, pointing inside (left of a CCW edge).
-    offset : (n, 4) float64, m
+    inward : (3, 4 n) float64
+        Unit, in the element's plane, pointing inside (left of a CCW edge),
+        one row per component; element e's edges are columns 4 e to 4 e + 3.
+    offset : (4 n,) float64, m
         ``inward . vertex``: a point's signed distance to the edge is
         ``inward . point - offset``, the off-plane part ignored (the
         projection). A triangle's repeated vertex makes a zero-length edge
         that bounds nothing: its offset is -inf.
     """
     inward, real = geometry.inward_edges(h.vertices, h.normal)
-    return inward, np.where(real, np.einsum("nvj,nvj->nv", inward, h.vertices), -np.inf)
+    offset = np.where(real, np.einsum("nvj,nvj->nv", inward, h.vertices), -np.inf)
+    return inward.reshape(-1, 3).T.copy(), offset.reshape(-1)
 
 
 def locate(h, roots, points):
@@ -61,11 +63,18 @@ def locate(h, roots, points):
         return node
     inward, offset = _edge_planes(h)
     while len(todo):
-        kids = h.first_child[node[todo]][:, None] + np.arange(4)
+        first = h.first_child[node[todo]]
+        # the four children are consecutive elements: their 16 edges, consecutive columns
+        edge = (4 * first)[:, None] + np.arange(16)
+        p = points[todo]
+        # (m, 16) gathers of each component, not one (m, 4, 4, 3) gather and an einsum;
+        # summed in einsum's order, (x + z) + y, so the leaves found are the same
+        depth = inward[0][edge] * p[:, :1]
+        depth += inward[2][edge] * p[:, 2:]
+        depth += inward[1][edge] * p[:, 1:2]
+        depth -= offset[edge]
         # smallest signed distance to a child's edges: positive inside it
-        depth = (np.einsum("mcvj,mj->mcv", inward[kids], points[todo])
-                 - offset[kids]).min(axis=-1)
-        node[todo] = kids[np.arange(len(todo)), depth.argmax(axis=1)]
+        node[todo] = first + depth.reshape(-1, 4, 4).min(axis=2).argmax(axis=1)
         todo = todo[h.first_child[node[todo]] >= 0]
     return node
 

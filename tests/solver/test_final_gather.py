@@ -136,6 +136,31 @@ def test_smoothing_averages_within_a_surface_and_never_across():
     assert_allclose(smooth_over_surfaces(H, key, turned, 3)[:, :3, 0], 9.0)
 
 
+
+@pytest.mark.parametrize("radius", [1, 3])
+def test_smoothing_passes_are_the_mean_over_alike_neighbours(radius):
+    # the definition pixel by pixel: a row pass, then a column pass on its result, each
+    # the mean over the pixels within the radius on that line with the same key (not -1)
+    # and a normal within _ALIKE; a pixel with none keeps its value
+    rng = np.random.default_rng(5)
+    key = rng.integers(-1, 3, (7, 9))
+    normal = np.where(rng.random((7, 9, 1)) < 0.8, [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
+    H = rng.random((7, 9, 2))
+
+    def one_pass(value, axis):
+        out = value.copy()
+        for i, j in np.ndindex(key.shape):
+            line = np.arange(max((i, j)[axis] - radius, 0),
+                             min((i, j)[axis] + radius + 1, key.shape[axis]))
+            at = (line, np.full_like(line, j)) if axis == 0 else (np.full_like(line, i), line)
+            alike = (key[at] == key[i, j]) & (key[i, j] >= 0) & (normal[at] @ normal[i, j] > 0.9)
+            if alike.any():
+                out[i, j] = value[at][alike].mean(axis=0)
+        return out
+    # the same sums in another order: to rounding
+    assert_allclose(smooth_over_surfaces(H, key, normal, radius),
+                    one_pass(one_pass(H, 1), 0), rtol=1e-12)
+
 # The light of the antialiasing test: columns 10.45-40.05 and rows 8.45-38.05 of a
 # 64 x 48 image, edges off the pixel centres (one ray per centre counts 30 x 30 pixels,
 # 2.7% too many). Jittered cells miss a pixel's share by Bernoulli noise on the cells an
