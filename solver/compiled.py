@@ -6,7 +6,7 @@ returns; the reference stays the tested definition
 numbers). Importing numba costs 1.6-1.8 s here at load 5 (3.5-3.8 s at load
 12), more than the whole solve of a small scene, so only a call big enough to
 repay it imports this module
-(``geometry.COMPILED_POINTS``); ``cache=True`` keeps the machine code beside
+(``geometry.COMPILED_POINTS``, ``importance_sources.COMPILED_LOCATE``); ``cache=True`` keeps the machine code beside
 this file, so later processes load it instead of compiling it again.
 """
 from __future__ import annotations
@@ -96,3 +96,35 @@ def clip_to_front(poly, point, normal):
     straddles = np.empty(poly.shape[0], np.bool_)
     _clip_to_front(poly, point, normal, clipped, straddles)
     return clipped, straddles
+
+
+@numba.njit(cache=True, nogil=True)
+def _descend(first_child, inward, offset, node, points, todo):
+    for i in todo:
+        e, x, y, z = node[i], points[i, 0], points[i, 1], points[i, 2]
+        while first_child[e] >= 0:
+            first, best, pick = first_child[e], -np.inf, 0
+            for c in range(4):
+                low = np.inf
+                for v in range(4):
+                    q = 4 * (first + c) + v
+                    # (x + z) + y: the numpy reference's order, so the same bits
+                    low = min(low, inward[0, q] * x + inward[2, q] * z + inward[1, q] * y
+                              - offset[q])
+                # the first child of the largest minimum, as argmax
+                if low > best or c == 0:
+                    best, pick = low, c
+            e = first + pick
+        node[i] = e
+
+
+def descend(first_child, inward, offset, node, points, todo):
+    """``importance_sources._descend`` as one loop over the points.
+
+    Parameters as ``importance_sources._descend``; ``node`` is overwritten.
+    """
+    out = np.ascontiguousarray(node)
+    _descend(np.ascontiguousarray(first_child), np.ascontiguousarray(inward, np.float64),
+             np.ascontiguousarray(offset, np.float64), out,
+             np.ascontiguousarray(points, np.float64), np.ascontiguousarray(todo))
+    node[...] = out

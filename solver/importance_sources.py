@@ -9,6 +9,7 @@ so that A S B is in W/m^2/sr.
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +18,13 @@ from . import geometry
 from .cameras import cell_rays
 from .config import TOLERANCES
 from .errors import SceneError
+
+#: Points of one ``locate`` call from which the compiled loop (``solver.compiled``)
+#: descends: numpy's gathers of 16 edges per point and level took 5 times the loop on
+#: the Cornell importance solve's calls (6.5M points: 5.2 s against 0.9-1.2 s, load 7),
+#: but importing numba costs more than a small call. The Cornell solve's sensor (244k
+#: points) passes it; the cube's calls do not.
+COMPILED_LOCATE = 200_000
 
 
 def _edge_planes(h):
@@ -62,8 +70,35 @@ def locate(h, roots, points):
     if not len(todo):
         return node
     inward, offset = _edge_planes(h)
+    descend = _descend
+    # once a large call has paid for numba's import, every call of some size takes the loop
+    if len(todo) >= COMPILED_LOCATE or (len(todo) >= COMPILED_LOCATE // 100
+                                         and "solver.compiled" in sys.modules):
+        from . import compiled
+
+        descend = compiled.descend
+    descend(h.first_child, inward, offset, node, points, todo)
+    return node
+
+
+def _descend(first_child, inward, offset, node, points, todo):
+    """``locate``'s descent: ``node[todo]`` replaced by the leaf under ``points[todo]``.
+
+    Parameters
+    ----------
+    first_child : (n,) int64
+        ``Hierarchy.first_child``.
+    inward : (3, 4 n) float64
+    offset : (4 n,) float64, m
+        ``_edge_planes``.
+    node : (k,) int64
+        Element under each point, overwritten with the leaf under it.
+    points : (k, 3) float64, m
+    todo : (t,) int64
+        The points whose element has children.
+    """
     while len(todo):
-        first = h.first_child[node[todo]]
+        first = first_child[node[todo]]
         # the four children are consecutive elements: their 16 edges, consecutive columns
         edge = (4 * first)[:, None] + np.arange(16)
         p = points[todo]
@@ -75,8 +110,7 @@ def locate(h, roots, points):
         depth -= offset[edge]
         # smallest signed distance to a child's edges: positive inside it
         node[todo] = first + depth.reshape(-1, 4, 4).min(axis=2).argmax(axis=1)
-        todo = todo[h.first_child[node[todo]] >= 0]
-    return node
+        todo = todo[first_child[node[todo]] >= 0]
 
 
 def trace_leaves(h, tris, occluders, origins, directions, descend=True):

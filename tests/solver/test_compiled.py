@@ -5,13 +5,15 @@ Same inputs, the same random numbers. ``clip_to_front`` is held to rtol 1e-12
 random planes put none there). ``points_in_fans`` in float64 is held to
 rtol 1e-12 (the same products and sums, maybe fused differently), in float32
 to 2 ulp of the coordinates' scale (atol 2.4e-7 m on a unit polygon): float32
-rounding of each product is where a fused multiply-add may differ.
+rounding of each product is where a fused multiply-add may differ. ``descend``
+(``locate``) is held to the same leaves, ties between children included: it sums
+in the reference's order, and any other order flips some ties.
 """
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from solver import form_factors, geometry
 
@@ -120,3 +122,48 @@ def test_a_large_clip_goes_through_the_compiled_kernel(monkeypatch):
     assert calls == [30]
     for a, b in zip(got, expected):
         assert_allclose(a, b, rtol=1e-12, atol=1e-15)
+
+
+def _split_hierarchy(rng):
+    """A quad wall and a tilted triangle, split everywhere twice, then some leaves again."""
+    from solver import make_surface
+    from solver.hierarchy import roots_from_scene
+    from solver.scene import Scene
+
+    wall = make_surface("wall", [[(0, 0, 0), (2, 0, 0), (2, 1, 0.5), (0, 1, 0.5)]], 0.5)
+    tri = make_surface("tri", [[(0, 0, 1), (1, 0, 2), (0, 1, 3)]], 0.5)
+    h, _ = roots_from_scene(Scene("test", (wall, tri)))
+    for _ in range(2):
+        h.split(h.leaves)
+    h.split(rng.choice(h.leaves, 10, replace=False))
+    return h
+
+
+def test_locate_descends_as_the_numpy_reference(monkeypatch):
+    # random points on the leaves, the points where the leaves' vertices and edge
+    # midpoints meet (ties between children, decided by the last bit) and points
+    # a little off the plane or outside their root: the same leaf for every one
+    from solver import importance_sources
+
+    rng = np.random.default_rng(8)
+    h = _split_hierarchy(rng)
+    leaves = np.repeat(h.leaves, 3)
+    inside = geometry.random_points(h.vertices[h.leaves], 3, rng).reshape(-1, 3)
+    corner = h.vertices[leaves, rng.integers(0, 4, len(leaves))]
+    mid = 0.5 * (corner + h.vertices[leaves, rng.integers(0, 4, len(leaves))])
+    points = np.concatenate([inside, corner, mid, mid + rng.normal(0, 1e-3, mid.shape)])
+    roots = np.tile(leaves, 4)
+    while (h.parent[roots] >= 0).any():
+        roots = np.where(h.parent[roots] >= 0, h.parent[roots], roots)
+    monkeypatch.setattr(importance_sources, "COMPILED_LOCATE", np.inf)
+    expected = importance_sources.locate(h, roots, points)
+    assert_array_equal(expected[:len(inside)], leaves)
+    calls, kernel = [], compiled.descend
+
+    def counted(*args):
+        calls.append(len(args[-1]))
+        return kernel(*args)
+    monkeypatch.setattr(compiled, "descend", counted)
+    monkeypatch.setattr(importance_sources, "COMPILED_LOCATE", len(points))
+    assert_array_equal(importance_sources.locate(h, roots, points), expected)
+    assert calls == [len(points)]
