@@ -5,9 +5,9 @@ returns; the reference stays the tested definition
 (``tests/solver/test_compiled.py`` holds them equal on the same random
 numbers). Importing numba costs 1.6-1.8 s here at load 5 (3.5-3.8 s at load
 12), more than the whole solve of a small scene, so only a call big enough to
-repay it imports this module
-(``geometry.COMPILED_POINTS``, ``importance_sources.COMPILED_LOCATE``); ``cache=True`` keeps the machine code beside
-this file, so later processes load it instead of compiling it again.
+repay it imports this module (``geometry.COMPILED_POINTS``,
+``importance_sources.COMPILED_LOCATE``); ``cache=True`` keeps the machine code
+beside this file, so later processes load it instead of compiling it again.
 """
 from __future__ import annotations
 
