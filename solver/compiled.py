@@ -128,3 +128,40 @@ def descend(first_child, inward, offset, node, points, todo):
              np.ascontiguousarray(offset, np.float64), out,
              np.ascontiguousarray(points, np.float64), np.ascontiguousarray(todo))
     node[...] = out
+
+
+@numba.njit(cache=True, nogil=True)
+def _smooth_rows(H, key, normal, radius, alike, out):
+    rows, width, c = H.shape
+    total = np.empty(c)
+    for i in range(rows):
+        for j in range(width):
+            for k in range(c):
+                total[k] = 0.0
+            count = 0
+            for shift in range(-radius, radius + 1):
+                q = j - shift
+                if q < 0 or q >= width or key[i, q] != key[i, j] or key[i, j] < 0:
+                    continue
+                # (x + z) + y: the einsum's order in the numpy reference
+                if (normal[i, q, 0] * normal[i, j, 0] + normal[i, q, 2] * normal[i, j, 2]
+                        + normal[i, q, 1] * normal[i, j, 1]) > alike:
+                    for k in range(c):
+                        total[k] += H[i, q, k]
+                    count += 1
+            for k in range(c):
+                out[i, j, k] = total[k] / count if count > 0 else H[i, j, k]
+
+
+def smooth_along(H, key, normal, radius, axis, alike):
+    """``final_gather._smooth_along`` as one loop over the pixels.
+
+    Parameters and returns as ``final_gather._smooth_along``; ``alike`` is the
+    least dot product of two normals facing alike.
+    """
+    # columns are the rows of the transposed image
+    turn = (lambda a: a.swapaxes(0, 1)) if axis == 0 else (lambda a: a)
+    H, normal = (np.ascontiguousarray(turn(a), np.float64) for a in (H, normal))
+    out = np.empty_like(H)
+    _smooth_rows(H, np.ascontiguousarray(turn(key), np.int64), normal, radius, alike, out)
+    return turn(out)

@@ -28,6 +28,8 @@ over each surface in the image (``smooth_over_surfaces``).
 """
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from . import geometry, spherical
@@ -44,6 +46,10 @@ _CHUNK = 65536
 _RAY_CHUNK = 1 << 16
 # normals this close (cosine) count as one side of one surface to the smoothing
 _ALIKE = 0.9
+#: Pixels times shifts of one smoothing pass from which the compiled loop
+#: (``solver.compiled``) smooths: numpy took 0.06 us a pixel and shift, the loop a
+#: fifth of it (512 x 512 pixels, radius 6, load 7), importing numba 1.5-2 s.
+COMPILED_SMOOTH = 30_000_000
 
 
 def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=False,
@@ -279,6 +285,13 @@ def smooth_over_surfaces(H, key, normal, radius):
 
 def _smooth_along(H, key, normal, radius, axis):
     """One pass of ``smooth_over_surfaces`` along image axis 0 (columns) or 1 (rows)."""
+    # for a large image, or a smaller one once a large call has paid for numba's import
+    size = key.size * (2 * radius + 1)
+    if size >= COMPILED_SMOOTH or (size >= COMPILED_SMOOTH // 100
+                                   and "solver.compiled" in sys.modules):
+        from . import compiled
+
+        return compiled.smooth_along(H, key, normal, radius, axis, _ALIKE)
     if axis == 0:
         return _smooth_along(H.swapaxes(0, 1), key.T, normal.swapaxes(0, 1), radius,
                              1).swapaxes(0, 1)

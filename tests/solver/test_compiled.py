@@ -7,7 +7,8 @@ rtol 1e-12 (the same products and sums, maybe fused differently), in float32
 to 2 ulp of the coordinates' scale (atol 2.4e-7 m on a unit polygon): float32
 rounding of each product is where a fused multiply-add may differ. ``descend``
 (``locate``) is held to the same leaves, ties between children included: it sums
-in the reference's order, and any other order flips some ties.
+in the reference's order, and any other order flips some ties; so is
+``smooth_along`` (``smooth_over_surfaces``) to the same values.
 """
 from __future__ import annotations
 
@@ -167,3 +168,28 @@ def test_locate_descends_as_the_numpy_reference(monkeypatch):
     monkeypatch.setattr(importance_sources, "COMPILED_LOCATE", len(points))
     assert_array_equal(importance_sources.locate(h, roots, points), expected)
     assert calls == [len(points)]
+
+
+@pytest.mark.parametrize("radius", [1, 4])
+def test_smoothing_equals_the_numpy_reference(radius, monkeypatch):
+    # surfaces in runs along the rows, normals turned at random about two directions
+    # so that some pairs fall either side of the alike threshold: the same bits
+    from solver import final_gather
+
+    rng = np.random.default_rng(9)
+    key = np.sort(rng.integers(-1, 4, (12, 17)), axis=1)
+    normal = np.where(rng.random((12, 17, 1)) < 0.5, [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
+    normal = normal + rng.normal(0, 0.3, normal.shape)
+    normal /= np.linalg.norm(normal, axis=2, keepdims=True)
+    H = rng.random((12, 17, 3))
+    monkeypatch.setattr(final_gather, "COMPILED_SMOOTH", np.inf)
+    expected = final_gather.smooth_over_surfaces(H, key, normal, radius)
+    calls, kernel = [], compiled.smooth_along
+
+    def counted(*args):
+        calls.append(args[4])
+        return kernel(*args)
+    monkeypatch.setattr(compiled, "smooth_along", counted)
+    monkeypatch.setattr(final_gather, "COMPILED_SMOOTH", key.size * (2 * radius + 1))
+    assert_array_equal(final_gather.smooth_over_surfaces(H, key, normal, radius), expected)
+    assert calls == [1, 0]
