@@ -50,7 +50,7 @@ def add_parser(subparsers):
                         metavar="MB",
                         help="MiB the solve may use for its arrays and temporaries; a scene "
                              "that needs more fails before it starts, saying what to change "
-                             f"(default: {budget.DEFAULT_SHARE:.0%} of the available memory)")
+                             f"(default: {budget.DEFAULT_SHARE:.0%}% of the available memory)")
     parser.add_argument("--importance", nargs="+", metavar="NAME", default=None,
                         help="importance sources to use (default: all in the scene, and the "
                              "camera of --eye and --target)")

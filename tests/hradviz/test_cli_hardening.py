@@ -55,6 +55,16 @@ def two_squares(tmp_path, old, new, name="scene.toml"):
 # --- Names --------------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("command", ["solve", "prepare", "render", "figure", "animate", "view",
+                                     "serve", "demo", "chart", "batch"])
+def test_every_subcommand_prints_its_help(command, capsys):
+    # argparse expands % in help strings: a bare one (50% of...) crashed --help
+    with pytest.raises(SystemExit) as stop:
+        main([command, "--help"])
+    assert stop.value.code == 0
+    assert f"usage: hradviz {command}" in capsys.readouterr().out
+
+
 def test_a_unicode_surface_name_round_trips_through_the_files(tmp_path, capsys):
     name = "床 ☃\u00e9\U0001F600"
     scene = two_squares(tmp_path, 'name = "emitter"', f'name = "{name}"')
