@@ -165,3 +165,60 @@ def smooth_along(H, key, normal, radius, axis, alike):
     out = np.empty_like(H)
     _smooth_rows(H, np.ascontiguousarray(turn(key), np.int64), normal, radius, alike, out)
     return turn(out)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _point_to_polygon(x, n, poly, out):
+    L, m, k = x.shape[0], x.shape[1], poly.shape[1]
+    r = np.empty((k + 1, 3))
+    term = np.empty(k)
+    for l in range(L):
+        for i in range(m):
+            for q in range(k + 1):
+                v = q if q < k else 0
+                for j in range(3):
+                    r[q, j] = poly[l, v, j] - x[l, i, j]
+                # (x + z) + y: the einsum's order in the numpy reference
+                length = np.sqrt(r[q, 0] * r[q, 0] + r[q, 2] * r[q, 2] + r[q, 1] * r[q, 1])
+                for j in range(3):
+                    r[q, j] /= length
+            for q in range(k):
+                a0, a1, a2 = r[q, 0], r[q, 1], r[q, 2]
+                b0, b1, b2 = r[q + 1, 0], r[q + 1, 1], r[q + 1, 2]
+                c0, c1, c2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+                sin = np.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+                cos = a0 * b0 + a1 * b1 + a2 * b2
+                projected = c0 * n[l, 0] + c1 * n[l, 1] + c2 * n[l, 2]
+                term[q] = projected * (np.arctan2(sin, cos) / sin if sin > 1e-300 else 0.0)
+            out[l, i] = -_numpy_sum(term) / (2.0 * np.pi)
+
+
+@numba.njit(cache=True, nogil=True)
+def _numpy_sum(a):
+    # numpy's pairwise summation of a short contiguous row: in order below 8 terms,
+    # else 8 running sums combined as a tree (numpy/_core/src/umath/loops_utils.h)
+    if len(a) < 8:
+        total = 0.0
+        for v in a:
+            total += v
+        return total
+    s = a[:8].copy()
+    whole = len(a) - len(a) % 8
+    for i in range(8, whole, 8):
+        for j in range(8):
+            s[j] += a[i + j]
+    total = ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]))
+    for i in range(whole, len(a)):
+        total += a[i]
+    return total
+
+
+def point_to_polygon(x, n, poly):
+    """``form_factors.point_to_polygon`` as one loop over the points.
+
+    Parameters and returns as ``form_factors.point_to_polygon``.
+    """
+    x, n, poly = (np.ascontiguousarray(a, np.float64) for a in (x, n, poly))
+    out = np.empty(x.shape[:2])
+    _point_to_polygon(x, n, poly, out)
+    return out

@@ -20,6 +20,14 @@ import numpy as np
 #: loop (``solver.compiled``) clips them: numpy's masks, copies and fancy indexing
 #: took 11% of an office2 solve, but importing numba costs more than a small call.
 COMPILED_VERTICES = 400_000
+#: Point-edge pairs (L * m * k) of one ``point_to_polygon`` call from which the
+#: compiled loop takes it: numpy's 30 passes over (L, m, k) temporaries took 3.1-3.6
+#: times the loop (1M pairs, load 15); the Cornell hr solve's CPU fell from 30.2 s to
+#: 19.4 s with it (load 17-18), the same links, leaves and rays, B to 5e-12.
+#: The loop's arctan2 (libm) differs from numpy's vectorised one in the last bit of
+#: 8% of its values, so the factors agree to rounding, not bit for bit; the cube's and
+#: the Cornell importance solve's calls (up to 240k pairs) stay below.
+COMPILED_FACTORS = 1_000_000
 
 
 def clip_above_plane(poly, point, normal):
@@ -72,6 +80,10 @@ def point_to_polygon(x, n, poly):
     (L, m) float64
         Form factor dA(x) -> polygon; negative where x sees the polygon's back.
     """
+    if x.shape[0] * x.shape[1] * poly.shape[1] >= COMPILED_FACTORS:
+        from . import compiled
+
+        return compiled.point_to_polygon(x, n, poly)
     # component-major (3, L, m, k + 1) with the first vertex again at the end: each
     # component and the next vertex's are contiguous views, not np.roll's copies
     closed = np.concatenate([poly, poly[:, :1]], axis=1).transpose(2, 0, 1)

@@ -193,3 +193,24 @@ def test_smoothing_equals_the_numpy_reference(radius, monkeypatch):
     monkeypatch.setattr(final_gather, "COMPILED_SMOOTH", key.size * (2 * radius + 1))
     assert_array_equal(final_gather.smooth_over_surfaces(H, key, normal, radius), expected)
     assert calls == [1, 0]
+
+
+@pytest.mark.parametrize("k", [4, 8, 9])
+def test_point_to_polygon_equals_the_numpy_reference(k, monkeypatch):
+    # random receivers and polygons (k = 9: numpy's pairwise sum past 8 terms), one
+    # point on a vertex (0/0: point_factors drops it) and one in a polygon's plane;
+    # rtol 1e-12: numpy's vectorised arctan2 and libm's differ in the last bit
+    rng = np.random.default_rng(10)
+    poly = np.concatenate([_polygons(rng, 60), _polygons(rng, 60)[:, : k - 4]], axis=1)
+    x = rng.random((60, 5, 3)) + [0.0, 0.0, 1.0]
+    x[0, 0] = poly[0, 1]
+    x[1, 0] = poly[1].mean(axis=0)
+    n = rng.normal(size=(60, 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    monkeypatch.setattr(form_factors, "COMPILED_FACTORS", np.inf)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        expected = form_factors.point_to_polygon(x, n, poly)
+        monkeypatch.setattr(form_factors, "COMPILED_FACTORS", x.size // 3 * k)
+        got = form_factors.point_to_polygon(x, n, poly)
+    assert np.isnan(expected[0, 0]) and np.isnan(got[0, 0])
+    assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
