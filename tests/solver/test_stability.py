@@ -306,36 +306,13 @@ def test_light_touching_the_ceiling_stays_finite_and_bounded(variant, method):
         assert sol.B[wall].max() <= NEAR_RHO * NEAR_E * (1 + NEAR_RHO) / 2
 
 
-_DOUBLE_COUNT = ("the light 1 mm below the ceiling hides part of the ceiling elements a wall "
-                 "leaf also gathers, and the rays that must find the hidden part are too few: "
-                 "near-field links now draw their ray ends by solid angle (sampling.near_field), "
-                 "which removed the gross double count beside the corner light (1.46 -> 1.05), "
-                 "but the visible fraction is still a 32-64 ray Monte Carlo estimate. On a "
-                 "link of F0 0.3-0.5 crossed by the light's shadow its standard error is 0.02 "
-                 "(one wall leaf 23 cm below the ceiling, 200 seeds); where the light hides "
-                 "3-6% of a large ceiling element, hits are Poisson with mean 1-2 and some "
-                 "wall leaf among hundreds gathers the ceiling behind the light at V = 1. At "
-                 "256 rays per link (8x the cost) the max is still 1.0056-1.021")
-
-
-@pytest.mark.parametrize("variant, method", [
-    pytest.param("ceiling", "hr", marks=pytest.mark.xfail(strict=True, reason=(
-        _DOUBLE_COUNT + ": max sum 1.0159, 206 of 1444 leaves above 1.005 (1.0125-1.0165 "
-                        "over seeds 0-4; area sampling 1.0128-1.0165)"))),
-    pytest.param("ceiling", "importance", marks=pytest.mark.xfail(strict=True, reason=(
-        _DOUBLE_COUNT + ": max sum 1.0160 = 1 + the light's factor at every seed 0-4, 107 of "
-                        "454 leaves above 1.005"))),
-    # uniform is cheap: its worst over seeds 0-4, not the luck of one seed
-    pytest.param("corner", "uniform", marks=pytest.mark.xfail(strict=True, reason=(
-        _DOUBLE_COUNT + ": max sum over seeds 0-4 1.0180 (seed 3; 1.0046, 1.0043, 1.0119, "
-                        "1.0180, 1.0027 at seeds 0-4; area sampling 1.0369 at seed 0)"))),
-    pytest.param("corner", "hr", marks=pytest.mark.xfail(strict=True, reason=(
-        _DOUBLE_COUNT + ": max sum 1.0470, 190 of 1918 leaves above 1.005 (1.042-1.060 over "
-                        "seeds 0-4; area sampling 1.41-1.46)"))),
-    pytest.param("corner", "importance", marks=pytest.mark.xfail(strict=True, reason=(
-        _DOUBLE_COUNT + ": max sum 1.0707 on the wall next to the light, 122 of 580 leaves "
-                        "above 1.005 (1.055-1.071 over seeds 0-4; area sampling 1.38-1.47)"))),
-])
+# The light 1 mm below the ceiling hid part of the ceiling elements a wall leaf also
+# gathers, and the 32-64 rays that had to find the hidden part were too few: max sums
+# 1.016-1.071 (seeds 0-4, up to 122 of 580 leaves above 1.005). The scene is now
+# prepared with the ceiling cut along the light's outline (prepare.imprint_hovering,
+# SolverConfig.hover): no ceiling element lies partly behind it.
+@pytest.mark.parametrize("variant", ["ceiling", "corner"])
+@pytest.mark.parametrize("method", METHODS)
 def test_light_touching_the_ceiling_form_factors_sum_to_at_most_one(variant, method):
     # a closed room: every leaf's hemisphere is covered exactly once
     seeds = range(5) if method == "uniform" else [0]
