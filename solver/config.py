@@ -77,6 +77,12 @@ class Tolerances:
     seen_rays : int
         Rays from each seen leaf's mean seen point to every source its link
         saw only partly (``refinement.seen_error``).
+    seen_hits : int
+        A leaf ``refinement.seen_error`` picks is split below the minimum area
+        while it takes at least this many of the sensors' rays (about 4 a child).
+    variation_rays : int
+        Rays from a partly hidden link's receiver to each child of its split
+        source, which say which children it sees (``refinement.source_variation``).
     gather_share : float
         In the final gather, a partly hidden link whose unoccluded share of
         a point's irradiance is below this keeps the link's visible fraction
@@ -137,6 +143,8 @@ class Tolerances:
     cluster_separation: float = 1.5
     factor_level: int = 1
     seen_rays: int = 16
+    variation_rays: int = 4
+    seen_hits: int = 16
     gather_share: float = 1e-3
     gather_blur: float = 0.02
     weight_share: float = 1e-3

@@ -10,9 +10,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clusters import split_self_links
+from .config import TOLERANCES
 from .final_gather import gather_at
 from .form_factors import clip_to_front, point_factors
 from .links import Links, evaluate_batches
+from .sampling import cast_to
 
 
 def form_factor_error(links, oracle):
@@ -40,7 +42,7 @@ def form_factor_error(links, oracle):
     return links.spread + np.where(partial, hidden, 0.0)
 
 
-def link_error(h, links, T, B, importance=None, oracle="bound"):
+def link_error(h, links, T, B, occluders, rng, importance=None, oracle="bound"):
     """e_ij = A_i I_i rho_i (dF_ij B_j + dG_ij) per link and colour channel.
 
     dG_ij is the error of gathering the source's mean radiosity where it is
@@ -59,6 +61,9 @@ def link_error(h, links, T, B, importance=None, oracle="bound"):
     T : Transport
     B : (n, c) float64, W/m^2
         Radiosity of every element (pulled from the leaves).
+    occluders : Occluders
+    rng : numpy.random.Generator
+        For the rays of ``source_variation``.
     importance : (n, c) float64 or None
         Importance of every element; None is importance 1 everywhere
         (plain hierarchical radiosity, then e is a power in W).
@@ -71,22 +76,27 @@ def link_error(h, links, T, B, importance=None, oracle="bound"):
     """
     received, sent = _link_ends(h, links, T, B, importance)
     return received * (form_factor_error(links, oracle)[:, None] * sent
-                       + source_variation(h, links, B))
+                       + source_variation(h, links, B, occluders, rng))
 
 
-def source_variation(h, links, B):
+def source_variation(h, links, B, occluders, rng):
     """dG_ij: how far a link's transfer is from what its receiver sees of an uneven source.
 
     A link gathers its source's mean radiosity, as if it were even over the
     source. Where the source has been split (by other links), its children's
     radiosity says whether it is: the receiver's centroid weights the
-    children by its point factors to them, and the difference between that
-    weighted radiosity and the mean, times the link's visible fraction, is
-    the transfer in doubt. The form-factor oracles do not see it: the museum's
-    sculpture gathered the floor with the floor's form factor right to 0.1%
-    and 17% too little light, for the parts of the floor it sees are brighter
-    than the floor's mean. Zero for links with a cluster at an end and for
-    sources that are leaves (no children to tell).
+    children by its point factors to them, and, where the link is partly
+    hidden, by the share of ``TOLERANCES.variation_rays`` rays from the
+    receiver that reach each child. The difference between the radiosity so
+    weighted and the mean, times the link's visible factor, is the transfer
+    in doubt. The form-factor oracles do not see it: the museum's sculpture
+    gathered the floor with the floor's form factor right to 0.1% and 17% too
+    little light, for the parts of the floor it sees are brighter than the
+    floor's mean; and where a desk hides the shadowed part of a wall from a
+    receiver, the part it sees is the lit part (office2: the reflected light
+    at the camera's points 3.3-3.6% above what the leaves' links give).
+    Zero for links with a cluster at an end and for sources that are leaves
+    (no children to tell).
 
     Parameters
     ----------
@@ -94,6 +104,8 @@ def source_variation(h, links, B):
     links : Links
     B : (n, c) float64, W/m^2
         Radiosity of every element (pulled from the leaves).
+    occluders : Occluders
+    rng : numpy.random.Generator
 
     Returns
     -------
@@ -109,9 +121,36 @@ def source_variation(h, links, B):
     x, n = np.repeat(h.centroid[r], 4, axis=0), np.repeat(h.normal[r], 4, axis=0)
     seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
     F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
-    seen_mean = np.einsum("lk,lkc->lc", F, B[kids])
-    out[split] = np.abs(seen_mean - F.sum(axis=1)[:, None] * B[s]) * links.V[split, None]
+    V = links.V[split]
+    weight = F.copy()
+    partial = np.flatnonzero((V > 0) & (V < 1))
+    seen = seen.reshape(len(split), 4, *seen.shape[1:])
+    weight[partial] *= _reached(h, r[partial], kids[partial], seen[partial], occluders, rng)
+    total = weight.sum(axis=1)
+    # no ray reached a child: the rays tell nothing, the point factors weigh alone
+    weight = np.where(total[:, None] > 0, weight, F)
+    norm = weight.sum(axis=1)
+    seen_B = np.einsum("lk,lkc->lc", weight, B[kids]) / np.where(norm > 0, norm, 1.0)[:, None]
+    out[split] = np.abs(seen_B - B[s]) * (F.sum(axis=1) * V)[:, None]
     return out
+
+
+def _reached(h, receiver, kids, seen, occluders, rng):
+    """(l, 4) float64: the kernel-weighted share of rays from each receiver to each child.
+
+    Parameters
+    ----------
+    receiver : (l,) int64
+    kids : (l, 4) int64
+        The children of each link's source.
+    seen : (l, 4, 8, 3) float64, m
+        Each child clipped to the front of its receiver.
+    """
+    r = np.repeat(receiver, 4)
+    lit, _ = clip_to_front(h.vertices[r], h.vertices[kids.ravel(), 0], h.normal[kids.ravel()])
+    seen_w, total_w = cast_to(lit[:, None], seen.reshape(-1, *seen.shape[2:]), h.normal[r],
+                              h.normal[kids.ravel()], TOLERANCES.variation_rays, occluders, rng)
+    return (seen_w / total_w).reshape(-1, 4)
 
 
 def contact_error(h, links, T, B, contact, importance=None):
@@ -195,26 +234,32 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
 
     Returns
     -------
-    (n,) float64
+    error : (n,) float64
         The channels' mean; zero off the seen leaves.
+    hits : (n,) int64
+        The sensor's rays that land on each leaf, over all frames.
     """
     share = np.zeros(len(T.leaves))
+    hits = np.zeros(len(T.leaves), np.int64)
     x = np.zeros((len(T.leaves), 3))
     for frame in frames:
         row = np.searchsorted(T.leaves, frame.node)
-        share += np.bincount(row, minlength=len(share)) / (np.pi * frame.n_rays)
+        count = np.bincount(row, minlength=len(share))
+        hits += count
+        share += count / (np.pi * frame.n_rays)
         x += np.stack([np.bincount(row, frame.points[:, k], minlength=len(share))
                        for k in range(3)], axis=1) / (np.pi * frame.n_rays)
     seen = np.flatnonzero(share > 0)
-    out = np.zeros(len(h))
+    out, out_hits = np.zeros(len(h)), np.zeros(len(h), np.int64)
     if not len(seen):
-        return out
+        return out, out_hits
     leaf, x = T.leaves[seen], x[seen] / share[seen, None]
     H_seen = (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
               + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
-    out[T.leaves[seen]] = (share[seen, None] * T.rho[seen]
-                           * np.abs(H_seen - T.irradiance(B)[seen])).mean(axis=1)
-    return out
+    out[leaf] = (share[seen, None] * T.rho[seen]
+                 * np.abs(H_seen - T.irradiance(B)[seen])).mean(axis=1)
+    out_hits[leaf] = hits[seen]
+    return out, out_hits
 
 
 def over_share(error, total, share):
@@ -292,7 +337,7 @@ def _splittable(h, min_area):
 
 
 def refine(h, links, error, threshold, occluders, rng, config, min_area, max_links,
-           element_error=None):
+           element_error=None, any_area=None):
     """Replace every link whose error exceeds ``threshold`` by links to the children.
 
     An element whose own error (``contact_error``) exceeds the threshold is
@@ -328,6 +373,10 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
         are refined first and the pass reports ``budget_reached``.
     element_error : (n,) float64 or None
         Each element's ``contact_error``; None for none.
+    any_area : (n,) bool or None
+        Elements the element error splits below ``min_area`` too (the seen
+        leaves that ``seen_error`` holds to its share and that still take
+        enough of the sensor's rays to say where in them the light is seen).
 
     Returns
     -------
@@ -346,8 +395,10 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
         # Cornell box's floor and ceiling means 2.5% and 2.7% off the reference).
         busy = np.zeros(len(h), bool)
         busy[links.receiver[(error > threshold) & possible]] = True
+        can = _splittable(h, min_area) if any_area is None else (_splittable(h, min_area)
+                                                                 | any_area)
         receiver_over = ((element_error[links.receiver] > threshold) & ~busy[links.receiver]
-                         & _splittable(h, min_area)[links.receiver])
+                         & can[links.receiver])
         error = np.where(receiver_over, np.maximum(error, element_error[links.receiver]), error)
         split_receiver = split_receiver | receiver_over
     own = links.receiver == links.source

@@ -238,6 +238,10 @@ def pass_error(state, T, B):
         Each element's ``refinement.contact_error``, held to the same threshold; with
         importance and ``config.seen_share``, over it too for the seen leaves
         ``refinement.over_share`` picks by their ``seen_error``.
+    any_area : (n,) bool or None
+        Those of the picked leaves that take at least ``TOLERANCES.seen_hits`` of the
+        sensors' rays, which may be split below the minimum area; None without the
+        seen criterion.
     """
     config, h = state.config, state.h
     tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
@@ -255,17 +259,22 @@ def pass_error(state, T, B):
         response = float((T.leaf_area * S) @ B.mean(axis=1))  # <S, B>
         threshold = tol * response
     with state.timer("error"):
-        error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
+        error = link_error(h, state.links, T, state.B_elements, state.occluders, state.rng,
+                           importance, oracle).mean(axis=1)
         element = contact_error(h, state.links, T, state.B_elements, state.contact,
                                 importance).mean(axis=1)
+        any_area = None
         if importance is not None and config.seen_share is not None:
             # the seen leaves' errors share a sign at the sensor: held to a share of it together
             frames = [f for frames in state.sensors.hits for f in frames if isinstance(f, Hits)]
-            seen = seen_error(h, state.links, T, B, state.E[h.surface[T.leaves]], frames,
-                              state.occluders, state.rng, TOLERANCES.seen_rays)
+            seen, hits = seen_error(h, state.links, T, B, state.E[h.surface[T.leaves]], frames,
+                                    state.occluders, state.rng, TOLERANCES.seen_rays)
             over = over_share(seen, response, config.seen_share)
             element = np.where(over, np.maximum(element, threshold + seen), element)
-        return error, threshold, element
+            # graz: at the minimum area (0.1 m^2) 200 leaves held the 13% of <S, B> refinement
+            # left; their hits, not the area, bound how far splitting them can tell more
+            any_area = over & (hits >= TOLERANCES.seen_hits)
+        return error, threshold, element, any_area
 
 
 def refine_loop(state, min_area, on_pass=None):
@@ -279,7 +288,7 @@ def refine_loop(state, min_area, on_pass=None):
     with progress_bar(config.progress, None, "refining", "pass") as bar:
         for _ in range(config.max_passes):
             T, B = solve_radiosity(state, _pass_rtol(config))
-            error, threshold, element_error = pass_error(state, T, B)
+            error, threshold, element_error, any_area = pass_error(state, T, B)
             if on_pass is not None:
                 with state.timer("results"):
                     snapshot = Solution.from_state(state.scene, config, state, T, B)
@@ -290,7 +299,7 @@ def refine_loop(state, min_area, on_pass=None):
             with state.timer("links"):
                 state.links, report = refine(state.h, state.links, error, threshold,
                                              state.occluders, state.rng, config, min_area,
-                                             link_budget(config), element_error)
+                                             link_budget(config), element_error, any_area)
                 state.contact = extend_crossed(state.h, state.contact, state.contacts)
             state.progress.passes += 1
             state.progress.links_evaluated += report.evaluated
