@@ -401,6 +401,7 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
                          & can[links.receiver])
         error = np.where(receiver_over, np.maximum(error, element_error[links.receiver]), error)
         split_receiver = split_receiver | receiver_over
+        possible = possible | receiver_over
     own = links.receiver == links.source
     over = error > threshold
     chosen = np.flatnonzero(over & possible)

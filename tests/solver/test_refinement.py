@@ -40,3 +40,20 @@ def test_sensor_of_a_leaf_seen_in_part_meets_the_seen_share(tol):
     assert (np.abs(direct(seen_share=SEEN_SHARE) - traced.mean) < bound).all()
     # off (the default) the same solve misses it: the criterion is what meets it
     assert (np.abs(direct() - traced.mean) > bound).all()
+
+
+def test_seen_leaves_split_below_the_minimum_area_while_their_hits_tell():
+    # graz: 200 seen leaves at the minimum area held the 13% of <S, B> refinement left.
+    # Here the minimum area stops the floor (4 m^2) at 1 m^2 leaves, which still average
+    # the plate's shadow in; the seen criterion must split the lit ones further, as far
+    # as the camera's rays on them say where the light is seen
+    cam = camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)
+    scene = shadowed_floor(cam)
+    sol = solve(scene, method="importance", tol=0.1, seed=0, min_area=1.0,
+                seen_share=SEEN_SHARE)
+    traced = trace_sensor(scene, cam, samples=64, seed=0)
+    bound = SEEN_SHARE * traced.mean + 4 * traced.stderr
+    assert (np.abs(np.array(sol.stats["sensors"]["camera"]["direct"]) - traced.mean)
+            < bound).all()
+    floor = sol.leaves[sol.hierarchy.surface[sol.leaves] == 1]
+    assert sol.hierarchy.area[floor].min() < 1.0 / 4, "split below the minimum area"
