@@ -238,6 +238,8 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
         The channels' mean; zero off the seen leaves.
     hits : (n,) int64
         The sensor's rays that land on each leaf, over all frames.
+    share : (n,) float64
+        A_i S_i: the share of the rays each leaf takes, over pi.
     """
     share = np.zeros(len(T.leaves))
     hits = np.zeros(len(T.leaves), np.int64)
@@ -250,16 +252,52 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
         x += np.stack([np.bincount(row, frame.points[:, k], minlength=len(share))
                        for k in range(3)], axis=1) / (np.pi * frame.n_rays)
     seen = np.flatnonzero(share > 0)
-    out, out_hits = np.zeros(len(h)), np.zeros(len(h), np.int64)
+    out = np.zeros((3, len(h)))
     if not len(seen):
-        return out, out_hits
+        return out[0], out[1].astype(np.int64), out[2]
     leaf, x = T.leaves[seen], x[seen] / share[seen, None]
     H_seen = (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
               + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
-    out[leaf] = (share[seen, None] * T.rho[seen]
-                 * np.abs(H_seen - T.irradiance(B)[seen])).mean(axis=1)
-    out_hits[leaf] = hits[seen]
-    return out, out_hits
+    out[0, leaf] = (share[seen, None] * T.rho[seen]
+                    * np.abs(H_seen - T.irradiance(B)[seen])).mean(axis=1)
+    out[1, leaf], out[2, leaf] = hits[seen], share[seen]
+    return out[0], out[1].astype(np.int64), out[2]
+
+
+def seen_link_error(h, links, T, B, share, occluders, rng):
+    """e_ij = A_i S_i rho_i dG_ij for the links into the leaves a sensor's rays see.
+
+    Why: a link hands its receiver the mean radiosity of its source, where
+    the part of the source it sees may be brighter (``source_variation``):
+    the lit part of a wall a desk half hides. office2's camera took 3.8% less
+    reflected light over its seen leaves' links than rays from the same
+    points into the same leaves found, 96% of it over links from split
+    sources, each link under the threshold. Splitting the receiver does not
+    remove it; moving the link down to the source's children does.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+    T : Transport
+    B : (n, c) float64, W/m^2
+        Radiosity of every element (pulled from the leaves).
+    share : (n,) float64
+        A_i S_i of every element (``seen_error``); zero off the seen leaves.
+    occluders : Occluders
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (L,) float64
+        The channels' mean; zero for links into leaves no ray sees.
+    """
+    out = np.zeros(len(links))
+    into = np.flatnonzero(share[links.receiver] > 0)
+    rho = T.pull(T.rho)
+    dG = source_variation(h, links.take(into), B, occluders, rng)
+    out[into] = (share[links.receiver[into], None] * rho[links.receiver[into]] * dG).mean(axis=1)
+    return out
 
 
 def over_share(error, total, share):
@@ -337,7 +375,7 @@ def _splittable(h, min_area):
 
 
 def refine(h, links, error, threshold, occluders, rng, config, min_area, max_links,
-           element_error=None, any_area=None):
+           element_error=None, any_area=None, to_source=None):
     """Replace every link whose error exceeds ``threshold`` by links to the children.
 
     An element whose own error (``contact_error``) exceeds the threshold is
@@ -377,6 +415,9 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
         Elements the element error splits below ``min_area`` too (the seen
         leaves that ``seen_error`` holds to its share and that still take
         enough of the sensor's rays to say where in them the light is seen).
+    to_source : (L,) bool or None
+        Links refined at their source whichever end is larger (those
+        ``seen_link_error`` holds to its share: their error is in the source).
 
     Returns
     -------
@@ -384,6 +425,9 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     report : RefinePass
     """
     split_receiver, possible = choose_split(h, links, min_area)
+    if to_source is not None:
+        # their sources are split already: the link moves down to the children
+        split_receiver, possible = split_receiver & ~to_source, possible | to_source
     if element_error is not None:
         # An element over the threshold is split through its links (all move with
         # it), ranked by the larger of the two errors. It waits while a link of its

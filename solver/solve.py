@@ -16,7 +16,8 @@ from .hierarchy import Hierarchy, SceneTriangles, roots_from_scene, warm_start
 from .importance_sources import Hits, combine_sources
 from .links import Links, evaluate_batches
 from .prepare import prepare_scene
-from .refinement import contact_error, link_error, over_share, refine, seen_error
+from .refinement import (contact_error, link_error, over_share, refine, seen_error,
+                         seen_link_error)
 from .sampling import streams
 from .scene import Scene, materials
 from .sensors import Sensors, add_sensors, attach_importance, direct_fields, solve_importance
@@ -242,6 +243,9 @@ def pass_error(state, T, B):
         Those of the picked leaves that take at least ``TOLERANCES.seen_hits`` of the
         sensors' rays, which may be split below the minimum area; None without the
         seen criterion.
+    to_source : (L,) bool or None
+        The links into seen leaves ``over_share`` picks by their
+        ``refinement.seen_link_error``, refined at their source; None without it.
     """
     config, h = state.config, state.h
     tol = DEFAULT_TOL[config.method] if config.tol is None else config.tol
@@ -263,18 +267,24 @@ def pass_error(state, T, B):
                            importance, oracle).mean(axis=1)
         element = contact_error(h, state.links, T, state.B_elements, state.contact,
                                 importance).mean(axis=1)
-        any_area = None
+        any_area = to_source = None
         if importance is not None and config.seen_share is not None:
-            # the seen leaves' errors share a sign at the sensor: held to a share of it together
+            # the seen leaves' errors share a sign at the sensor: held to a share of it
+            # together, those of the leaves and those of the links into them
             frames = [f for frames in state.sensors.hits for f in frames if isinstance(f, Hits)]
-            seen, hits = seen_error(h, state.links, T, B, state.E[h.surface[T.leaves]], frames,
-                                    state.occluders, state.rng, TOLERANCES.seen_rays)
-            over = over_share(seen, response, config.seen_share)
+            seen, hits, share = seen_error(h, state.links, T, B, state.E[h.surface[T.leaves]],
+                                           frames, state.occluders, state.rng,
+                                           TOLERANCES.seen_rays)
+            seen_links = seen_link_error(h, state.links, T, state.B_elements, share,
+                                         state.occluders, state.rng)
+            over = over_share(np.concatenate([seen, seen_links]), response, config.seen_share)
+            over, to_source = over[:len(h)], over[len(h):]
             element = np.where(over, np.maximum(element, threshold + seen), element)
+            error = np.where(to_source, np.maximum(error, threshold + seen_links), error)
             # graz: at the minimum area (0.1 m^2) 200 leaves held the 13% of <S, B> refinement
             # left; their hits, not the area, bound how far splitting them can tell more
             any_area = over & (hits >= TOLERANCES.seen_hits)
-        return error, threshold, element, any_area
+        return error, threshold, element, any_area, to_source
 
 
 def refine_loop(state, min_area, on_pass=None):
@@ -288,7 +298,7 @@ def refine_loop(state, min_area, on_pass=None):
     with progress_bar(config.progress, None, "refining", "pass") as bar:
         for _ in range(config.max_passes):
             T, B = solve_radiosity(state, _pass_rtol(config))
-            error, threshold, element_error, any_area = pass_error(state, T, B)
+            error, threshold, element_error, any_area, to_source = pass_error(state, T, B)
             if on_pass is not None:
                 with state.timer("results"):
                     snapshot = Solution.from_state(state.scene, config, state, T, B)
@@ -299,7 +309,8 @@ def refine_loop(state, min_area, on_pass=None):
             with state.timer("links"):
                 state.links, report = refine(state.h, state.links, error, threshold,
                                              state.occluders, state.rng, config, min_area,
-                                             link_budget(config), element_error, any_area)
+                                             link_budget(config), element_error, any_area,
+                                             to_source)
                 state.contact = extend_crossed(state.h, state.contact, state.contacts)
             state.progress.passes += 1
             state.progress.links_evaluated += report.evaluated
