@@ -42,7 +42,7 @@ def form_factor_error(links, oracle):
     return links.spread + np.where(partial, hidden, 0.0)
 
 
-def link_error(h, links, T, B, occluders, rng, importance=None, oracle="bound"):
+def link_error(h, links, T, B, importance=None, oracle="bound"):
     """e_ij = A_i I_i rho_i (dF_ij B_j + dG_ij) per link and colour channel.
 
     dG_ij is the error of gathering the source's mean radiosity where it is
@@ -61,9 +61,6 @@ def link_error(h, links, T, B, occluders, rng, importance=None, oracle="bound"):
     T : Transport
     B : (n, c) float64, W/m^2
         Radiosity of every element (pulled from the leaves).
-    occluders : Occluders
-    rng : numpy.random.Generator
-        For the rays of ``source_variation``.
     importance : (n, c) float64 or None
         Importance of every element; None is importance 1 everywhere
         (plain hierarchical radiosity, then e is a power in W).
@@ -76,27 +73,26 @@ def link_error(h, links, T, B, occluders, rng, importance=None, oracle="bound"):
     """
     received, sent = _link_ends(h, links, T, B, importance)
     return received * (form_factor_error(links, oracle)[:, None] * sent
-                       + source_variation(h, links, B, occluders, rng))
+                       + source_variation(h, links, B))
 
 
-def source_variation(h, links, B, occluders, rng):
+def source_variation(h, links, B, occluders=None, rng=None):
     """dG_ij: how far a link's transfer is from what its receiver sees of an uneven source.
 
     A link gathers its source's mean radiosity, as if it were even over the
     source. Where the source has been split (by other links), its children's
     radiosity says whether it is: the receiver's centroid weights the
     children by its point factors to them, and, where the link is partly
-    hidden, by the share of ``TOLERANCES.variation_rays`` rays from the
-    receiver that reach each child. The difference between the radiosity so
-    weighted and the mean, times the link's visible factor, is the transfer
-    in doubt. The form-factor oracles do not see it: the museum's sculpture
-    gathered the floor with the floor's form factor right to 0.1% and 17% too
-    little light, for the parts of the floor it sees are brighter than the
-    floor's mean; and where a desk hides the shadowed part of a wall from a
-    receiver, the part it sees is the lit part (office2: the reflected light
-    at the camera's points 3.3-3.6% above what the leaves' links give).
-    Zero for links with a cluster at an end and for sources that are leaves
-    (no children to tell).
+    hidden and ``occluders`` are given, by the share of
+    ``TOLERANCES.variation_rays`` rays from the receiver that reach each
+    child. The difference between the radiosity so weighted and the mean,
+    times the link's visible factor, is the transfer in doubt. The
+    form-factor oracles do not see it: the museum's sculpture gathered the
+    floor with the floor's form factor right to 0.1% and 17% too little
+    light, for the parts of the floor it sees are brighter than the floor's
+    mean; and where a desk hides the shadowed part of a wall from a
+    receiver, the part it sees is the lit part. Zero for links with a
+    cluster at an end and for sources that are leaves (no children to tell).
 
     Parameters
     ----------
@@ -104,8 +100,11 @@ def source_variation(h, links, B, occluders, rng):
     links : Links
     B : (n, c) float64, W/m^2
         Radiosity of every element (pulled from the leaves).
-    occluders : Occluders
-    rng : numpy.random.Generator
+    occluders : Occluders or None
+        None: the point factors weigh the children alone, as for every link's
+        error (``link_error``); the rays are cast for the seen leaves' links
+        (``seen_link_error``) alone, where the hidden part matters most.
+    rng : numpy.random.Generator or None
 
     Returns
     -------
@@ -121,17 +120,18 @@ def source_variation(h, links, B, occluders, rng):
     x, n = np.repeat(h.centroid[r], 4, axis=0), np.repeat(h.normal[r], 4, axis=0)
     seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
     F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
-    V = links.V[split]
     weight = F.copy()
-    partial = np.flatnonzero((V > 0) & (V < 1))
-    seen = seen.reshape(len(split), 4, *seen.shape[1:])
-    weight[partial] *= _reached(h, r[partial], kids[partial], seen[partial], occluders, rng)
-    total = weight.sum(axis=1)
-    # no ray reached a child: the rays tell nothing, the point factors weigh alone
-    weight = np.where(total[:, None] > 0, weight, F)
-    norm = weight.sum(axis=1)
-    seen_B = np.einsum("lk,lkc->lc", weight, B[kids]) / np.where(norm > 0, norm, 1.0)[:, None]
-    out[split] = np.abs(seen_B - B[s]) * (F.sum(axis=1) * V)[:, None]
+    partial = np.flatnonzero((links.V[split] > 0) & (links.V[split] < 1))
+    if occluders is not None and len(partial):
+        seen = seen.reshape(len(split), 4, *seen.shape[1:])
+        reached = F[partial] * _reached(h, r[partial], kids[partial], seen[partial], occluders,
+                                        rng)
+        total, whole = reached.sum(axis=1), F[partial].sum(axis=1)
+        # the children the rays reach take the link's factor; none reached: they tell nothing
+        weight[partial] = np.where(total[:, None] > 0, reached * (whole / np.where(
+            total > 0, total, 1.0))[:, None], F[partial])
+    seen_mean = np.einsum("lk,lkc->lc", weight, B[kids])
+    out[split] = np.abs(seen_mean - F.sum(axis=1)[:, None] * B[s]) * links.V[split, None]
     return out
 
 

@@ -296,5 +296,5 @@ def attach_importance(solution, state, T, S, I):
 
 def link_error_channels(state, T, I):
     """(L, c) float64: e_ij = A_i I_i rho_i dF_ij B_j per channel, with the config's oracle."""
-    return link_error(state.h, state.links, T, state.B_elements, state.occluders, state.rng,
-                      T.pull(I), oracle=state.config.oracle)
+    return link_error(state.h, state.links, T, state.B_elements, T.pull(I),
+                      oracle=state.config.oracle)

@@ -263,8 +263,7 @@ def pass_error(state, T, B):
         response = float((T.leaf_area * S) @ B.mean(axis=1))  # <S, B>
         threshold = tol * response
     with state.timer("error"):
-        error = link_error(h, state.links, T, state.B_elements, state.occluders, state.rng,
-                           importance, oracle).mean(axis=1)
+        error = link_error(h, state.links, T, state.B_elements, importance, oracle).mean(axis=1)
         element = contact_error(h, state.links, T, state.B_elements, state.contact,
                                 importance).mean(axis=1)
         any_area = to_source = None
