@@ -73,7 +73,7 @@ def link_error(h, links, T, B, importance=None, oracle="bound"):
     """
     received, sent = _link_ends(h, links, T, B, importance)
     return received * (form_factor_error(links, oracle)[:, None] * sent
-                       + source_variation(h, links, B))
+                       + np.abs(source_variation(h, links, B)))
 
 
 def source_variation(h, links, B, occluders=None, rng=None):
@@ -109,6 +109,7 @@ def source_variation(h, links, B, occluders=None, rng=None):
     Returns
     -------
     (L, c) float64, W/m^2 (a form factor times a radiosity)
+        Signed: positive where the receiver sees the brighter part.
     """
     out = np.zeros((len(links), B.shape[1]))
     r, s = links.receiver, links.source
@@ -131,7 +132,7 @@ def source_variation(h, links, B, occluders=None, rng=None):
         weight[partial] = np.where(total[:, None] > 0, reached * (whole / np.where(
             total > 0, total, 1.0))[:, None], F[partial])
     seen_mean = np.einsum("lk,lkc->lc", weight, B[kids])
-    out[split] = np.abs(seen_mean - F.sum(axis=1)[:, None] * B[s]) * links.V[split, None]
+    out[split] = (seen_mean - F.sum(axis=1)[:, None] * B[s]) * links.V[split, None]
     return out
 
 
@@ -201,7 +202,7 @@ def contact_error(h, links, T, B, contact, importance=None):
 
 
 def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
-    """e_i = A_i S_i rho_i |H_i(seen) - H_i| for the leaves a sensor's rays see.
+    """e_i = A_i S_i rho_i (H_i(seen) - H_i) for the leaves a sensor's rays see.
 
     Why: ``<S, B>`` weights each leaf's mean radiosity by the share of the
     sensor's rays that land on it, as if its radiosity were even over it.
@@ -235,7 +236,8 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
     Returns
     -------
     error : (n,) float64
-        The channels' mean; zero off the seen leaves.
+        The channels' mean, signed (positive: the leaf's mean gives the sensor
+        too little); zero off the seen leaves.
     hits : (n,) int64
         The sensor's rays that land on each leaf, over all frames.
     share : (n,) float64
@@ -259,7 +261,7 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
     H_seen = (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
               + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
     out[0, leaf] = (share[seen, None] * T.rho[seen]
-                    * np.abs(H_seen - T.irradiance(B)[seen])).mean(axis=1)
+                    * (H_seen - T.irradiance(B)[seen])).mean(axis=1)
     out[1, leaf], out[2, leaf] = hits[seen], share[seen]
     return out[0], out[1].astype(np.int64), out[2]
 
@@ -290,7 +292,8 @@ def seen_link_error(h, links, T, B, share, occluders, rng):
     Returns
     -------
     (L,) float64
-        The channels' mean; zero for links into leaves no ray sees.
+        The channels' mean, signed as ``source_variation``; zero for links
+        into leaves no ray sees.
     """
     out = np.zeros(len(links))
     into = np.flatnonzero(share[links.receiver] > 0)
@@ -301,10 +304,20 @@ def seen_link_error(h, links, T, B, share, occluders, rng):
 
 
 def over_share(error, total, share):
-    """(n,) bool: the largest errors, past which the rest add up to ``share * total`` at most."""
-    order = np.argsort(error)
-    over = np.zeros(len(error), bool)
-    over[order[np.cumsum(error[order]) > share * total]] = True
+    """(n,) bool: the largest errors, past which the rest add up to ``share * total`` at most.
+
+    The errors are signed and the rest's sum is taken with its signs: the
+    estimates at single points carry noise of either sign, which the sensor
+    sums away, while the bias the criterion removes has one sign (office2:
+    with their magnitudes summed, 500 leaves at a time stayed over a 1%
+    share, 2.4% of noise, and the links doubled). The rest is the longest
+    run of the smallest magnitudes whose sum is within the share.
+    """
+    order = np.argsort(np.abs(error))
+    rest = np.flatnonzero(np.abs(np.cumsum(error[order])) <= share * abs(total))
+    kept = rest[-1] + 1 if len(rest) else 0
+    over = np.ones(len(error), bool)
+    over[order[:kept]] = False
     return over
 
 

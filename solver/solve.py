@@ -278,8 +278,9 @@ def pass_error(state, T, B):
                                          state.occluders, state.rng)
             over = over_share(np.concatenate([seen, seen_links]), response, config.seen_share)
             over, to_source = over[:len(h)], over[len(h):]
-            element = np.where(over, np.maximum(element, threshold + seen), element)
-            error = np.where(to_source, np.maximum(error, threshold + seen_links), error)
+            element = np.where(over, np.maximum(element, threshold + np.abs(seen)), element)
+            error = np.where(to_source, np.maximum(error, threshold + np.abs(seen_links)),
+                             error)
             # graz: at the minimum area (0.1 m^2) 200 leaves held the 13% of <S, B> refinement
             # left; their hits, not the area, bound how far splitting them can tell more
             any_area = over & (hits >= TOLERANCES.seen_hits)

@@ -19,6 +19,16 @@ def test_over_share_picks_the_largest_errors_past_the_share():
     assert over_share(error, 100.0, 0.0).all()
 
 
+def test_over_share_sums_the_rest_with_its_signs():
+    # by magnitude 1, -1, -3, 3, 5: the signed sums -1, 0, -3, 0, 5 (ties in either order
+    # of the 1s and 3s end on the same sums); noise of either sign cancels, so only the 5
+    # (the bias) is over a share of 2
+    error = np.array([5.0, -1.0, 1.0, -3.0, 3.0])
+    assert over_share(error, 100.0, 0.02).tolist() == [True, False, False, False, False]
+    # magnitudes alone would have put the 3s over too
+    assert over_share(np.abs(error), 100.0, 0.02).sum() == 3
+
+
 SEEN_SHARE = 0.01
 
 
