@@ -4,9 +4,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from solver import solve
+from numpy.testing import assert_allclose
+
+from solver import make_surface, solve
+from solver.hierarchy import roots_from_scene
+from solver.links import Links
 from solver.path_tracing import trace_sensor
-from solver.refinement import over_share
+from solver.refinement import over_share, source_variation
+from solver.scene import Scene
+from solver.visibility import Occluders
 
 from tests.solver.test_final_gather import camera, shadowed_floor
 
@@ -67,3 +73,36 @@ def test_seen_leaves_split_below_the_minimum_area_while_their_hits_tell():
             < bound).all()
     floor = sol.leaves[sol.hierarchy.surface[sol.leaves] == 1]
     assert sol.hierarchy.area[floor].min() < 1.0 / 4, "split below the minimum area"
+
+
+def test_source_variation_sees_the_part_of_a_source_its_link_sees():
+    # a unit square source under a parallel unit square receiver 1 m above, split 2 x 2:
+    # its children at x < 0.5 dark, the others at 1, and a plate 1 mm above the dark half
+    # hides it from the whole receiver. The link (half visible) gathers the mean, 0.5;
+    # the part it sees sends 1: dG = V F (1 - 0.5). The point factors alone, blind to
+    # the plate, weigh both halves alike (by symmetry) and see nothing
+    square = np.array([[0, 0, 0], [0, 1, 0], [1, 1, 0], [1, 0, 0]], float)  # faces +z
+    plate = np.array([[-0.5, -0.5, 1e-3], [0.5, -0.5, 1e-3], [0.5, 1.5, 1e-3],
+                      [-0.5, 1.5, 1e-3]], float)
+    scene = Scene("half", (make_surface("source", [square[::-1]], 0.5),
+                           make_surface("receiver", [square + [0, 0, 1]], 0.5),
+                           make_surface("plate", [plate], 0.0, two_sided=True)))
+    h, tris = roots_from_scene(scene)
+    occluders = Occluders(tris.triangles)
+    h.split(np.array([0]))
+    kids = h.first_child[0] + np.arange(4)
+    B = np.zeros((len(h), 1))
+    B[kids[h.centroid[kids, 0] > 0.5]] = 1.0
+    B[0] = 0.5
+    # the point factor at the receiver's centroid, where source_variation takes it: four
+    # 0.5 x 0.5 quarters of the square at distance 1, each (1/2pi) 2 a/sqrt(1+a^2) atan(..)
+    a = 0.5 / np.sqrt(1.25)
+    F = 4 / np.pi * a * np.arctan(a)
+    links = Links(np.array([1]), np.array([0]), np.array([F / 2]), np.array([F]),
+                  np.zeros(1), np.array([0.5]))
+    rng = np.random.default_rng(0)
+    # the rays that graze the plate's edge (1 mm above the source) reach at most 0.2% of
+    # a child from the wrong side
+    assert_allclose(source_variation(h, links, B, occluders, rng)[0, 0], 0.5 * 0.5 * F,
+                    rtol=0.01)
+    assert_allclose(source_variation(h, links, B)[0, 0], 0.0, atol=1e-12)
