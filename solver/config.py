@@ -253,12 +253,15 @@ class SolverConfig:
         0.1 took the gallery's walk from 6.9% to 4.6% low, but office2's
         gathered sensor from 1.4-1.6% to 2.1-2.3% off (docs/design.md section 13).
     seen_share : float or None
-        With ``importance``: split the leaves a sensor's rays see in part,
-        largest ``refinement.seen_error`` first, until the rest add up to no
-        more than this share of the sensor ``<S, B>`` (0.01: a floor seen in
-        its lit half, ``<S, B>`` 18% -> 0.2% low at tol 1). None: off, the
-        default, because on office2 it made the gathered sensor worse
-        (1.2% -> 1.8-2.2% off the path tracer; docs/design.md section 13).
+        With ``importance``: refine the leaves a sensor's rays see
+        (``refinement.seen_error``) and the links into them
+        (``refinement.seen_link_error``, at their source), largest first,
+        until the rest add up, with their signs, to no more than this share
+        of the sensor ``<S, B>`` (0.01: a floor seen in its lit half,
+        ``<S, B>`` 18% -> 0.2% low at tol 1). None: off, the default: on
+        office2 it brings ``<S, B>`` within 3.3% but takes 65-75% more links
+        and leaves the gathered sensor 0.3% further off (docs/design.md
+        section 13).
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors

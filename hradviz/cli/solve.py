@@ -75,8 +75,8 @@ def add_parser(subparsers):
                         metavar="F", help="a face within F of its longest edge in front of "
                         "a parallel face gives its outline there as a contact line (0: off)")
     parser.add_argument("--seen-share", type=positive(float, 0), default=None, metavar="S",
-                        help="importance: also split the leaves the sensor sees in part until "
-                             "the rest hold at most S of its <S,B> (default off)")
+                        help="importance: also refine the leaves the sensor sees and the links "
+                             "into them until the rest hold at most S of its <S,B> (default off)")
     parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--views", nargs="+", default=(), metavar="NAME",
