@@ -259,8 +259,9 @@ class SolverConfig:
         until the rest add up, with their signs, to no more than this share
         of the sensor ``<S, B>`` (0.01: a floor seen in its lit half,
         ``<S, B>`` 18% -> 0.2% low at tol 1). None: off, the default: on
-        office2 it brings ``<S, B>`` within 3.3% but takes 65-75% more links
-        and leaves the gathered sensor 0.3% further off (docs/design.md
+        office2 it brings ``<S, B>`` within 3.3% of the path tracer (3.4-4.1%
+        off without) for 65-75% more links, the gathered sensor within its
+        seeds' spread; on graz it did not end in 700k links (docs/design.md
         section 13).
     oracle : str
         The form-factor error dF of a link in the importance error
