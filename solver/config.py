@@ -261,7 +261,7 @@ class SolverConfig:
         ``<S, B>`` 18% -> 0.2% low at tol 1). None: off, the default: on
         office2 it brings ``<S, B>`` within 3.3% of the path tracer (3.4-4.1%
         off without) for 65-75% more links, the gathered sensor within its
-        seeds' spread; on graz it did not end in 700k links (docs/design.md
+        seeds' spread; on graz it had not ended at 813k links (docs/design.md
         section 13).
     oracle : str
         The form-factor error dF of a link in the importance error
