@@ -28,6 +28,8 @@ over each surface in the image (``smooth_over_surfaces``).
 """
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from . import geometry, spherical
@@ -44,6 +46,10 @@ _CHUNK = 65536
 _RAY_CHUNK = 1 << 16
 # normals this close (cosine) count as one side of one surface to the smoothing
 _ALIKE = 0.9
+#: Pixels times shifts of one smoothing pass from which the compiled loop
+#: (``solver.compiled``) smooths: numpy took 0.06 us a pixel and shift, the loop a
+#: fifth of it (512 x 512 pixels, radius 6, load 7), importing numba 1.5-2 s.
+COMPILED_SMOOTH = 30_000_000
 
 
 def gather_at(h, links, T, B, leaf, x, occluders, rng, rays, cluster_points=False,
@@ -344,16 +350,27 @@ def smooth_over_surfaces(H, key, normal, radius):
 
 def _smooth_along(H, key, normal, radius, axis):
     """One pass of ``smooth_over_surfaces`` along image axis 0 (columns) or 1 (rows)."""
+    # for a large image, or a smaller one once a large call has paid for numba's import
+    size = key.size * (2 * radius + 1)
+    if size >= COMPILED_SMOOTH or (size >= COMPILED_SMOOTH // 100
+                                   and "solver.compiled" in sys.modules):
+        from . import compiled
+
+        return compiled.smooth_along(H, key, normal, radius, axis, _ALIKE)
+    if axis == 0:
+        return _smooth_along(H.swapaxes(0, 1), key.T, normal.swapaxes(0, 1), radius,
+                             1).swapaxes(0, 1)
     total, count = np.zeros_like(H), np.zeros(key.shape)
+    width = key.shape[1]
     for shift in range(-radius, radius + 1):
-        # np.roll wraps around; the wrapped pixels are masked off below
-        k, n, value = (np.roll(a, shift, axis=axis) for a in (key, normal, H))
-        index = np.arange(key.shape[axis]) - shift
-        inside = ((index >= 0) & (index < key.shape[axis])).reshape(
-            (-1, 1) if axis == 0 else (1, -1))
-        alike = inside & (k == key) & (key >= 0) & (np.einsum("ijk,ijk->ij", n, normal) > _ALIKE)
-        total += np.where(alike[..., None], value, 0.0)
-        count += alike
+        # pixel j takes its neighbour j - shift where there is one: slices of the overlap,
+        # not np.roll's wrapped copies of all three arrays
+        to = slice(max(shift, 0), width + min(shift, 0))
+        fro = slice(max(-shift, 0), width + min(-shift, 0))
+        alike = ((key[:, fro] == key[:, to]) & (key[:, to] >= 0)
+                 & (np.einsum("ijk,ijk->ij", normal[:, fro], normal[:, to]) > _ALIKE))
+        total[:, to] += np.where(alike[..., None], H[:, fro], 0.0)
+        count[:, to] += alike
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)
 
 
