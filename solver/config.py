@@ -77,6 +77,12 @@ class Tolerances:
     seen_rays : int
         Rays from each seen leaf's mean seen point to every source its link
         saw only partly (``refinement.seen_error``).
+    seen_hits : int
+        A leaf ``refinement.seen_error`` picks is split below the minimum area
+        while it takes at least this many of the sensors' rays (about 4 a child).
+    variation_rays : int
+        Rays from a partly hidden link's receiver to each child of its split
+        source, which say which children it sees (``refinement.source_variation``).
     gather_share : float
         In the final gather, a partly hidden link whose unoccluded share of
         a point's irradiance is below this keeps the link's visible fraction
@@ -146,6 +152,8 @@ class Tolerances:
     edge_cells: int = 16
     edge_error: float = 0.05
     seen_rays: int = 16
+    variation_rays: int = 4
+    seen_hits: int = 16
     gather_share: float = 1e-3
     gather_blur: float = 0.02
     weight_share: float = 1e-3
@@ -256,12 +264,16 @@ class SolverConfig:
         0.1 took the gallery's walk from 6.9% to 4.6% low, but office2's
         gathered sensor from 1.4-1.6% to 2.1-2.3% off (docs/design.md section 13).
     seen_share : float or None
-        With ``importance``: split the leaves a sensor's rays see in part,
-        largest ``refinement.seen_error`` first, until the rest add up to no
-        more than this share of the sensor ``<S, B>`` (0.01: a floor seen in
-        its lit half, ``<S, B>`` 18% -> 0.2% low at tol 1). None: off, the
-        default, because on office2 it made the gathered sensor worse
-        (1.2% -> 1.8-2.2% off the path tracer; docs/design.md section 13).
+        With ``importance``: refine the leaves a sensor's rays see
+        (``refinement.seen_error``) and the links into them
+        (``refinement.seen_link_error``, at their source), largest first,
+        until the rest add up, with their signs, to no more than this share
+        of the sensor ``<S, B>`` (0.01: a floor seen in its lit half,
+        ``<S, B>`` 18% -> 0.2% low at tol 1). None: off, the default: on
+        office2 it brings ``<S, B>`` within 3.3% of the path tracer (3.4-4.1%
+        off without) for 65-75% more links, the gathered sensor within its
+        seeds' spread; on graz it had not ended at 813k links (docs/design.md
+        section 13).
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors

@@ -10,9 +10,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clusters import split_self_links
+from .config import TOLERANCES
 from .final_gather import gather_at
 from .form_factors import clip_to_front, point_factors
 from .links import Links, evaluate_batches
+from .sampling import cast_to
 
 
 def form_factor_error(links, oracle):
@@ -71,22 +73,26 @@ def link_error(h, links, T, B, importance=None, oracle="bound"):
     """
     received, sent = _link_ends(h, links, T, B, importance)
     return received * (form_factor_error(links, oracle)[:, None] * sent
-                       + source_variation(h, links, B))
+                       + np.abs(source_variation(h, links, B)))
 
 
-def source_variation(h, links, B):
+def source_variation(h, links, B, occluders=None, rng=None):
     """dG_ij: how far a link's transfer is from what its receiver sees of an uneven source.
 
     A link gathers its source's mean radiosity, as if it were even over the
     source. Where the source has been split (by other links), its children's
     radiosity says whether it is: the receiver's centroid weights the
-    children by its point factors to them, and the difference between that
-    weighted radiosity and the mean, times the link's visible fraction, is
-    the transfer in doubt. The form-factor oracles do not see it: the museum's
-    sculpture gathered the floor with the floor's form factor right to 0.1%
-    and 17% too little light, for the parts of the floor it sees are brighter
-    than the floor's mean. Zero for links with a cluster at an end and for
-    sources that are leaves (no children to tell).
+    children by its point factors to them, and, where the link is partly
+    hidden and ``occluders`` are given, by the share of
+    ``TOLERANCES.variation_rays`` rays from the receiver that reach each
+    child. The difference between the radiosity so weighted and the mean,
+    times the link's visible factor, is the transfer in doubt. The
+    form-factor oracles do not see it: the museum's sculpture gathered the
+    floor with the floor's form factor right to 0.1% and 17% too little
+    light, for the parts of the floor it sees are brighter than the floor's
+    mean; and where a desk hides the shadowed part of a wall from a
+    receiver, the part it sees is the lit part. Zero for links with a
+    cluster at an end and for sources that are leaves (no children to tell).
 
     Parameters
     ----------
@@ -94,10 +100,16 @@ def source_variation(h, links, B):
     links : Links
     B : (n, c) float64, W/m^2
         Radiosity of every element (pulled from the leaves).
+    occluders : Occluders or None
+        None: the point factors weigh the children alone, as for every link's
+        error (``link_error``); the rays are cast for the seen leaves' links
+        (``seen_link_error``) alone, where the hidden part matters most.
+    rng : numpy.random.Generator or None
 
     Returns
     -------
     (L, c) float64, W/m^2 (a form factor times a radiosity)
+        Signed: positive where the receiver sees the brighter part.
     """
     out = np.zeros((len(links), B.shape[1]))
     r, s = links.receiver, links.source
@@ -109,9 +121,37 @@ def source_variation(h, links, B):
     x, n = np.repeat(h.centroid[r], 4, axis=0), np.repeat(h.normal[r], 4, axis=0)
     seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
     F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
-    seen_mean = np.einsum("lk,lkc->lc", F, B[kids])
-    out[split] = np.abs(seen_mean - F.sum(axis=1)[:, None] * B[s]) * links.V[split, None]
+    weight = F.copy()
+    partial = np.flatnonzero((links.V[split] > 0) & (links.V[split] < 1))
+    if occluders is not None and len(partial):
+        seen = seen.reshape(len(split), 4, *seen.shape[1:])
+        reached = F[partial] * _reached(h, r[partial], kids[partial], seen[partial], occluders,
+                                        rng)
+        total, whole = reached.sum(axis=1), F[partial].sum(axis=1)
+        # the children the rays reach take the link's factor; none reached: they tell nothing
+        weight[partial] = np.where(total[:, None] > 0, reached * (whole / np.where(
+            total > 0, total, 1.0))[:, None], F[partial])
+    seen_mean = np.einsum("lk,lkc->lc", weight, B[kids])
+    out[split] = (seen_mean - F.sum(axis=1)[:, None] * B[s]) * links.V[split, None]
     return out
+
+
+def _reached(h, receiver, kids, seen, occluders, rng):
+    """(l, 4) float64: the kernel-weighted share of rays from each receiver to each child.
+
+    Parameters
+    ----------
+    receiver : (l,) int64
+    kids : (l, 4) int64
+        The children of each link's source.
+    seen : (l, 4, 8, 3) float64, m
+        Each child clipped to the front of its receiver.
+    """
+    r = np.repeat(receiver, 4)
+    lit, _ = clip_to_front(h.vertices[r], h.vertices[kids.ravel(), 0], h.normal[kids.ravel()])
+    seen_w, total_w = cast_to(lit[:, None], seen.reshape(-1, *seen.shape[2:]), h.normal[r],
+                              h.normal[kids.ravel()], TOLERANCES.variation_rays, occluders, rng)
+    return (seen_w / total_w).reshape(-1, 4)
 
 
 def contact_error(h, links, T, B, contact, importance=None):
@@ -162,7 +202,7 @@ def contact_error(h, links, T, B, contact, importance=None):
 
 
 def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
-    """e_i = A_i S_i rho_i |H_i(seen) - H_i| for the leaves a sensor's rays see.
+    """e_i = A_i S_i rho_i (H_i(seen) - H_i) for the leaves a sensor's rays see.
 
     Why: ``<S, B>`` weights each leaf's mean radiosity by the share of the
     sensor's rays that land on it, as if its radiosity were even over it.
@@ -195,33 +235,89 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
 
     Returns
     -------
-    (n,) float64
-        The channels' mean; zero off the seen leaves.
+    error : (n,) float64
+        The channels' mean, signed (positive: the leaf's mean gives the sensor
+        too little); zero off the seen leaves.
+    hits : (n,) int64
+        The sensor's rays that land on each leaf, over all frames.
+    share : (n,) float64
+        A_i S_i: the share of the rays each leaf takes, over pi.
     """
     share = np.zeros(len(T.leaves))
+    hits = np.zeros(len(T.leaves), np.int64)
     x = np.zeros((len(T.leaves), 3))
     for frame in frames:
         row = np.searchsorted(T.leaves, frame.node)
-        share += np.bincount(row, minlength=len(share)) / (np.pi * frame.n_rays)
+        count = np.bincount(row, minlength=len(share))
+        hits += count
+        share += count / (np.pi * frame.n_rays)
         x += np.stack([np.bincount(row, frame.points[:, k], minlength=len(share))
                        for k in range(3)], axis=1) / (np.pi * frame.n_rays)
     seen = np.flatnonzero(share > 0)
-    out = np.zeros(len(h))
+    out = np.zeros((3, len(h)))
     if not len(seen):
-        return out
+        return out[0], out[1].astype(np.int64), out[2]
     leaf, x = T.leaves[seen], x[seen] / share[seen, None]
     H_seen = (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
               + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
-    out[T.leaves[seen]] = (share[seen, None] * T.rho[seen]
-                           * np.abs(H_seen - T.irradiance(B)[seen])).mean(axis=1)
+    out[0, leaf] = (share[seen, None] * T.rho[seen]
+                    * (H_seen - T.irradiance(B)[seen])).mean(axis=1)
+    out[1, leaf], out[2, leaf] = hits[seen], share[seen]
+    return out[0], out[1].astype(np.int64), out[2]
+
+
+def seen_link_error(h, links, T, B, share, occluders, rng):
+    """e_ij = A_i S_i rho_i dG_ij for the links into the leaves a sensor's rays see.
+
+    Why: a link hands its receiver the mean radiosity of its source, where
+    the part of the source it sees may be brighter (``source_variation``):
+    the lit part of a wall a desk half hides. office2's camera took 3.8% less
+    reflected light over its seen leaves' links than rays from the same
+    points into the same leaves found, 96% of it over links from split
+    sources, each link under the threshold. Splitting the receiver does not
+    remove it; moving the link down to the source's children does.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+    T : Transport
+    B : (n, c) float64, W/m^2
+        Radiosity of every element (pulled from the leaves).
+    share : (n,) float64
+        A_i S_i of every element (``seen_error``); zero off the seen leaves.
+    occluders : Occluders
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (L,) float64
+        The channels' mean, signed as ``source_variation``; zero for links
+        into leaves no ray sees.
+    """
+    out = np.zeros(len(links))
+    into = np.flatnonzero(share[links.receiver] > 0)
+    rho = T.pull(T.rho)
+    dG = source_variation(h, links.take(into), B, occluders, rng)
+    out[into] = (share[links.receiver[into], None] * rho[links.receiver[into]] * dG).mean(axis=1)
     return out
 
 
 def over_share(error, total, share):
-    """(n,) bool: the largest errors, past which the rest add up to ``share * total`` at most."""
-    order = np.argsort(error)
-    over = np.zeros(len(error), bool)
-    over[order[np.cumsum(error[order]) > share * total]] = True
+    """(n,) bool: the largest errors, past which the rest add up to ``share * total`` at most.
+
+    The errors are signed and the rest's sum is taken with its signs: the
+    estimates at single points carry noise of either sign, which the sensor
+    sums away, while the bias the criterion removes has one sign (office2:
+    with their magnitudes summed, 500 leaves at a time stayed over a 1%
+    share, 2.4% of noise, and the links doubled). The rest is the longest
+    run of the smallest magnitudes whose sum is within the share.
+    """
+    order = np.argsort(np.abs(error))
+    rest = np.flatnonzero(np.abs(np.cumsum(error[order])) <= share * abs(total))
+    kept = rest[-1] + 1 if len(rest) else 0
+    over = np.ones(len(error), bool)
+    over[order[:kept]] = False
     return over
 
 
@@ -292,7 +388,7 @@ def _splittable(h, min_area):
 
 
 def refine(h, links, error, threshold, occluders, rng, config, min_area, max_links,
-           element_error=None):
+           element_error=None, any_area=None, to_source=None):
     """Replace every link whose error exceeds ``threshold`` by links to the children.
 
     An element whose own error (``contact_error``) exceeds the threshold is
@@ -329,6 +425,13 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
         are refined first and the pass reports ``budget_reached``.
     element_error : (n,) float64 or None
         Each element's ``contact_error``; None for none.
+    any_area : (n,) bool or None
+        Elements the element error splits below ``min_area`` too (the seen
+        leaves that ``seen_error`` holds to its share and that still take
+        enough of the sensor's rays to say where in them the light is seen).
+    to_source : (L,) bool or None
+        Links refined at their source whichever end is larger (those
+        ``seen_link_error`` holds to its share: their error is in the source).
 
     Returns
     -------
@@ -336,6 +439,9 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
     report : RefinePass
     """
     split_receiver, possible = choose_split(h, links, min_area)
+    if to_source is not None:
+        # their sources are split already: the link moves down to the children
+        split_receiver, possible = split_receiver & ~to_source, possible | to_source
     if element_error is not None:
         # An element over the threshold is split through its links (all move with
         # it), ranked by the larger of the two errors. It waits while a link of its
@@ -347,10 +453,13 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
         # Cornell box's floor and ceiling means 2.5% and 2.7% off the reference).
         busy = np.zeros(len(h), bool)
         busy[links.receiver[(error > threshold) & possible]] = True
+        can = _splittable(h, min_area) if any_area is None else (_splittable(h, min_area)
+                                                                 | any_area)
         receiver_over = ((element_error[links.receiver] > threshold) & ~busy[links.receiver]
-                         & _splittable(h, min_area)[links.receiver])
+                         & can[links.receiver])
         error = np.where(receiver_over, np.maximum(error, element_error[links.receiver]), error)
         split_receiver = split_receiver | receiver_over
+        possible = possible | receiver_over
     own = links.receiver == links.source
     over = error > threshold
     chosen = np.flatnonzero(over & possible)
