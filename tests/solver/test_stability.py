@@ -1,8 +1,7 @@
 """Where radiosity methods fail (docs/design.md section 6): one test, or set, per case.
 
-Each case asserts the physically right behaviour. Where the solver does not
-(yet) behave so, the test is marked ``xfail(strict=True)`` with the numbers
-measured; ``docs/stability.md`` collects them.
+Each case asserts the physically right behaviour; ``docs/stability.md`` collects
+the numbers measured, and the findings not asserted.
 
 1. Adjacent perpendicular walls (the shared-edge singularity).
 2. A box resting on, and one cutting through, a floor (light leaks, contact lines).
