@@ -254,16 +254,16 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
         x += np.stack([np.bincount(row, frame.points[:, k], minlength=len(share))
                        for k in range(3)], axis=1) / (np.pi * frame.n_rays)
     seen = np.flatnonzero(share > 0)
-    out = np.zeros((3, len(h)))
-    if not len(seen):
-        return out[0], out[1].astype(np.int64), out[2]
-    leaf, x = T.leaves[seen], x[seen] / share[seen, None]
-    H_seen = (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
-              + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
-    out[0, leaf] = (share[seen, None] * T.rho[seen]
-                    * (H_seen - T.irradiance(B)[seen])).mean(axis=1)
-    out[1, leaf], out[2, leaf] = hits[seen], share[seen]
-    return out[0], out[1].astype(np.int64), out[2]
+    leaf = T.leaves[seen]
+    error, leaf_hits, leaf_share = np.zeros(len(h)), np.zeros(len(h), np.int64), np.zeros(len(h))
+    leaf_hits[leaf], leaf_share[leaf] = hits[seen], share[seen]
+    if len(seen):
+        x = x[seen] / share[seen, None]
+        H_seen = (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
+                  + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
+        error[leaf] = (share[seen, None] * T.rho[seen]
+                       * (H_seen - T.irradiance(B)[seen])).mean(axis=1)
+    return error, leaf_hits, leaf_share
 
 
 def seen_link_error(h, links, T, B, share, occluders, rng):
@@ -453,8 +453,9 @@ def refine(h, links, error, threshold, occluders, rng, config, min_area, max_lin
         # Cornell box's floor and ceiling means 2.5% and 2.7% off the reference).
         busy = np.zeros(len(h), bool)
         busy[links.receiver[(error > threshold) & possible]] = True
-        can = _splittable(h, min_area) if any_area is None else (_splittable(h, min_area)
-                                                                 | any_area)
+        can = _splittable(h, min_area)
+        if any_area is not None:
+            can = can | any_area
         receiver_over = ((element_error[links.receiver] > threshold) & ~busy[links.receiver]
                          & can[links.receiver])
         error = np.where(receiver_over, np.maximum(error, element_error[links.receiver]), error)
