@@ -10,12 +10,12 @@ so that A S B is in W/m^2/sr.
 from __future__ import annotations
 
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from . import geometry
-from .cameras import cell_rays
+from .cameras import cell_rays, pixel_cell_rays
 from .config import TOLERANCES
 from .errors import SceneError
 
@@ -168,17 +168,45 @@ class Hits:
         All rays, misses included (they see black).
     ray : (k,) int64
         Which of the rays (in the sensor's ray order) each point belongs to.
+    weight : (k,) float64 or None
+        Each point's weight in the sensor, in rays (a point's share of it is
+        ``weight / n_rays``); None: 1 each. A camera's cells in the pixels
+        its ``edge`` rays measure weigh 0.
+    edge : Hits or None
+        The stratified rays of the pixels an emitter's edge may cross
+        (``edge_hits``), weighted to their pixel's share, over the same
+        ``n_rays``.
     """
 
     node: np.ndarray
     points: np.ndarray
     n_rays: int
     ray: np.ndarray
+    weight: np.ndarray | None = None
+    edge: Hits | None = None
 
     def density(self, h):
         """S (n_leaves,) float64, 1/(sr m^2), on the current leaves of ``h``."""
+        leaf, _, weight = self.shares(h)
+        return _density(h, leaf, self.n_rays, weight)
+
+    def shares(self, h):
+        """Every point the sensor weighs, on the current leaves of ``h``.
+
+        Returns
+        -------
+        leaf : (k,) int64
+        points : (k, 3) float64, m
+        weight : (k,) float64 or None
+            In rays, over ``n_rays`` (None: 1 each); the cells' first, then
+            the edge rays'.
+        """
         self.node = locate(h, self.node, self.points)
-        return _density(h, self.node, self.n_rays)
+        if self.edge is None:
+            return self.node, self.points, self.weight
+        leaf, points, weight = self.edge.shares(h)
+        return (np.concatenate([self.node, leaf]), np.concatenate([self.points, points]),
+                np.concatenate([self.weight, weight]))
 
     def radiance(self, h, leaves, B):
         """(n_rays, c) float64, W/(m^2 sr): B / pi of the leaf each ray sees, 0 for misses.
@@ -271,7 +299,8 @@ def object_points(h, roots, count, rng):
     return locate(h, root, x), x
 
 
-def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=None):
+def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=None,
+                emitted=None):
     """What a source senses, traced once: its frames (``source.sense``).
 
     Parameters
@@ -293,6 +322,10 @@ def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=N
         Jitters each cell's ray uniformly in it (stratified sampling) when
         there are several cells per pixel; None, or one cell per pixel:
         through the cells' centres.
+    emitted : (n_surfaces,) float64, W/m^2, optional
+        Each surface's emission (its channels' mean): with ``pixel_rng`` and
+        several cells per pixel, each camera frame's pixels an emitter's
+        edge may cross are measured by more rays (``edge_hits``).
 
     Returns
     -------
@@ -317,7 +350,76 @@ def sensor_hits(source, scene, h, tris, occluders, rng, subpixels=1, pixel_rng=N
                           lambda camera: cell_rays(camera, subpixels, pixel_rng))
     if seen["rays"]:
         _check_seen(scene, source.name, source.seen_field, seen["front"], seen["any"])
-    return frames
+    # a camera's (a path's) frames are its cameras' pixel rays, in order
+    # (``ImportanceSource.cameras``); other sources have no cameras
+    cameras = list(source.cameras().values())
+    if emitted is None or pixel_rng is None or subpixels == 1 or not cameras:
+        return frames
+    return [edge_hits(frame, camera, h, tris, occluders, emitted, subpixels, pixel_rng)
+            for frame, camera in zip(frames, cameras)]
+
+
+def edge_hits(frame, camera, h, tris, occluders, emitted, subpixels, rng):
+    """A camera frame with the pixels an emitter's edge may cross measured by more rays.
+
+    S gives each leaf the share of the camera's cells that land on it; where
+    a light's outline crosses a pixel, its 2 x 2 jittered cells give the
+    light a share off by up to a quarter of the pixel. The MGF cube's light,
+    7.44 pixels seen edge-on and 53% of the sensor, took 6.75 to 7.5 pixels
+    of S, and ``<S, B>`` was 7.1% off the path tracer at one seed. The
+    pixels the gathered image measures by more cells
+    (``final_gather.edge_cells``, ``sensors.edge_values``) are chosen here
+    by the emitted radiance alone, over the image's mean of it: before the
+    solve that is what is known, and a light's edge is where a share's error
+    is the light's radiance (an edge of reflected light has a contrast near
+    the image's mean, and its cells' error is noise of either sign, which
+    the sensor's many pixels average). Each such pixel's cells weigh 0 and
+    its m x m stratified rays (``cameras.pixel_cell_rays``) ``subpixels^2 /
+    m^2`` cells each.
+
+    Parameters
+    ----------
+    frame : Hits
+        The frame's cells (``camera_rays(camera, subpixels)`` order), on leaves.
+    camera : Camera
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+    emitted : (n_surfaces,) float64, W/m^2
+    subpixels : int
+    rng : numpy.random.Generator
+        The rays' jitter.
+
+    Returns
+    -------
+    Hits
+        ``frame`` with ``weight`` and ``edge`` set; ``frame`` itself where no
+        pixel needs more rays.
+    """
+    # final_gather traces through this module: imported here, not at its top
+    from .final_gather import edge_cells
+
+    width, height = camera.resolution
+    s = subpixels
+    node = np.full(frame.n_rays, -1, np.int64)
+    node[frame.ray] = frame.node
+    surface = np.where(node >= 0, h.surface[np.maximum(node, 0)], -1)
+    radiance = np.where(node >= 0, emitted[np.maximum(surface, 0)], 0.0) / np.pi
+    m = edge_cells(surface, h.normal[np.maximum(node, 0)], radiance, (height, width), s).ravel()
+    pixels = np.flatnonzero(m > s)
+    if not len(pixels):
+        return frame
+    sides = m[pixels]
+    pixels = pixels[np.argsort(sides, kind="stable")]
+    sides = np.sort(sides)
+    rays = [pixel_cell_rays(camera, pixels[sides == k], k, rng) for k in np.unique(sides)]
+    leaf, _, points = trace_leaves(h, tris, occluders, *(np.concatenate(r) for r in zip(*rays)))
+    seen = leaf >= 0
+    weight = np.repeat(s ** 2 / sides.astype(float) ** 2, sides ** 2)[seen]
+    row, col = np.divmod(frame.ray, width * s)
+    cell_weight = np.where(np.isin((row // s) * width + col // s, pixels), 0.0, 1.0)
+    return replace(frame, weight=cell_weight,
+                   edge=Hits(leaf[seen], points, frame.n_rays, np.flatnonzero(seen), weight))
 
 
 def camera_hits(camera, h, tris, occluders, subpixels=1, pixel_rng=None):
@@ -370,10 +472,13 @@ def direct_importance(frames, h, combine="max"):
     return combine_sources([frame.density(h) for frame in frames], combine)
 
 
-def _density(h, leaf, n_rays):
-    """S (n_leaves,) float64, 1/(sr m^2): rays per leaf over pi * n_rays * area."""
+def _density(h, leaf, n_rays, weight=None):
+    """S (n_leaves,) float64, 1/(sr m^2): rays per leaf (``weight`` (k,) each, None: 1)
+    over pi * n_rays * area."""
     leaves = h.leaves
-    counts = np.bincount(np.searchsorted(leaves, leaf[leaf >= 0]), minlength=len(leaves))
+    on = leaf >= 0
+    counts = np.bincount(np.searchsorted(leaves, leaf[on]),
+                         None if weight is None else weight[on], minlength=len(leaves))
     return counts / (np.pi * n_rays * h.area[leaves])
 
 

@@ -228,7 +228,7 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
     B, E : (n_l, c) float64, W/m^2
         Leaf radiosity and emission on ``T.leaves``.
     frames : list of Hits
-        Every frame of the sensors, located on the current leaves.
+        Every frame of the sensors (``Hits.shares`` locates them on the current leaves).
     occluders : Occluders
     rng : numpy.random.Generator
     rays : int
@@ -247,11 +247,12 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
     hits = np.zeros(len(T.leaves), np.int64)
     x = np.zeros((len(T.leaves), 3))
     for frame in frames:
-        row = np.searchsorted(T.leaves, frame.node)
-        count = np.bincount(row, minlength=len(share))
-        hits += count
-        share += count / (np.pi * frame.n_rays)
-        x += np.stack([np.bincount(row, frame.points[:, k], minlength=len(share))
+        node, points, weight = frame.shares(h)
+        weight = np.ones(len(node)) if weight is None else weight
+        row = np.searchsorted(T.leaves, node)
+        hits += np.bincount(row[weight > 0], minlength=len(share))
+        share += np.bincount(row, weight, minlength=len(share)) / (np.pi * frame.n_rays)
+        x += np.stack([np.bincount(row, weight * points[:, k], minlength=len(share))
                        for k in range(3)], axis=1) / (np.pi * frame.n_rays)
     seen = np.flatnonzero(share > 0)
     leaf = T.leaves[seen]

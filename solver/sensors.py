@@ -63,7 +63,8 @@ def direct_fields(state):
         if state.sensors.hits is None:
             state.sensors.hits = [sensor_hits(src, state.scene, state.h, state.tris,
                                               state.occluders, state.sensors.rng,
-                                              state.config.subpixels, state.sensors.pixel_rng)
+                                              state.config.subpixels, state.sensors.pixel_rng,
+                                              state.E.mean(axis=1))
                                   for src in state.sensors.sources]
         return [direct_importance(frames, state.h, state.scene.combine)
                 for frames in state.sensors.hits]

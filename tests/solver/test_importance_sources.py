@@ -216,6 +216,25 @@ def test_cells_tile_their_pixels(subpixels):
     assert (np.abs(offset) < pixel / 2).all()
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_a_light_of_a_few_pixels_takes_its_true_share_of_the_camera(seed):
+    # 7.6 pixels of light (3.0 x 2.5): 2 x 2 jittered cells a pixel give it its share to
+    # about 6%, its edge pixels' 16 x 16 stratified rays to about 0.3% (1%: three sigma)
+    wall = make_surface("wall", [square(0.0, -5, 5, -5, 5)], 0.5)
+    light = make_surface("light", [square(0.01, 0.13, 1.0, -0.07, 0.65)], 0.0, E=100.0)
+    scene, h, tris, occ = build([wall, light])
+    cam = camera((0, 0, 3.0), (0, 0, 0), resolution=(16, 12))
+    (frame,) = sensor_hits(cam, scene, h, tris, occ, None, 2, np.random.default_rng(seed),
+                           np.array([0.0, 100.0]))
+    assert frame.edge is not None and frame.weight.min() == 0.0
+    share = np.pi * h.area[h.leaves] * direct_importance([frame], h)
+    # the light's image on the image plane at distance 1, over the image's area there
+    half = np.tan(np.radians(30.0))
+    true = (0.87 / 2.99) * (0.72 / 2.99) / (4 * half ** 2 * 16 / 12)
+    assert_allclose(share.sum(), 1.0, rtol=1e-12)  # every ray sees the wall or the light
+    assert_allclose(share[leaf_surface(h) == 1].sum(), true, rtol=0.01)
+
+
 # ---------------------------------------------------------------- several cameras, paths
 
 
