@@ -77,6 +77,9 @@ class Tolerances:
     seen_rays : int
         Rays from each seen leaf's mean seen point to every source its link
         saw only partly (``refinement.seen_error``).
+    seen_points : int
+        The sensor's points, drawn among its rays' hit points (at least one a
+        seen leaf), at which ``refinement.seen_response`` gathers the links.
     seen_hits : int
         A leaf ``refinement.seen_error`` picks is split below the minimum area
         while it takes at least this many of the sensors' rays (about 4 a child).
@@ -153,6 +156,7 @@ class Tolerances:
     edge_error: float = 0.05
     seen_rays: int = 16
     variation_rays: int = 4
+    seen_points: int = 4096
     seen_hits: int = 16
     gather_share: float = 1e-3
     gather_blur: float = 0.02

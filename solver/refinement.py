@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clusters import split_self_links
+from .hierarchy import ranks
 from .config import TOLERANCES
 from .final_gather import gather_at
 from .form_factors import clip_to_front, point_factors
@@ -243,28 +244,94 @@ def seen_error(h, links, T, B, E, frames, occluders, rng, rays):
     share : (n,) float64
         A_i S_i: the share of the rays each leaf takes, over pi.
     """
+    error, hits, share = _seen_channels(h, links, T, B, E, frames, occluders, rng, rays)
+    return error.mean(axis=1), hits, share
+
+
+def _seen_channels(h, links, T, B, E, frames, occluders, rng, rays, samples=None):
+    """``seen_error``'s errors per channel, (n, c) float64, with its ``hits`` and ``share``.
+
+    ``samples``: H_i(seen) is the mean over the leaf's share of that many of the
+    sensor's points, drawn in proportion to their weights (``_seen_points``),
+    instead of the value at their mean.
+    """
     share = np.zeros(len(T.leaves))
     hits = np.zeros(len(T.leaves), np.int64)
     x = np.zeros((len(T.leaves), 3))
+    parts = []
     for frame in frames:
         node, points, weight = frame.shares(h)
-        weight = np.ones(len(node)) if weight is None else weight
+        weight = (np.ones(len(node)) if weight is None else weight) / (np.pi * frame.n_rays)
         row = np.searchsorted(T.leaves, node)
         hits += np.bincount(row[weight > 0], minlength=len(share))
-        share += np.bincount(row, weight, minlength=len(share)) / (np.pi * frame.n_rays)
+        share += np.bincount(row, weight, minlength=len(share))
         x += np.stack([np.bincount(row, weight * points[:, k], minlength=len(share))
-                       for k in range(3)], axis=1) / (np.pi * frame.n_rays)
+                       for k in range(3)], axis=1)
+        parts.append((row, points, weight))
     seen = np.flatnonzero(share > 0)
     leaf = T.leaves[seen]
-    error, leaf_hits, leaf_share = np.zeros(len(h)), np.zeros(len(h), np.int64), np.zeros(len(h))
+    error = np.zeros((len(h), B.shape[1]))
+    leaf_hits, leaf_share = np.zeros(len(h), np.int64), np.zeros(len(h))
     leaf_hits[leaf], leaf_share[leaf] = hits[seen], share[seen]
     if len(seen):
-        x = x[seen] / share[seen, None]
-        H_seen = (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
-                  + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
-        error[leaf] = (share[seen, None] * T.rho[seen]
-                       * (H_seen - T.irradiance(B)[seen])).mean(axis=1)
+        if samples is None:
+            H_seen = _gathered(h, links, T, B, E, leaf, x[seen] / share[seen, None],
+                               occluders, rng, rays)
+        else:
+            row, points = _seen_points(*(np.concatenate(a) for a in zip(*parts)), samples,
+                                       rng)
+            H = _gathered(h, links, T, B, E, T.leaves[row], points, occluders, rng, rays)
+            drawn = np.bincount(row, minlength=len(share))[seen, None]
+            H_seen = np.stack([np.bincount(row, H[:, c], minlength=len(share))[seen]
+                               for c in range(H.shape[1])], axis=1) / drawn
+        error[leaf] = share[seen, None] * T.rho[seen] * (H_seen - T.irradiance(B)[seen])
     return error, leaf_hits, leaf_share
+
+
+def _seen_points(row, points, weight, count, rng):
+    """About ``count`` of a sensor's points, drawn in proportion to their weights,
+    stratified over each seen leaf's; at least one a leaf.
+
+    A leaf takes ``ceil(count * w_i / W)`` of them, w_i its points' weight and W
+    all of theirs: a point per stratum of equal weight, as ``importance_sources.
+    object_points`` spreads its points by area.
+
+    Parameters
+    ----------
+    row : (k,) int64
+        Each point's leaf, as its row of ``T.leaves``.
+    points : (k, 3) float64, m
+    weight : (k,) float64
+        Its share of the sensor; points of weight 0 are never drawn.
+    count : int
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    row : (m,) int64
+        The seen leaves' rows, sorted, each as often as it is drawn.
+    points : (m, 3) float64, m
+    """
+    order = np.argsort(row, kind="stable")
+    order = order[weight[order] > 0]
+    row, points, weight = row[order], points[order], weight[order]
+    cumulative = np.cumsum(weight)
+    first = np.flatnonzero(np.r_[True, row[1:] != row[:-1]])
+    last = np.r_[first[1:], len(row)] - 1
+    start = np.r_[0.0, cumulative][first]
+    total = cumulative[last] - start
+    draws = np.ceil(count * total / total.sum()).astype(np.int64)
+    leaf = np.repeat(np.arange(len(first)), draws)
+    wanted = start[leaf] + (ranks(draws) + rng.random(len(leaf))) / draws[leaf] * total[leaf]
+    at = np.clip(np.searchsorted(cumulative, wanted, side="right"), first[leaf], last[leaf])
+    return row[at], points[at]
+
+
+def _gathered(h, links, T, B, E, leaf, x, occluders, rng, rays):
+    """(k, c) float64, W/m^2: the irradiance the links bring points ``x`` on ``leaf``, the
+    emitted light's cluster links root by root (``final_gather.gather_at``)."""
+    return (gather_at(h, links, T, E, leaf, x, occluders, rng, rays, cluster_points=True)
+            + gather_at(h, links, T, B - E, leaf, x, occluders, rng, rays))
 
 
 def seen_link_error(h, links, T, B, share, occluders, rng):
@@ -296,12 +363,60 @@ def seen_link_error(h, links, T, B, share, occluders, rng):
         The channels' mean, signed as ``source_variation``; zero for links
         into leaves no ray sees.
     """
-    out = np.zeros(len(links))
+    return _seen_link_channels(h, links, T, B, share, occluders, rng).mean(axis=1)
+
+
+def _seen_link_channels(h, links, T, B, share, occluders, rng):
+    """``seen_link_error`` per channel: (L, c) float64."""
+    out = np.zeros((len(links), B.shape[1]))
     into = np.flatnonzero(share[links.receiver] > 0)
     rho = T.pull(T.rho)
     dG = source_variation(h, links.take(into), B, occluders, rng)
-    out[into] = (share[links.receiver[into], None] * rho[links.receiver[into]] * dG).mean(axis=1)
+    out[into] = share[links.receiver[into], None] * rho[links.receiver[into]] * dG
     return out
+
+
+def seen_response(h, links, T, B, E, frames, occluders, rng, rays):
+    """A sensor's response with each seen leaf's radiosity where its rays see it.
+
+    ``<S, B> = sum_i A_i S_i B_i`` takes each leaf's mean radiosity for the
+    part of it the sensor sees, and the part seen is brighter where it is the
+    lit part (office2's camera: ``<S, B>`` 4.3% below the path tracer, the
+    final gather 1.6%). To first order in the leaf's size the radiosity the
+    sensor sees is the leaf's at the mean of its seen points, and the light a
+    link brings there is the part of its source the receiver sees: ``<S, B>``
+    plus the errors the seen criterion holds to its share, ``seen_error``
+    (the leaf's links gathered at its mean seen point) and
+    ``seen_link_error`` (the source's children weighted by what the receiver
+    sees of them), summed with their signs. It is the solution's estimate,
+    from its links and leaf radiosity: no ray leaves a seen point for the
+    light the leaves reflect, as the final gather's do.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+        The links ``T`` was built from.
+    T : Transport
+    B, E : (n_l, c) float64, W/m^2
+        Leaf radiosity and emission on ``T.leaves``.
+    frames : list of Hits
+        One sensor's one frame (a camera's, a volume's): its shares are A_i S_i.
+    occluders : Occluders
+    rng : numpy.random.Generator
+    rays : int
+        As for ``seen_error``.
+
+    Returns
+    -------
+    (c,) float64, W/(m^2 sr)
+    """
+    error, _, share = _seen_channels(h, links, T, B, E, frames, occluders, rng, rays,
+                                     TOLERANCES.seen_points)
+    sources = _seen_link_channels(h, links, T, T.pull(B), share, occluders, rng)
+    return share[T.leaves] @ B + error.sum(axis=0) + sources.sum(axis=0)
+
+
 
 
 def over_share(error, total, share):

@@ -15,9 +15,9 @@ from .cameras import pixel_cell_rays, pixel_means
 from .config import TOLERANCES
 from .final_gather import edge_cells, gather_at, indirect_at, representatives, smooth_over_surfaces
 from .hierarchy import warm_start
-from .importance_sources import (combine_sources, direct_importance, locate, sensor_hits,
-                                 trace_leaves)
-from .refinement import link_error
+from .importance_sources import (Hits, combine_sources, direct_importance, locate,
+                                 sensor_hits, trace_leaves)
+from .refinement import link_error, seen_response
 from .solution import rgb
 from .timing import progress_bar
 from .transport import solve_fixed_point
@@ -100,6 +100,10 @@ def solve_importance(state, T, S, warm=True, rtol=None):
 def add_sensors(solution, state, T, B):
     """Per source: <S, B>, <I, E>, the link error estimate and, for cameras, the image mean.
 
+    A camera's or a volume's ``seen`` is its response with each seen leaf's
+    radiosity at the points its rays see (``refinement.seen_response``); a
+    camera path's frames keep ``<S, B>`` (``frames_mean``).
+
     Also the cell fields ``importance`` (combined), ``direct_importance`` and
     ``error`` (the link error each leaf receives, shared by area among the
     leaves under a link's receiver).
@@ -132,6 +136,13 @@ def add_sensors(solution, state, T, B):
         elif state.config.final_gather and len(hits) == 1:
             # not a camera path: its frames' 172,800 points took 106 s on the gallery
             sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, hits)).tolist()
+    for src, hits in zip(state.sensors.sources, state.sensors.hits):
+        if len(hits) == 1 and isinstance(hits[0], Hits):
+            # after every gather, whose draws from its stream stay those of a solve without it
+            with state.timer("gather"):
+                sensors[src.name]["seen"] = rgb(seen_response(
+                    state.h, state.links, T, B, E_leaf, hits, state.occluders,
+                    state.sensors.gather_rng, TOLERANCES.seen_rays)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
     attach_importance(solution, state, T, S_all, I_all)

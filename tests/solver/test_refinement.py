@@ -1,4 +1,5 @@
-"""Refinement: seen leaves held to a share of the sensor; links at leaves; how far faces split."""
+"""Refinement: seen leaves held to a share of the sensor, the response at the seen points;
+links at leaves; how far faces split."""
 from __future__ import annotations
 
 import numpy as np
@@ -57,6 +58,22 @@ def test_sensor_of_a_leaf_seen_in_part_meets_the_seen_share(tol):
     assert (np.abs(direct(seen_share=SEEN_SHARE) - traced.mean) < bound).all()
     # off (the default) the same solve misses it: the criterion is what meets it
     assert (np.abs(direct() - traced.mean) > bound).all()
+
+
+@pytest.mark.parametrize("tol", [1.0, 0.1])
+def test_seen_response_reads_the_part_of_a_leaf_the_camera_sees(tol):
+    # the same lit half of the shadowed floor, the seen criterion off (the default): <S, B>
+    # takes the floor leaves' means, 22% (tol 1) and 4.6% (0.1) low at seed 0; the seen
+    # response gathers the leaves' links at 4,096 of the camera's hit points and must
+    # read the lit part. Its bound: 1% for the points' noise (0.2-0.3% measured at seeds
+    # 0-1) plus 4 of the tracer's errors
+    cam = camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)
+    scene = shadowed_floor(cam)
+    sensor = solve(scene, method="importance", tol=tol, seed=0).stats["sensors"]["camera"]
+    traced = trace_sensor(scene, cam, samples=64, seed=0)
+    bound = 0.01 * traced.mean + 4 * traced.stderr
+    assert (np.abs(np.array(sensor["seen"]) - traced.mean) < bound).all()
+    assert (np.abs(np.array(sensor["direct"]) - traced.mean) > bound).all()
 
 
 def test_seen_leaves_split_below_the_minimum_area_while_their_hits_tell():
