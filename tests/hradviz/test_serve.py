@@ -37,6 +37,9 @@ VIEWPORT = {"width": 1000, "height": 640}
 #: Seconds to wait for the server to print its address (imports VTK and trame, reads the
 #: folder) and to stop after SIGINT; generous for two shared, loaded cores.
 START_S, STOP_S = 90, 30
+#: Milliseconds a page waits for a picture or a message (playwright's default is 30 s): a
+#: picture is rendered by llvmpipe, which two loaded cores can slow several times.
+PAGE_MS = 120_000
 #: Mean absolute difference (0-255 levels, over the view's pixels and channels) below which
 #: the view matches its baseline. The picture is rendered by llvmpipe on the server, sent
 #: as an image and drawn by chromium, all on the CPU: on one machine a reload gives 0. Another
@@ -96,7 +99,9 @@ def browser(tmp_path):
             str(tmp_path / "profile"), executable_path=CHROMIUM, args=CHROMIUM_FLAGS,
             viewport=VIEWPORT)
         try:
-            yield context.new_page()
+            page = context.new_page()
+            page.set_default_timeout(PAGE_MS)
+            yield page
         finally:
             context.close()
 
