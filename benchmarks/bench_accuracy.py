@@ -1,9 +1,11 @@
 """Accuracy against the truth: every importance source of data/ against its path-traced sensor.
 
 For each scene in ``data/`` and each of its importance sources, the sensor a
-solve of that source alone reports (the final gather's ``gathered`` where there
-is one; for a camera path ``frames_mean``, the mean of its frames' ``<S, B>``;
-else ``direct``, ``<S, B>``) against a path-traced reference of the same
+solve of that source alone reports (the final gather's ``gathered``: a camera's
+image mean, an object's or a volume's points, a camera path's sample of its
+frames' cells with its own standard error, ``solver.path_gather``; without a
+final gather a path's ``frames_mean``, the mean of its frames' ``<S, B>``, else
+``direct``, ``<S, B>``) against a path-traced reference of the same
 sensor (``hradviz.reference.traced_reference``: a pilot, then enough paths for
 a relative standard error of ``--ref-stderr``):
 
@@ -168,6 +170,9 @@ def measure(name, args, rows, pixels):
                          "value": value, "reference": ref.value,
                          "error": abs(value - ref.value) / ref.value,
                          "reference_stderr": ref.relative_stderr,
+                         # the sampled gather's own (a camera path's), relative
+                         "sensor_stderr": float(np.mean(sensor.get("gathered_stderr", 0.0))
+                                                / ref.value),
                          # the estimate is of <S, B> (a path's of its frames' sum): taken
                          # relative to it, over the relative error of what the source shows
                          "estimate_ratio": float(np.mean(sensor["error_estimate"])
@@ -184,7 +189,8 @@ def row_text(r):
     """One markdown table row."""
     return (f"| {r['scene']} | {r['source']} | {r['method']} | {r['tol']:g} | {r['seed']} | "
             f"{r['links']} | {r['seconds']:.1f} | {r['sensor']} | {100 * r['error']:.2f}% | "
-            f"{100 * r['reference_stderr']:.2f}% | {r['estimate_ratio']:.3g} |")
+            f"{100 * r['reference_stderr']:.2f}% | {100 * r['sensor_stderr']:.3f}% | "
+            f"{r['estimate_ratio']:.3g} |")
 
 
 def main(argv=None):
@@ -194,8 +200,8 @@ def main(argv=None):
     for name in args.scenes.split(","):
         measure(name, args, rows, pixels)
     table = "\n".join(["| scene | source | method | tol | seed | links | time (s) | sensor | "
-                       "error | reference stderr | estimate / error |",
-                       "|---|---|---|---|---|---|---|---|---|---|---|"]
+                       "error | reference stderr | sensor stderr | estimate / error |",
+                       "|---|---|---|---|---|---|---|---|---|---|---|---|"]
                       + [row_text(r) for r in rows])
     for p in pixels:
         table += (f"\n\nCornell camera, gathered image against {args.pixel_paths} paths per "

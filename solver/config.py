@@ -257,6 +257,10 @@ class SolverConfig:
     object_points : int
         Points over an object importance source at which its ``gathered``
         sensor is gathered (``sensors.gathered_sensor``).
+    path_points : int
+        Cells of each frame of a camera path at which its ``gathered`` sensor
+        is gathered, one drawn in each block of the frame's cell grid
+        (``path_gather.gathered_path``); at least 2.
     hover : float
         A face nearer than this fraction of its longest edge in front of
         another hides the part of it behind: the scene is prepared with that
@@ -314,6 +318,7 @@ class SolverConfig:
     indirect_rays: int = 16
     subpixels: int = 2
     object_points: int = 4096
+    path_points: int = 2048
     hover: float = 0.06
     seen_share: float | None = None
 
@@ -373,7 +378,8 @@ _CHECKS = {
     "grey_channels": _one_of((True, False)), "clusters": _one_of((True, False), optional=True),
     "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
     "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
-    "hover": _real(0, False), "seen_share": _real(0, False, optional=True),
+    "path_points": _whole(2), "hover": _real(0, False),
+    "seen_share": _real(0, False, optional=True),
 }
 
 

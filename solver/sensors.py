@@ -15,6 +15,7 @@ from .cameras import pixel_cell_rays, pixel_means
 from .config import TOLERANCES
 from .final_gather import edge_cells, gather_at, indirect_at, representatives, smooth_over_surfaces
 from .hierarchy import warm_start
+from .path_gather import gathered_path
 from .importance_sources import (combine_sources, direct_importance, locate, sensor_hits,
                                  trace_leaves)
 from .refinement import link_error
@@ -128,8 +129,9 @@ def add_sensors(solution, state, T, B):
                 image = gathered_camera(state, T, B, src, hits[0], state.sensors.gather_rng, s)
                 sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
             solution.images[src.name] = image
-        elif state.config.final_gather and len(hits) == 1:
-            # not a camera path: its frames' 172,800 points took 106 s on the gallery
+        elif state.config.final_gather and len(hits) > 1:
+            sensors[src.name].update(gathered_path(state, T, B, src, hits, gathered_at))
+        elif state.config.final_gather:
             sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, hits)).tolist()
     S_all = combine_sources(fields, state.scene.combine)
     I_all = np.maximum.reduce(importance) if state.scene.combine == "max" else sum(importance)
@@ -298,8 +300,8 @@ def gathered_sensor(state, T, B, hits):
     radiosity, where it sees the parts it sees: the museum's sculpture
     gathered 4-5% too little (17% too little of the floor's light, whose
     parts it sees are brighter than the floor's mean, and the pedestal's
-    light through near cluster links or no link). A camera path has none:
-    its frames' 172,800 points took 106 s on the gallery.
+    light through near cluster links or no link). A camera path's is
+    ``path_gather.gathered_path``'s, at a sample of its frames' cells.
     """
     with state.timer("gather"):
         leaf, x, n = hits[0].sensor_points(state.h, state.config.object_points,

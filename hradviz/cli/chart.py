@@ -228,8 +228,9 @@ def sensor_value(sensors, sensor, key="direct"):
 
     ``key`` "direct" is the sensor's ``<S, B>``, except for a camera path,
     whose ``frames_mean`` (the mean of its frames' ``<S, B>``) is the value
-    of what it shows; "gathered" is the final gather (a camera's, an object's), "error_estimate"
-    the solver's estimate of the error of ``<S, B>``.
+    of what it shows; "gathered" is the final gather (a camera's, an object's,
+    a camera path's), "error_estimate" the solver's estimate of the error of
+    ``<S, B>``.
     """
     record = (sensors or {}).get(sensor) or {}
     if key == "direct" and "frames_mean" in record:
