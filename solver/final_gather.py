@@ -28,8 +28,6 @@ over each surface in the image (``smooth_over_surfaces``).
 """
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 
 from . import geometry, spherical
@@ -38,6 +36,7 @@ from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import ranks
 from .importance_sources import hit_leaves
+from .kernels import compiled_loops
 from .sampling import cast_from, near_field
 
 # (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
@@ -350,13 +349,10 @@ def smooth_over_surfaces(H, key, normal, radius):
 
 def _smooth_along(H, key, normal, radius, axis):
     """One pass of ``smooth_over_surfaces`` along image axis 0 (columns) or 1 (rows)."""
-    # for a large image, or a smaller one once a large call has paid for numba's import
-    size = key.size * (2 * radius + 1)
-    if size >= COMPILED_SMOOTH or (size >= COMPILED_SMOOTH // 100
-                                   and "solver.compiled" in sys.modules):
-        from . import compiled
-
-        return compiled.smooth_along(H, key, normal, radius, axis, _ALIKE)
+    loops = compiled_loops(key.size * (2 * radius + 1), COMPILED_SMOOTH,
+                           COMPILED_SMOOTH // 100)
+    if loops is not None:
+        return loops.smooth_along(H, key, normal, radius, axis, _ALIKE)
     if axis == 0:
         return _smooth_along(H.swapaxes(0, 1), key.T, normal.swapaxes(0, 1), radius,
                              1).swapaxes(0, 1)

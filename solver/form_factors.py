@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .kernels import compiled_loops
+
 #: Polygon vertices (L * k) of one ``clip_to_front`` call from which the compiled
 #: loop (``solver.compiled``) clips them: numpy's masks, copies and fancy indexing
 #: took 11% of an office2 solve, but importing numba costs more than a small call.
@@ -80,10 +82,9 @@ def point_to_polygon(x, n, poly):
     (L, m) float64
         Form factor dA(x) -> polygon; negative where x sees the polygon's back.
     """
-    if x.shape[0] * x.shape[1] * poly.shape[1] >= COMPILED_FACTORS:
-        from . import compiled
-
-        return compiled.point_to_polygon(x, n, poly)
+    loops = compiled_loops(x.shape[0] * x.shape[1] * poly.shape[1], COMPILED_FACTORS)
+    if loops is not None:
+        return loops.point_to_polygon(x, n, poly)
     # component-major (3, L, m, k + 1) with the first vertex again at the end: each
     # component and the next vertex's are contiguous views, not np.roll's copies
     closed = np.concatenate([poly, poly[:, :1]], axis=1).transpose(2, 0, 1)
@@ -118,10 +119,9 @@ def clip_to_front(poly, point, normal):
     straddles : (L,) bool
         Where the plane cut the polygon (or it lies wholly behind).
     """
-    if poly.shape[0] * poly.shape[1] >= COMPILED_VERTICES:
-        from . import compiled
-
-        return compiled.clip_to_front(poly, point, normal)
+    loops = compiled_loops(poly.shape[0] * poly.shape[1], COMPILED_VERTICES)
+    if loops is not None:
+        return loops.clip_to_front(poly, point, normal)
     height = np.einsum("lkj,lj->lk", poly - point[:, None, :], normal)
     straddles = (height <= 0).any(axis=1)
     k = poly.shape[1]

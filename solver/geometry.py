@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .kernels import compiled_loops
+
 #: Points of one ``random_points`` call from which the compiled loop
 #: (``solver.compiled``) draws them: numpy's temporaries take 10 times the time
 #: of the random numbers, but importing numba costs more than a small call.
@@ -196,11 +198,8 @@ def random_points(poly, count, rng, shrink=0.0, dtype=np.float64, index=None):
     rows = np.arange(len(poly)) if index is None else np.asarray(index)
     u, v, pick = rng.random((3, len(rows), count), dtype=dtype)
     shrink = np.broadcast_to(np.asarray(shrink, dtype=dtype).reshape(-1), (len(rows),))
-    points = points_in_fans
-    if u.size >= COMPILED_POINTS:
-        from . import compiled
-
-        points = compiled.points_in_fans
+    loops = compiled_loops(u.size, COMPILED_POINTS)
+    points = points_in_fans if loops is None else loops.points_in_fans
     return points(v0.astype(dtype), edges.astype(dtype), cumulative, rows, u, v, pick, shrink)
 
 

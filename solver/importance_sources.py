@@ -9,7 +9,6 @@ so that A S B is in W/m^2/sr.
 """
 from __future__ import annotations
 
-import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,6 +17,7 @@ from . import geometry
 from .cameras import cell_rays
 from .config import TOLERANCES
 from .errors import SceneError
+from .kernels import compiled_loops
 
 #: Points of one ``locate`` call from which the compiled loop (``solver.compiled``)
 #: descends: numpy's gathers of 16 edges per point and level took 5 times the loop on
@@ -70,13 +70,8 @@ def locate(h, roots, points):
     if not len(todo):
         return node
     inward, offset = _edge_planes(h)
-    descend = _descend
-    # once a large call has paid for numba's import, every call of some size takes the loop
-    if len(todo) >= COMPILED_LOCATE or (len(todo) >= COMPILED_LOCATE // 100
-                                         and "solver.compiled" in sys.modules):
-        from . import compiled
-
-        descend = compiled.descend
+    loops = compiled_loops(len(todo), COMPILED_LOCATE, COMPILED_LOCATE // 100)
+    descend = _descend if loops is None else loops.descend
     descend(h.first_child, inward, offset, node, points, todo)
     return node
 
