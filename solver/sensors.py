@@ -7,7 +7,7 @@ the solution.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -15,6 +15,7 @@ from .cameras import pixel_cell_rays, pixel_means
 from .config import TOLERANCES
 from .final_gather import edge_cells, gather_at, indirect_at, representatives, smooth_over_surfaces
 from .hierarchy import warm_start
+from .path_gather import gathered_path
 from .importance_sources import (Hits, combine_sources, direct_importance, locate,
                                  sensor_hits, trace_leaves)
 from .refinement import link_error, seen_response
@@ -61,13 +62,87 @@ def direct_fields(state):
     """
     with state.timer("importance"):
         if state.sensors.hits is None:
-            state.sensors.hits = [sensor_hits(src, state.scene, state.h, state.tris,
-                                              state.occluders, state.sensors.rng,
-                                              state.config.subpixels, state.sensors.pixel_rng,
-                                              state.E.mean(axis=1))
-                                  for src in state.sensors.sources]
+            state.sensors.hits = [sensor_edges(state, src, sensor_hits(
+                src, state.scene, state.h, state.tris, state.occluders, state.sensors.rng,
+                state.config.subpixels, state.sensors.pixel_rng))
+                for src in state.sensors.sources]
         return [direct_importance(frames, state.h, state.scene.combine)
                 for frames in state.sensors.hits]
+
+
+def sensor_edges(state, source, frames):
+    """A source's frames, each camera frame's emitters' edges measured by more rays
+    (``edge_hits``) when its cells are jittered, several a pixel.
+
+    A camera's (a path's) frames are its cameras' pixel rays in order
+    (``ImportanceSource.cameras``); other sources have no cameras.
+    """
+    cameras = list(source.cameras().values())
+    if state.config.subpixels == 1 or not cameras:
+        return frames
+    return [edge_hits(frame, camera, state.h, state.tris, state.occluders,
+                      state.E.mean(axis=1), state.config.subpixels, state.sensors.pixel_rng)
+            for frame, camera in zip(frames, cameras)]
+
+
+def edge_hits(frame, camera, h, tris, occluders, emitted, subpixels, rng):
+    """A camera frame with the pixels an emitter's edge may cross measured by more rays.
+
+    S gives each leaf the share of the camera's cells that land on it; where
+    a light's outline crosses a pixel, its 2 x 2 jittered cells give the
+    light a share off by up to a quarter of the pixel. The MGF cube's light,
+    7.44 pixels seen edge-on and 53% of the sensor, took 6.75 to 7.5 pixels
+    of S, and ``<S, B>`` was 7.1% off the path tracer at one seed. The
+    pixels the gathered image measures by more cells
+    (``final_gather.edge_cells``, ``sensors.edge_values``) are chosen here
+    by the emitted radiance alone, over the image's mean of it: before the
+    solve that is what is known, and a light's edge is where a share's error
+    is the light's radiance (an edge of reflected light has a contrast near
+    the image's mean, and its cells' error is noise of either sign, which
+    the sensor's many pixels average). Each such pixel's cells weigh 0 and
+    its m x m stratified rays (``cameras.pixel_cell_rays``) ``subpixels^2 /
+    m^2`` cells each.
+
+    Parameters
+    ----------
+    frame : Hits
+        The frame's cells (``camera_rays(camera, subpixels)`` order), on leaves.
+    camera : Camera
+    h : Hierarchy
+    tris : SceneTriangles
+    occluders : Occluders
+    emitted : (n_surfaces,) float64, W/m^2
+    subpixels : int
+    rng : numpy.random.Generator
+        The rays' jitter.
+
+    Returns
+    -------
+    Hits
+        ``frame`` with ``weight`` and ``edge`` set; ``frame`` itself where no
+        pixel needs more rays.
+    """
+    width, height = camera.resolution
+    s = subpixels
+    node = np.full(frame.n_rays, -1, np.int64)
+    node[frame.ray] = frame.node
+    surface = np.where(node >= 0, h.surface[np.maximum(node, 0)], -1)
+    radiance = np.where(node >= 0, emitted[np.maximum(surface, 0)], 0.0) / np.pi
+    m = edge_cells(surface, h.normal[np.maximum(node, 0)], radiance, (height, width), s).ravel()
+    pixels = np.flatnonzero(m > s)
+    if not len(pixels):
+        return frame
+    sides = m[pixels]
+    pixels = pixels[np.argsort(sides, kind="stable")]
+    sides = np.sort(sides)
+    rays = [pixel_cell_rays(camera, pixels[sides == k], k, rng) for k in np.unique(sides)]
+    leaf, _, points = trace_leaves(h, tris, occluders, *(np.concatenate(r) for r in zip(*rays)))
+    seen = leaf >= 0
+    weight = np.repeat(s ** 2 / sides.astype(float) ** 2, sides ** 2)[seen]
+    row, col = np.divmod(frame.ray, width * s)
+    cell_weight = np.where(np.isin((row // s) * width + col // s, pixels), 0.0, 1.0)
+    return replace(frame, weight=cell_weight,
+                   edge=Hits(leaf[seen], points, frame.n_rays, np.flatnonzero(seen), weight))
 
 
 def solve_importance(state, T, S, warm=True, rtol=None):
@@ -133,8 +208,9 @@ def add_sensors(solution, state, T, B):
                 image = gathered_camera(state, T, B, src, hits[0], state.sensors.gather_rng, s)
                 sensors[src.name]["gathered"] = image.mean(axis=(0, 1)).tolist()
             solution.images[src.name] = image
-        elif state.config.final_gather and len(hits) == 1:
-            # not a camera path: its frames' 172,800 points took 106 s on the gallery
+        elif state.config.final_gather and len(hits) > 1:
+            sensors[src.name].update(gathered_path(state, T, B, src, hits, gathered_at))
+        elif state.config.final_gather:
             sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, hits)).tolist()
     for src, hits in zip(state.sensors.sources, state.sensors.hits):
         if len(hits) == 1 and isinstance(hits[0], Hits):
@@ -310,8 +386,8 @@ def gathered_sensor(state, T, B, hits):
     radiosity, where it sees the parts it sees: the museum's sculpture
     gathered 4-5% too little (17% too little of the floor's light, whose
     parts it sees are brighter than the floor's mean, and the pedestal's
-    light through near cluster links or no link). A camera path has none:
-    its frames' 172,800 points took 106 s on the gallery.
+    light through near cluster links or no link). A camera path's is
+    ``path_gather.gathered_path``'s, at a sample of its frames' cells.
     """
     with state.timer("gather"):
         leaf, x, n = hits[0].sensor_points(state.h, state.config.object_points,

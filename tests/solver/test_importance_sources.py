@@ -18,6 +18,7 @@ from solver.importance_sources import (
     combine_sources, direct_importance, hit_leaves, locate, sensor_hits)
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 from solver.scene_loader import make_surface
+from solver.sensors import edge_hits
 from solver.sources import ImportanceSource
 from solver.visibility import Occluders
 
@@ -224,8 +225,9 @@ def test_a_light_of_a_few_pixels_takes_its_true_share_of_the_camera(seed):
     light = make_surface("light", [square(0.01, 0.13, 1.0, -0.07, 0.65)], 0.0, E=100.0)
     scene, h, tris, occ = build([wall, light])
     cam = camera((0, 0, 3.0), (0, 0, 0), resolution=(16, 12))
-    (frame,) = sensor_hits(cam, scene, h, tris, occ, None, 2, np.random.default_rng(seed),
-                           np.array([0.0, 100.0]))
+    rng = np.random.default_rng(seed)
+    (frame,) = sensor_hits(cam, scene, h, tris, occ, None, 2, rng)
+    frame = edge_hits(frame, cam, h, tris, occ, np.array([0.0, 100.0]), 2, rng)
     assert frame.edge is not None and frame.weight.min() == 0.0
     share = np.pi * h.area[h.leaves] * direct_importance([frame], h)
     # the light's image on the image plane at distance 1, over the image's area there
