@@ -158,15 +158,16 @@ def accuracy(run, folder, emitters=None):
     Returns
     -------
     list of str
-        The ``<S,B>`` and the final gather's errors, % (the reference's
-        relative standard error), and the block spreads of the gathered and
+        The ``<S,B>``, the seen response's (``refinement.seen_response``) and
+        the final gather's errors, % (the reference's relative standard
+        error), and the block spreads of the gathered and
         of the second traced image, % (their ratio, the blocks).
     """
     ref = json.loads((folder / "reference.json").read_text())
     sensor = run["sensors"]["view"]
     spread = f" (± {100 * np.mean(np.divide(ref['stderr'], ref['mean'])):.2f})"
     errors = [f"{100 * sensor_error(sensor[k], ref['mean']):.2f}{spread}"
-              for k in ("direct", "gathered")]
+              for k in ("direct", "seen", "gathered")]
     gathered, traced, blocks = block_spread(run["images"]["view"],
                                             np.load(folder / "traced.npy"),
                                             np.load(folder / "traced_other.npy"), emitters)
@@ -185,7 +186,7 @@ def scaling(names, references=None, tol=None, seed=0, seen_share=None):
     for name in names:
         r = runs[name] = run_scene(name, tol=tol, seed=seed, seen_share=seen_share)
         sensor = r["sensors"]["view"]
-        errors = (["-"] * 3 if references is None else
+        errors = (["-"] * 4 if references is None else
                   accuracy(r, Path(references) / name, emitter_pixels(name)))
         rows.append([name, f"{r['polygons']:,}", f"{r['roots']:,}", f"{r['links']:,}",
                      f"{r['leaves']:,}", f"{r['rays']:,}", r["passes"], f"{r['wall']:.1f}",
@@ -202,7 +203,7 @@ def scaling(names, references=None, tol=None, seed=0, seen_share=None):
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
                     "|<S,B>/<I,E> - 1|", "final gather", "<S,B> error % (± reference)",
-                    "final gather error %",
+                    "seen error %", "final gather error %",
                     "block spread % gathered / traced"], rows), ""]
     if len(runs) >= 2:
         faces = np.log([r["polygons"] for r in runs.values()])

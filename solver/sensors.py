@@ -215,7 +215,7 @@ def add_sensors(solution, state, T, B):
     for src, hits in zip(state.sensors.sources, state.sensors.hits):
         if len(hits) == 1 and isinstance(hits[0], Hits):
             # after every gather, whose draws from its stream stay those of a solve without it
-            with state.timer("gather"):
+            with state.timer("seen"):
                 sensors[src.name]["seen"] = rgb(seen_response(
                     state.h, state.links, T, B, E_leaf, hits, state.occluders,
                     state.sensors.gather_rng, TOLERANCES.seen_rays)).tolist()
