@@ -292,9 +292,9 @@ def _seen_points(row, points, weight, count, rng):
     """About ``count`` of a sensor's points, drawn in proportion to their weights,
     stratified over each seen leaf's; at least one a leaf.
 
-    A leaf takes ``ceil(count * w_i / W)`` of them, w_i its points' weight and W
-    all of theirs: a point per stratum of equal weight, as ``importance_sources.
-    object_points`` spreads its points by area.
+    A leaf takes ``count * w_i / W`` of them, rounded (at least 1), w_i its
+    points' weight and W all of theirs, each in a stratum of equal weight of
+    the leaf's, as ``importance_sources.object_points`` spreads its points by area.
 
     Parameters
     ----------
@@ -320,7 +320,7 @@ def _seen_points(row, points, weight, count, rng):
     last = np.r_[first[1:], len(row)] - 1
     start = np.r_[0.0, cumulative][first]
     total = cumulative[last] - start
-    draws = np.ceil(count * total / total.sum()).astype(np.int64)
+    draws = np.maximum(1, np.rint(count * total / total.sum())).astype(np.int64)
     leaf = np.repeat(np.arange(len(first)), draws)
     wanted = start[leaf] + (ranks(draws) + rng.random(len(leaf))) / draws[leaf] * total[leaf]
     at = np.clip(np.searchsorted(cumulative, wanted, side="right"), first[leaf], last[leaf])

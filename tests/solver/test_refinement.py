@@ -11,7 +11,7 @@ from solver import make_surface, solve
 from solver.hierarchy import roots_from_scene
 from solver.links import Links
 from solver.path_tracing import trace_sensor
-from solver.refinement import over_share, source_variation
+from solver.refinement import _seen_points, over_share, source_variation
 from solver.scene import Scene
 from solver.visibility import Occluders
 
@@ -58,6 +58,19 @@ def test_sensor_of_a_leaf_seen_in_part_meets_the_seen_share(tol):
     assert (np.abs(direct(seen_share=SEEN_SHARE) - traced.mean) < bound).all()
     # off (the default) the same solve misses it: the criterion is what meets it
     assert (np.abs(direct() - traced.mean) > bound).all()
+
+
+def test_seen_points_are_drawn_by_weight_at_least_one_a_leaf():
+    # leaf 0 holds 0.9 of the weight over three points (one of weight 0), leaf 2 0.1 over
+    # one, leaf 1 none: of 10 draws, 9 go to leaf 0 and 1 to leaf 2
+    row = np.array([2, 0, 0, 0])
+    points = np.arange(12.0).reshape(4, 3)
+    weight = np.array([0.1, 0.3, 0.0, 0.6])
+    drawn, at = _seen_points(row, points, weight, 10, np.random.default_rng(0))
+    assert drawn.tolist() == [0] * 9 + [2]
+    # leaf 0's 9 strata of 0.1: the first three in its first point (weight 0.3)
+    assert_allclose(at[:9], points[[1, 1, 1, 3, 3, 3, 3, 3, 3]])
+    assert_allclose(at[9], points[0])
 
 
 @pytest.mark.parametrize("tol", [1.0, 0.1])
