@@ -1,10 +1,11 @@
 #!/usr/bin/env python
-"""Solver benchmarks: Cornell box cost and accuracy, visibility throughput, scaling.
+"""Solver benchmarks: Cornell box cost and accuracy, visibility throughput, scaling, linear solve.
 
 Run from the repository root::
 
     python benchmarks/bench_solver.py            # the full report (a few minutes)
     python benchmarks/bench_solver.py --quick    # a smoke test (well under a minute)
+    python benchmarks/bench_solver.py --sections linear   # some sections only
 
 Prints a markdown report to stdout. Every solve runs in a fresh process
 (multiprocessing "spawn"), so that its peak resident memory is its own (read
@@ -493,6 +494,83 @@ def bench_scaling(quick):
     return lines, {"polygons": P, "time": T, "links": Lk, "fits": fits}
 
 
+# --- 4. The linear solve --------------------------------------------------------------
+
+
+def fixed_point_sweeps(bounce, b, x0, rtol, max_iterations):
+    """``x = b + bounce(x)`` by sweeps ``x <- b + bounce(x)`` (Jacobi on the whole
+    hierarchical operator), the alternative GMRES is measured against.
+
+    Arguments and returns as ``transport.solve_fixed_point``: each sweep's
+    update is the residual of the iterate it starts from, so the stopping test
+    costs no bounce; the residual returned is that of the last iterate.
+    """
+    norm_b = np.linalg.norm(b)
+    if norm_b == 0:
+        return np.zeros(b.shape), 0, 0.0
+    x, sweeps, residual = (b.copy() if x0 is None else x0.copy()), 0, np.inf
+    while residual > rtol and sweeps < max_iterations:
+        nxt = b + bounce(x)
+        x, sweeps, residual = nxt, sweeps + 1, np.linalg.norm(nxt - x) / norm_b
+    return x, sweeps, float(np.linalg.norm(x - b - bounce(x)) / norm_b)
+
+
+def bench_linear(quick):
+    """Every linear solve of a Cornell box solve, by GMRES and by sweeps from the same start.
+
+    ``transport.solve_fixed_point`` is wrapped where ``solve`` and ``sensors`` call it:
+    each call (radiosity and importance, each refinement pass's warm start and
+    tolerance, the final solve) also runs ``fixed_point_sweeps``; the solve goes on
+    with GMRES's answer, so the passes are those of an ordinary solve.
+    """
+    from importlib import import_module
+
+    from solver import load_scene, sensors
+    from solver.transport import solve_fixed_point
+
+    # the module, not the function ``solver.solve`` that the package re-exports
+    solve_module = import_module("solver.solve")
+
+    calls = []
+
+    def both(bounce, b, x0, rtol, max_iterations):
+        out = {}
+        for name, method in (("gmres", solve_fixed_point), ("sweeps", fixed_point_sweeps)):
+            t0 = time.perf_counter()
+            x, count, residual = method(bounce, b, x0, rtol, max_iterations)
+            out[name] = (x, count, residual, time.perf_counter() - t0)
+        g, w = out["gmres"][0], out["sweeps"][0]
+        calls.append((rtol, x0 is not None, out,
+                      float(np.linalg.norm(g - w) / max(np.linalg.norm(g), 1e-300))))
+        return out["gmres"][:3]
+
+    lines = ["## 4. The linear solve: GMRES against sweeps", ""]
+    methods = ("importance",) if quick else ("importance", "hr")
+    for method in methods:
+        calls.clear()
+        originals = solve_module.solve_fixed_point, sensors.solve_fixed_point
+        solve_module.solve_fixed_point = sensors.solve_fixed_point = both
+        try:
+            sol = solve_module.solve(load_scene(CORNELL), method=method, seed=0)
+        finally:
+            solve_module.solve_fixed_point, sensors.solve_fixed_point = originals
+        rows = [[i + 1, f"{rtol:g}", "warm" if warm else "cold",
+                 *(f"{out[m][1]} / {out[m][3] * 1e3:.1f} ms / {out[m][2]:.1e}"
+                   for m in ("gmres", "sweeps")), f"{diff:.1e}"]
+                for i, (rtol, warm, out, diff) in enumerate(calls)]
+        total = {m: (sum(c[2][m][1] for c in calls), sum(c[2][m][3] for c in calls))
+                 for m in ("gmres", "sweeps")}
+        lines += [f"Cornell box, `{method}`, seed 0: {sol.stats['links']:,} links, "
+                  f"{len(sol.leaves):,} leaves; solve total {sol.stats['time_s']['total']:.2f} s "
+                  f"(time_s.solve {sol.stats['time_s']['solve']:.2f} s). Per call: bounces / "
+                  "time / relative residual reached; the last column is |x_gmres - x_sweeps| "
+                  "/ |x_gmres|.", "",
+                  table(["call", "rtol", "start", "GMRES", "sweeps", "difference"], rows), "",
+                  f"All calls: GMRES {total['gmres'][0]} bounces in {total['gmres'][1]:.3f} s, "
+                  f"sweeps {total['sweeps'][0]} bounces in {total['sweeps'][1]:.3f} s.", ""]
+    return lines, calls
+
+
 # --- Header and main ------------------------------------------------------------------
 
 
@@ -536,12 +614,19 @@ def header(argv):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shrink everything (smoke test)")
+    parser.add_argument("--sections", default="cornell,visibility,scaling,linear",
+                        help="comma-separated sections to run (default: all)")
     args = parser.parse_args(argv)
+    sections = {"cornell": bench_cornell, "visibility": bench_visibility,
+                "scaling": bench_scaling, "linear": bench_linear}
+    unknown = sorted(set(args.sections.split(",")) - set(sections))
+    if unknown:
+        parser.error(f"--sections: unknown section {unknown[0]!r} (known: {', '.join(sections)})")
     t0 = time.perf_counter()
     out = header(sys.argv if argv is None else ["benchmarks/bench_solver.py", *argv])
     if args.quick:
         out += ["**--quick: smoke-test sizes, not the benchmark's numbers.**", ""]
-    for bench in (bench_cornell, bench_visibility, bench_scaling):
+    for bench in (sections[name] for name in args.sections.split(",")):
         lines, _ = bench(args.quick)
         out += lines
         print("\n".join(lines), file=sys.stderr, flush=True)  # progress while it runs
