@@ -5,7 +5,9 @@ For each of ``--repeat`` fresh processes: the wall time of importing
 and, from ``python -X importtime``, the cumulative import time of each
 top-level package it loads, counted where an import enters it from another
 package (the packages over 20 ms, by the median; nested ones are counted again
-inside those that import them). Times
+inside those that import them). Then, in other fresh processes, the seconds and
+peak resident memory of what a solve loads on top (``STAGES``): the floor
+under any solve's time and memory. Times
 depend on the machine's load: the load average is printed with them.
 
 Run from the repository root::
@@ -49,6 +51,32 @@ def one_start():
     return float(done.stdout.split()[-1]), packages
 
 
+#: What a solve loads, in the order it loads it, each after the one before: the CLI,
+#: pymeshlab with its plugins (every prepared surface), numba's kernels (large calls).
+STAGES = (("import hradviz.cli", "import hradviz.cli"),
+          ("pymeshlab and its plugins", "import pymeshlab; pymeshlab.MeshSet()"),
+          ("numba (solver.compiled)", "import solver.compiled"))
+STAGE_PROGRAM = """
+import time
+def vmhwm():
+    with open('/proc/self/status') as status:
+        return next(int(l.split()[1]) / 1024 for l in status if l.startswith('VmHWM:'))
+for statement in {statements!r}:
+    t = time.perf_counter()
+    exec(statement)
+    print(time.perf_counter() - t, vmhwm())
+"""
+
+
+def stage_costs():
+    """[(seconds, peak resident MiB after it)] of each of STAGES, in one fresh process."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    program = STAGE_PROGRAM.format(statements=[code for _, code in STAGES])
+    done = subprocess.run([sys.executable, "-c", program], cwd=ROOT, env=env,
+                          capture_output=True, text=True, check=True)
+    return [tuple(map(float, line.split())) for line in done.stdout.split("\n") if line]
+
+
 def main(argv=None):
     """Print the median import time and the packages that make it."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -69,6 +97,13 @@ def main(argv=None):
     for name, seconds in sorted(medians.items(), key=lambda kv: -kv[1]):
         if seconds >= 0.02:
             print(f"| {name} | {seconds:.2f} |")
+    stages = [stage_costs() for _ in range(args.repeat)]
+    print("\nWhat a solve loads, each stage after the last, in fresh processes (no "
+          "-X importtime): median seconds, and the peak resident memory (VmHWM) after it\n")
+    print("| stage | median s | peak RSS after it, MiB |\n|---|---|---|")
+    for i, (name, _) in enumerate(STAGES):
+        print(f"| {name} | {statistics.median(run[i][0] for run in stages):.2f} | "
+              f"{statistics.median(run[i][1] for run in stages):.0f} |")
     return 0
 
 
