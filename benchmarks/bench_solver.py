@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Solver benchmarks: Cornell box cost and accuracy, visibility throughput, scaling, linear solve.
+"""Solver benchmarks: Cornell box cost and accuracy, visibility, scaling, linear solve, memory.
 
 Run from the repository root::
 
@@ -571,6 +571,71 @@ def bench_linear(quick):
     return lines, calls
 
 
+# --- 5. Memory ------------------------------------------------------------------------
+
+
+def bench_memory(quick):
+    """Where a Cornell box solve's memory goes: arrays, temporaries per phase, libraries.
+
+    One solve per method in this process under ``tracemalloc`` (numpy reports its
+    buffers to it): the peak of traced memory inside each ``time_s`` phase, above
+    what was held when the phase began; the element, link and operator arrays
+    (``stats.memory_bytes``); and the resident memory of the process before the
+    solve (the libraries) and at its peak.
+    """
+    import tracemalloc
+    from contextlib import contextmanager
+    from importlib import import_module
+
+    from solver import load_scene
+    from solver.timing import PhaseTimer, peak_memory_mb
+
+    solve_module = import_module("solver.solve")
+    peaks = {}
+
+    class TracedTimer(PhaseTimer):
+        """A PhaseTimer that also keeps each phase's peak of traced memory."""
+
+        @contextmanager
+        def __call__(self, phase):
+            held = tracemalloc.get_traced_memory()[0]
+            tracemalloc.reset_peak()
+            with super().__call__(phase):
+                yield
+            top = tracemalloc.get_traced_memory()[1] - held
+            peaks[phase] = max(peaks.get(phase, 0), top)
+            tracemalloc.reset_peak()
+
+    lines = ["## 5. Memory: arrays, temporaries, libraries", ""]
+    rows = []
+    for method in ("importance",) if quick else ("importance", "hr"):
+        peaks.clear()
+        scene = load_scene(CORNELL)
+        before = peak_memory_mb()
+        solve_module.PhaseTimer = TracedTimer
+        tracemalloc.start()
+        try:
+            sol = solve_module.solve(scene, method=method, seed=0)
+        finally:
+            tracemalloc.stop()
+            solve_module.PhaseTimer = PhaseTimer
+        st, mb = sol.stats, 2.0 ** -20
+        sizes = st["memory_bytes"]
+        top = max(peaks, key=peaks.get)
+        rows.append([method, f"{st['links']:,}", f"{st['elements']:,}",
+                     f"{sizes['elements'] * mb:.2f}", f"{sizes['links'] * mb:.2f}",
+                     f"{sizes['transport'] * mb:.2f}", st["bytes_per_link"],
+                     ", ".join(f"{k} {v * mb:.0f}" for k, v in sorted(peaks.items(),
+                                                                      key=lambda kv: -kv[1])[:4]),
+                     f"{top}", f"{before:.0f}", f"{st['peak_memory_mb']:.0f}"])
+    lines += ["Cornell box, seed 0, in one process (the peak RSS is the process's so far, "
+              "the earlier solves' included). MiB but for bytes per link.", "",
+              table(["method", "links", "elements", "element arrays", "link arrays",
+                     "operators", "bytes per link", "largest phase peaks of temporaries",
+                     "largest", "RSS before the solve", "peak RSS"], rows), ""]
+    return lines, rows
+
+
 # --- Header and main ------------------------------------------------------------------
 
 
@@ -614,11 +679,11 @@ def header(argv):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="shrink everything (smoke test)")
-    parser.add_argument("--sections", default="cornell,visibility,scaling,linear",
+    parser.add_argument("--sections", default="cornell,visibility,scaling,linear,memory",
                         help="comma-separated sections to run (default: all)")
     args = parser.parse_args(argv)
     sections = {"cornell": bench_cornell, "visibility": bench_visibility,
-                "scaling": bench_scaling, "linear": bench_linear}
+                "scaling": bench_scaling, "linear": bench_linear, "memory": bench_memory}
     unknown = sorted(set(args.sections.split(",")) - set(sections))
     if unknown:
         parser.error(f"--sections: unknown section {unknown[0]!r} (known: {', '.join(sections)})")
