@@ -38,6 +38,12 @@ class Links:
         the estimate dF of the link's form-factor error (Lischinski et al. 1994).
     V : (L,) float64
         Fraction of the link's rays that were not blocked.
+    F_children : (L, 4) float64
+        The unoccluded point factors from the receiver's centroid to the four
+        children of a split source (``refinement.source_variation``), NaN until
+        asked for: geometry no pass changes, kept with the link instead of
+        computed again every pass (13% of a Cornell box hr solve at tol 3e-4).
+        None at construction: all NaN.
     """
 
     receiver: np.ndarray
@@ -46,6 +52,11 @@ class Links:
     F0: np.ndarray
     spread: np.ndarray
     V: np.ndarray
+    F_children: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.F_children is None:
+            self.F_children = np.full((len(self.receiver), 4), np.nan)
 
     def __len__(self):
         return len(self.receiver)

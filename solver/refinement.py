@@ -118,15 +118,16 @@ def source_variation(h, links, B, occluders=None, rng=None):
         return out
     r, s = r[split], s[split]
     kids = h.first_child[s][:, None] + np.arange(4)  # faces split four ways
-    x, n = np.repeat(h.centroid[r], 4, axis=0), np.repeat(h.normal[r], 4, axis=0)
-    seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
-    F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
+    # the factors of earlier passes are kept with the links (``Links.F_children``)
+    new = np.flatnonzero(np.isnan(links.F_children[split, 0]))
+    if len(new):
+        links.F_children[split[new]] = _child_factors(h, r[new], kids[new])[0]
+    F = links.F_children[split]
     weight = F.copy()
     partial = np.flatnonzero((links.V[split] > 0) & (links.V[split] < 1))
     if occluders is not None and len(partial):
-        seen = seen.reshape(len(split), 4, *seen.shape[1:])
-        reached = F[partial] * _reached(h, r[partial], kids[partial], seen[partial], occluders,
-                                        rng)
+        seen = _child_factors(h, r[partial], kids[partial])[1]
+        reached = F[partial] * _reached(h, r[partial], kids[partial], seen, occluders, rng)
         total, whole = reached.sum(axis=1), F[partial].sum(axis=1)
         # the children the rays reach take the link's factor; none reached: they tell nothing
         weight[partial] = np.where(total[:, None] > 0, reached * (whole / np.where(
@@ -134,6 +135,29 @@ def source_variation(h, links, B, occluders=None, rng=None):
     seen_mean = np.einsum("lk,lkc->lc", weight, B[kids])
     out[split] = (seen_mean - F.sum(axis=1)[:, None] * B[s]) * links.V[split, None]
     return out
+
+
+def _child_factors(h, receiver, kids):
+    """Point factors from receivers' centroids to sources' children, and the children clipped.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    receiver : (l,) int64
+    kids : (l, 4) int64
+        The four children of each link's source.
+
+    Returns
+    -------
+    F : (l, 4) float64
+        Unoccluded, one-sided (``form_factors.point_factors``).
+    seen : (l, 4, 8, 3) float64, m
+        Each child clipped to the receiver's front (``form_factors.clip_to_front``).
+    """
+    x, n = np.repeat(h.centroid[receiver], 4, axis=0), np.repeat(h.normal[receiver], 4, axis=0)
+    seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
+    F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
+    return F, seen.reshape(len(kids), 4, *seen.shape[1:])
 
 
 def _reached(h, receiver, kids, seen, occluders, rng):

@@ -109,6 +109,21 @@ def test_source_variation_sees_the_part_of_a_source_its_link_sees():
     assert_allclose(source_variation(h, links, B)[0, 0], 0.0, atol=1e-12)
 
 
+def test_the_child_factors_kept_with_the_links_are_those_computed_afresh():
+    # Links.F_children holds source_variation's point factors from the passes that
+    # computed them; the same arithmetic on the same geometry, so equal to the bit
+    sol = solve(shadowed_floor(camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)),
+                method="hr", tol=1e-3, seed=0)
+    h, links = sol.state.h, sol.state.links
+    kept = ~np.isnan(links.F_children[:, 0])
+    # most links end at leaf sources; the last pass left 5 at a split one here
+    assert kept.any(), "the solve's passes kept no child factors"
+    fresh = Links(links.receiver, links.source, links.F, links.F0, links.spread, links.V)
+    B = sol.state.B_elements
+    np.testing.assert_array_equal(source_variation(h, fresh, B), source_variation(h, links, B))
+    np.testing.assert_array_equal(fresh.F_children[kept], links.F_children[kept])
+
+
 @pytest.mark.parametrize("scene, settings", [
     (lambda: tiled_furnace(0.5, 1), {"clusters": True}),
     (lambda: shadowed_floor(camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)), {}),
