@@ -131,7 +131,7 @@ def descend(first_child, inward, offset, node, points, todo):
 
 
 @numba.njit(cache=True, nogil=True)
-def _smooth_rows(H, key, normal, radius, alike, out):
+def _smooth_rows(H, key, normal, points, reach, radius, alike, out):
     rows, width, c = H.shape
     total = np.empty(c)
     for i in range(rows):
@@ -145,7 +145,12 @@ def _smooth_rows(H, key, normal, radius, alike, out):
                     continue
                 # (x + z) + y: the einsum's order in the numpy reference
                 if (normal[i, q, 0] * normal[i, j, 0] + normal[i, q, 2] * normal[i, j, 2]
-                        + normal[i, q, 1] * normal[i, j, 1]) > alike:
+                        + normal[i, q, 1] * normal[i, j, 1]) <= alike:
+                    continue
+                d0 = points[i, q, 0] - points[i, j, 0]
+                d1 = points[i, q, 1] - points[i, j, 1]
+                d2 = points[i, q, 2] - points[i, j, 2]
+                if d0 * d0 + d2 * d2 + d1 * d1 <= min(reach[i, q], reach[i, j]) ** 2:
                     for k in range(c):
                         total[k] += H[i, q, k]
                     count += 1
@@ -153,7 +158,7 @@ def _smooth_rows(H, key, normal, radius, alike, out):
                 out[i, j, k] = total[k] / count if count > 0 else H[i, j, k]
 
 
-def smooth_along(H, key, normal, radius, axis, alike):
+def smooth_along(H, key, normal, points, reach, radius, axis, alike):
     """``final_gather._smooth_along`` as one loop over the pixels.
 
     Parameters and returns as ``final_gather._smooth_along``; ``alike`` is the
@@ -161,9 +166,11 @@ def smooth_along(H, key, normal, radius, axis, alike):
     """
     # columns are the rows of the transposed image
     turn = (lambda a: a.swapaxes(0, 1)) if axis == 0 else (lambda a: a)
-    H, normal = (np.ascontiguousarray(turn(a), np.float64) for a in (H, normal))
+    H, normal, points, reach = (np.ascontiguousarray(turn(a), np.float64)
+                                for a in (H, normal, points, reach))
     out = np.empty_like(H)
-    _smooth_rows(H, np.ascontiguousarray(turn(key), np.int64), normal, radius, alike, out)
+    _smooth_rows(H, np.ascontiguousarray(turn(key), np.int64), normal, points, reach, radius,
+                 alike, out)
     return turn(out)
 
 

@@ -93,6 +93,18 @@ class Tolerances:
         width: 3 at 160 pixels (graz at 16 rays: the pixel noise 35% of the
         mean unsmoothed, 7% at 3 pixels), 13 at 640, where 3 left the walls
         mottled.
+    gather_reach : float
+        The final gather's reflected light at a pixel is averaged with its
+        neighbours' (``gather_blur``) no farther from its point than this
+        many times the harmonic mean distance of its rays
+        (``final_gather.smooth_over_surfaces``): near a corner that light
+        varies on the scale of the distance to the corner.
+    near_hit : float
+        An indirect ray of the final gather that hits a leaf nearer than this
+        many times the leaf's side (the square root of its area) takes the
+        radiosity gathered at its hit point over the leaf's links, not the
+        leaf's mean (``final_gather.indirect_at``): near a corner a point sees
+        a small part of the leaf across it, whose radiosity is not its mean.
     edge_cells : int
         Most cells per side of a pixel an edge crosses (``final_gather.edge_cells``),
         whose stratified rays measure each surface's share of it in the gathered
@@ -156,6 +168,8 @@ class Tolerances:
     seen_hits: int = 16
     gather_share: float = 1e-3
     gather_blur: float = 0.02
+    gather_reach: float = 0.5
+    near_hit: float = 1.0
     weight_share: float = 1e-3
     contact: float = 1e-6
     gmres_restart: int = 40

@@ -37,7 +37,7 @@ from .budget import batches
 from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
 from .hierarchy import ranks
-from .importance_sources import hit_leaves
+from .importance_sources import trace_leaves
 from .sampling import cast_from, near_field
 
 # (point, link) pairs per batch: bounds the (pairs, 16, 3) float64 clipped sources
@@ -160,7 +160,7 @@ def _clusters_at(h, links, pulled, row, leaf, x, occluders, rng, rays):
     return H
 
 
-def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays, progress=None):
+def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays, near=None, progress=None):
     """Irradiance at points from the reflected radiosity of the leaves their rays see.
 
     The links hand a point each source's mean radiosity, seen through the
@@ -173,6 +173,15 @@ def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays, progress=None):
     leaves up instead: the one-level final gather of Lischinski, Tampieri
     and Greenberg (1993), for the light the leaves reflect; the emitted
     light keeps its links, whose point factors have no noise.
+
+    A ray that hits a leaf nearer than ``TOLERANCES.near_hit`` times the
+    leaf's side sees only a part of it, the part next to the point: near a
+    corner, the strip of a wall just below a ceiling lit from the ceiling's
+    plane, darker than the wall leaf's mean (the MGF cube's ceiling beside
+    its walls 7-20% too bright). Such a ray takes ``near``: in the final
+    gather (``sensors.gathered_at``) the leaf's reflected radiosity with its
+    direct part gathered at the hit point, a second level of the gather where
+    the first one's rays are short.
 
     Parameters
     ----------
@@ -189,25 +198,44 @@ def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays, progress=None):
         Their normals.
     rng : numpy.random.Generator
     rays : int
+    near : callable, optional
+        ``near(leaf, y)`` -> (m, c) float64, W/m^2: the reflected radiosity at
+        points y (m, 3) m on leaves ``leaf`` (m,) int64; None takes the leaf's
+        ``R`` for every ray.
     progress : callable, optional
         Called with the number of points done after each batch (they add up to k).
 
     Returns
     -------
-    (k, c) float64, W/m^2
+    H : (k, c) float64, W/m^2
+    distance : (k,) float64, m
+        The harmonic mean of each point's rays' distances to what they hit
+        (a miss as infinitely far; inf when all miss): the scale over which
+        its gathered light stays valid (Ward, Rubinstein and Clear 1988),
+        short near a corner.
     """
     H = np.zeros((len(x), R.shape[1]))
+    inverse = np.zeros(len(x))
     for c in np.array_split(np.arange(len(x)), max(1, len(x) * rays // _RAY_CHUNK)):
         u = np.stack(spherical.stratified(len(c), 1, rays, rng)).reshape(2, -1)
         normal = np.repeat(n[c], rays, axis=0)
         d = geometry.cosine_directions(rng, normal, u)
-        seen = hit_leaves(h, tris, occluders, np.repeat(x[c], rays, axis=0)
-                          + occluders.offset * normal, d)
+        origin = np.repeat(x[c], rays, axis=0)
+        seen, _, y = trace_leaves(h, tris, occluders, origin + occluders.offset * normal, d)
         value = np.where((seen >= 0)[:, None], R[np.searchsorted(leaves, seen)], 0.0)
+        hit = np.flatnonzero(seen >= 0)
+        length = np.linalg.norm(y - origin[hit], axis=1)
+        if near is not None:
+            close = length < TOLERANCES.near_hit * np.sqrt(h.area[seen[hit]])
+            if close.any():
+                value[hit[close]] = near(seen[hit[close]], y[close])
         H[c] = value.reshape(len(c), rays, -1).mean(axis=1)
+        inverse[c] = np.bincount(hit // rays, 1 / np.maximum(length, np.finfo(float).tiny),
+                                 minlength=len(c)) / rays
         if progress is not None:
             progress(len(c))
-    return H
+    with np.errstate(divide="ignore"):
+        return H, 1 / inverse
 
 
 def representatives(root, shape, subpixels, rng):
@@ -320,16 +348,20 @@ def _around(a, reduce):
                    for j in range(3)], axis=0)
 
 
-def smooth_over_surfaces(H, key, normal, radius):
+def smooth_over_surfaces(H, key, normal, radius, points=None, reach=None):
     """Average each pixel's value with its neighbours on the same surface, facing alike.
 
     The indirect gather's few rays per point leave noise whose scale is the
     pixel; what they estimate, light reflected by the room, varies slowly
-    across a surface. A box of (2 radius + 1)^2 pixels, cut at every change
-    of surface or of normal (an edge-aware filter), averages the noise
-    down without blurring light across edges. It is applied as a row pass
-    and then a column pass, each cut where the surface changes: the cost
-    grows with the radius, not its square.
+    across a surface, but for near a corner, where it varies on the scale
+    of the distance to the corner. A box of (2 radius + 1)^2 pixels, cut at
+    every change of surface or of normal (an edge-aware filter), and, with
+    ``points`` and ``reach``, between pixels farther apart than the smaller
+    of their reaches (the gathered light's scale at each: Ward, Rubinstein
+    and Clear 1988), averages the noise down without blurring light across
+    edges or into corners. It is applied as a row pass and then a column
+    pass, each cut where the surface changes: the cost grows with the
+    radius, not its square.
 
     Parameters
     ----------
@@ -338,17 +370,23 @@ def smooth_over_surfaces(H, key, normal, radius):
         The surface seen at each pixel, -1 for none.
     normal : (height, width, 3) float64
     radius : int
+    points : (height, width, 3) float64, m, optional
+        The point each pixel sees.
+    reach : (height, width) float64, m, optional
+        How far from its point each pixel's value may be averaged; None: any distance.
 
     Returns
     -------
     (height, width, c) float64
     """
+    if reach is None:
+        points, reach = np.zeros(normal.shape), np.full(key.shape, np.inf)
     for axis in (1, 0):
-        H = _smooth_along(H, key, normal, radius, axis)
+        H = _smooth_along(H, key, normal, points, reach, radius, axis)
     return H
 
 
-def _smooth_along(H, key, normal, radius, axis):
+def _smooth_along(H, key, normal, points, reach, radius, axis):
     """One pass of ``smooth_over_surfaces`` along image axis 0 (columns) or 1 (rows)."""
     # for a large image, or a smaller one once a large call has paid for numba's import
     size = key.size * (2 * radius + 1)
@@ -356,10 +394,10 @@ def _smooth_along(H, key, normal, radius, axis):
                                    and "solver.compiled" in sys.modules):
         from . import compiled
 
-        return compiled.smooth_along(H, key, normal, radius, axis, _ALIKE)
+        return compiled.smooth_along(H, key, normal, points, reach, radius, axis, _ALIKE)
     if axis == 0:
-        return _smooth_along(H.swapaxes(0, 1), key.T, normal.swapaxes(0, 1), radius,
-                             1).swapaxes(0, 1)
+        return _smooth_along(*(a.swapaxes(0, 1) for a in (H, key, normal, points, reach)),
+                             radius, 1).swapaxes(0, 1)
     total, count = np.zeros_like(H), np.zeros(key.shape)
     width = key.shape[1]
     for shift in range(-radius, radius + 1):
@@ -367,8 +405,11 @@ def _smooth_along(H, key, normal, radius, axis):
         # not np.roll's wrapped copies of all three arrays
         to = slice(max(shift, 0), width + min(shift, 0))
         fro = slice(max(-shift, 0), width + min(-shift, 0))
+        apart = points[:, fro] - points[:, to]
         alike = ((key[:, fro] == key[:, to]) & (key[:, to] >= 0)
-                 & (np.einsum("ijk,ijk->ij", normal[:, fro], normal[:, to]) > _ALIKE))
+                 & (np.einsum("ijk,ijk->ij", normal[:, fro], normal[:, to]) > _ALIKE)
+                 & (np.einsum("ijk,ijk->ij", apart, apart)
+                    <= np.minimum(reach[:, fro], reach[:, to]) ** 2))
         total[:, to] += np.where(alike[..., None], H[:, fro], 0.0)
         count[:, to] += alike
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)

@@ -278,10 +278,10 @@ def gathered_image(state, T, B, hits, shape, rng, subpixels):
         # a view's hits are on their roots: only the cells gathered need their leaf
         leaf = locate(h, hits.node[at], hits.points[at])
 
-        def smooth(H):
+        def smooth(H, distance):
             # smoothed over the seen cells, read back at the cells gathered
-            return on_pixels(hits, H[take], shape, h.surface[hits.node],
-                             h.normal[hits.node], max(1, s // 2))[at]
+            return on_pixels(hits, H[take], shape, h.surface[hits.node], h.normal[hits.node],
+                             max(1, s // 2), TOLERANCES.gather_reach * distance[take])[at]
         image = np.zeros((hits.n_rays, B.shape[1]))
         image[hits.ray] = gathered_at(state, T, B, leaf, hits.points[at], rng, smooth)[take]
         return image.reshape(*shape, -1)
@@ -312,7 +312,10 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
 
     The emitted light comes over the links (``final_gather.gather_at``), the
     light the leaves reflect by rays into them (``final_gather.indirect_at``,
-    then ``smooth``, when given), unless ``config.indirect_rays`` is 0.
+    then ``smooth``, when given), unless ``config.indirect_rays`` is 0. A ray
+    that lands near its origin on the scale of the leaf it hits takes the
+    leaf's radiosity with its direct part gathered at the hit point over the
+    emitters' links (as at the points themselves), not the leaf's mean.
 
     Parameters
     ----------
@@ -325,7 +328,9 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     rng : numpy.random.Generator
         The final gather's stream.
     smooth : callable, optional
-        (k, c) -> (k, c): applied to the reflected irradiance.
+        ``smooth(H, distance)`` -> (k, c): applied to the reflected irradiance
+        H (k, c), with the harmonic mean distance (k,) m of each point's rays
+        (``final_gather.indirect_at``).
 
     Returns
     -------
@@ -338,19 +343,27 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     E = state.E[h.surface[T.leaves]]
     # each point once over the links, and once more by rays for the reflected light
     stages = 2 if config.indirect_rays else 1
+
+    bounced = T.irradiance(B - E) if config.indirect_rays else None
+
+    def near(hit, y):
+        # the direct light at the hit points; the light they reflect, the leaf's mean
+        at = np.searchsorted(T.leaves, hit)
+        return T.rho[at] * (gather_at(h, state.links, T, E, hit, y, state.occluders, rng,
+                                      config.gather_rays, cluster_points=True) + bounced[at])
     with progress_bar(config.progress, stages * len(x), "final gather", "point") as bar:
         H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
                       state.occluders, rng, config.gather_rays,
                       cluster_points=config.indirect_rays > 0, progress=bar.update)
         if config.indirect_rays:
-            reflected = indirect_at(h, state.tris, state.occluders, B - E, T.leaves, x,
-                                    h.normal[leaf], rng, config.indirect_rays,
-                                    progress=bar.update)
-            H += reflected if smooth is None else smooth(reflected)
+            reflected, distance = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
+                                              x, h.normal[leaf], rng, config.indirect_rays,
+                                              near, progress=bar.update)
+            H += reflected if smooth is None else smooth(reflected, distance)
     return (E[row] + T.rho[row] * H) / np.pi
 
 
-def on_pixels(hits, H, shape, surface, normal, stride=1):
+def on_pixels(hits, H, shape, surface, normal, stride=1, reach=None):
     """``H`` (k, c) at a camera's hit points, smoothed over each surface in its image.
 
     The smoothing runs on every ``stride``-th cell of each row and column,
@@ -359,7 +372,8 @@ def on_pixels(hits, H, shape, surface, normal, stride=1):
     with the cells and its radius in cells, the cube of the cells per pixel
     side, and 2 x 2 cells a pixel smooth the pixel-scale noise as well as
     more (the gallery's walk at 8 x 8 cells: 23 s of a 37 s gather at stride
-    1).
+    1). ``reach`` (k,) m, optional: how far from its hit point each value may
+    be averaged (``final_gather.smooth_over_surfaces``).
     """
     def image(values, empty):
         out = np.full((hits.n_rays, *values.shape[1:]), empty, values.dtype)
@@ -367,8 +381,10 @@ def on_pixels(hits, H, shape, surface, normal, stride=1):
         return out.reshape(*shape, *values.shape[1:])
     key, n, values = image(surface, -1), image(normal, 0.0), image(H, 0.0)
     coarse = (slice(None, None, stride), slice(None, None, stride))
+    far = None if reach is None else image(reach, np.inf)[coarse]
     smooth = smooth_over_surfaces(values[coarse], key[coarse], n[coarse],
-                                  max(1, round(TOLERANCES.gather_blur * shape[1] / stride)))
+                                  max(1, round(TOLERANCES.gather_blur * shape[1] / stride)),
+                                  image(hits.points, 0.0)[coarse], far)
     block = np.ix_(np.arange(shape[0]) // stride, np.arange(shape[1]) // stride)
     alike = (key[coarse][block] == key) & (n[coarse][block] == n).all(axis=-1)
     smooth = np.where(alike[..., None], smooth[block], values)

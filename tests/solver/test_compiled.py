@@ -182,16 +182,20 @@ def test_smoothing_equals_the_numpy_reference(radius, monkeypatch):
     normal = normal + rng.normal(0, 0.3, normal.shape)
     normal /= np.linalg.norm(normal, axis=2, keepdims=True)
     H = rng.random((12, 17, 3))
+    # points a pixel apart, reaches cutting some pairs and not others
+    points = np.stack([*np.meshgrid(np.arange(17.0), np.arange(12.0)), np.zeros((12, 17))], -1)
+    reach = rng.uniform(0.5, 3.0, key.shape)
     monkeypatch.setattr(final_gather, "COMPILED_SMOOTH", np.inf)
-    expected = final_gather.smooth_over_surfaces(H, key, normal, radius)
+    expected = final_gather.smooth_over_surfaces(H, key, normal, radius, points, reach)
     calls, kernel = [], compiled.smooth_along
 
     def counted(*args):
-        calls.append(args[4])
+        calls.append(args[6])  # the axis
         return kernel(*args)
     monkeypatch.setattr(compiled, "smooth_along", counted)
     monkeypatch.setattr(final_gather, "COMPILED_SMOOTH", key.size * (2 * radius + 1))
-    assert_array_equal(final_gather.smooth_over_surfaces(H, key, normal, radius), expected)
+    assert_array_equal(final_gather.smooth_over_surfaces(H, key, normal, radius, points, reach),
+                       expected)
     assert calls == [1, 0]
 
 

@@ -110,12 +110,63 @@ def test_indirect_gather_is_the_point_factor_to_what_reflects(seed):
     x = rng.uniform(0.05, 0.95, (20, 3)) * [1, 1, 0]
     n = np.tile(h.normal[floor], (len(x), 1))
     rays = 1024
-    H = indirect_at(h, tris, Occluders(tris.triangles), R, h.leaves, x, n, rng, rays)[:, 0]
+    H = indirect_at(h, tris, Occluders(tris.triangles), R, h.leaves, x, n, rng, rays)[0][:, 0]
     F = point_to_polygon(x[:, None], n, np.repeat(h.vertices[ceiling], len(x), axis=0))[:, 0]
     # each point's estimate is a share of ``rays`` stratified rays: within
     # SIGMAS binomial standard errors (stratification only narrows it)
     assert (np.abs(H - F) <= SIGMAS * np.sqrt(F * (1 - F) / rays)).all()
     assert np.ptp(F) > 0.05, "the points see the ceiling at different factors"
+
+
+
+def wide_ceiling(height, half=100.0):
+    """A floor point's view of a ceiling ``half`` m either side at ``height`` m above it,
+    wide enough to be a plane to its cosine rays (those that miss it, within 1e-4 of the
+    horizon, weigh less than 1e-8). Returns the hierarchy, triangles, occluders, the
+    point (1, 3) and its normal (1, 3)."""
+    ceiling = np.array([[-half, -half, height], [-half, half, height], [half, half, height],
+                        [half, -half, height]], float)
+    h, tris = roots_from_scene(Scene("ceiling", (make_surface("ceiling", [ceiling], 0.5),)))
+    return h, tris, Occluders(tris.triangles), np.zeros((1, 3)), np.array([[0.0, 0.0, 1.0]])
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_indirect_rays_harmonic_mean_distance_is_one_and_a_half_heights(seed):
+    # under a plane at height a a cosine ray of angle t travels a / cos t, and the mean
+    # of cos t over the cosine-weighted hemisphere is 2/3: the harmonic mean is 1.5 a
+    h, tris, occ, x, n = wide_ceiling(0.7)
+    R = np.zeros((len(h.leaves), 1))
+    _, distance = indirect_at(h, tris, occ, R, h.leaves, x, n, np.random.default_rng(seed), 1024)
+    # 1024 independent cosine rays would estimate the mean of cos t to 1.1% (its
+    # standard deviation sqrt(1/2 - 4/9) = 0.236 over sqrt(1024), of 2/3); stratified
+    # they do better: 0.5% is under half that standard error
+    assert_allclose(distance, 1.5 * 0.7, rtol=5e-3)
+
+
+@pytest.mark.parametrize("near_hit", [0.002, 0.004])
+def test_rays_nearer_than_near_hit_sides_take_the_hit_points_value(near_hit, monkeypatch):
+    # the ceiling's leaf reflects 0, ``near`` hands every hit point 1: a cosine ray
+    # lands within D = near_hit * side of the point where cos t > a / D, a share
+    # 1 - (a / D)^2 of the rays; each gets near's value at its own hit point
+    from solver import final_gather
+
+    monkeypatch.setattr(final_gather, "TOLERANCES",
+                        replace(final_gather.TOLERANCES, near_hit=near_hit))
+    height = 0.25
+    h, tris, occ, x, n = wide_ceiling(height)
+    D = near_hit * np.sqrt(h.area[h.leaves[0]])
+    seen = []
+
+    def near(leaf, y):
+        seen.append(y)
+        return np.ones((len(y), 1))
+    R = np.zeros((len(h.leaves), 1))
+    H, _ = indirect_at(h, tris, occ, R, h.leaves, x, n, np.random.default_rng(2), 4096, near)
+    # stratified rays: the share's error is about the strata an edge cuts, under 1%
+    assert_allclose(H[0, 0], 1 - (height / D) ** 2, atol=0.01)
+    y = np.concatenate(seen)
+    assert_allclose(y[:, 2], height, rtol=1e-6)  # handed the hit points themselves
+    assert (np.linalg.norm(y, axis=1) < D * (1 + 1e-6)).all()
 
 
 def test_smoothing_averages_within_a_surface_and_never_across():
@@ -138,14 +189,18 @@ def test_smoothing_averages_within_a_surface_and_never_across():
 
 
 @pytest.mark.parametrize("radius", [1, 3])
-def test_smoothing_passes_are_the_mean_over_alike_neighbours(radius):
+@pytest.mark.parametrize("reaching", [False, True])
+def test_smoothing_passes_are_the_mean_over_alike_neighbours(radius, reaching):
     # the definition pixel by pixel: a row pass, then a column pass on its result, each
-    # the mean over the pixels within the radius on that line with the same key (not -1)
-    # and a normal within _ALIKE; a pixel with none keeps its value
+    # the mean over the pixels within the radius on that line with the same key (not -1),
+    # a normal within _ALIKE and, with a reach, points no farther apart than the smaller
+    # of the two pixels' reaches; a pixel with none keeps its value
     rng = np.random.default_rng(5)
     key = rng.integers(-1, 3, (7, 9))
     normal = np.where(rng.random((7, 9, 1)) < 0.8, [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
     H = rng.random((7, 9, 2))
+    points = np.stack([*np.meshgrid(np.arange(9.0), np.arange(7.0)), np.zeros((7, 9))], -1)
+    reach = rng.uniform(0.5, 3.0, key.shape) if reaching else np.full(key.shape, np.inf)
 
     def one_pass(value, axis):
         out = value.copy()
@@ -153,13 +208,37 @@ def test_smoothing_passes_are_the_mean_over_alike_neighbours(radius):
             line = np.arange(max((i, j)[axis] - radius, 0),
                              min((i, j)[axis] + radius + 1, key.shape[axis]))
             at = (line, np.full_like(line, j)) if axis == 0 else (np.full_like(line, i), line)
-            alike = (key[at] == key[i, j]) & (key[i, j] >= 0) & (normal[at] @ normal[i, j] > 0.9)
+            alike = ((key[at] == key[i, j]) & (key[i, j] >= 0) & (normal[at] @ normal[i, j] > 0.9)
+                     & (np.linalg.norm(points[at] - points[i, j], axis=1)
+                        <= np.minimum(reach[at], reach[i, j])))
             if alike.any():
                 out[i, j] = value[at][alike].mean(axis=0)
         return out
     # the same sums in another order: to rounding
-    assert_allclose(smooth_over_surfaces(H, key, normal, radius),
-                    one_pass(one_pass(H, 1), 0), rtol=1e-12)
+    expected = one_pass(one_pass(H, 1), 0)
+    assert_allclose(smooth_over_surfaces(H, key, normal, radius, points, reach), expected,
+                    rtol=1e-12)
+    if reaching:
+        assert not np.allclose(smooth_over_surfaces(H, key, normal, radius), expected), \
+            "the reach cuts some pairs"
+
+
+def test_smoothing_keeps_a_corner_strip_apart():
+    # a wall whose reflected light dips to 0.2 in the row of pixels next to a corner
+    # (row 0, its points 0.5 from it), 1 elsewhere: each pixel's reach is half its rays'
+    # harmonic mean distance, taken as 1.5 times its distance from the corner, so the
+    # strip is averaged with nothing and the wall below not with it (the MGF cube's
+    # ceiling junctions); without a reach the box mixes them
+    rows = np.arange(12.0)
+    key = np.zeros((12, 10), np.int64)
+    normal = np.broadcast_to([0.0, 0.0, 1.0], (12, 10, 3))
+    points = np.stack([*np.meshgrid(np.arange(10.0), rows + 0.5), np.zeros((12, 10))], -1)
+    H = np.where(rows[:, None, None] < 1, 0.2, 1.0) * np.ones((12, 10, 1))
+    reach = 0.5 * 1.5 * points[..., 1]
+    assert_allclose(smooth_over_surfaces(H, key, normal, 3, points, reach), H, rtol=1e-12)
+    blurred = smooth_over_surfaces(H, key, normal, 3)
+    assert (blurred[0] > 0.7).all() and (blurred[1:3] < 0.9).all()
+
 
 # The light of the antialiasing test: columns 10.45-40.05 and rows 8.45-38.05 of a
 # 64 x 48 image, edges off the pixel centres (one ray per centre counts 30 x 30 pixels,
