@@ -69,6 +69,8 @@ def parse(argv):
     parser.add_argument("--pixels", action="store_true",
                         help="the Cornell camera's per-pixel RMSE against a traced image")
     parser.add_argument("--pixel-paths", type=int, default=1024)
+    parser.add_argument("--corner-gather", action="store_true",
+                        help="SolverConfig.corner_gather (default: off)")
     parser.add_argument("--references-only", action="store_true",
                         help="trace the missing references and stop")
     parser.add_argument("--json", type=Path, help="write the rows here too")
@@ -87,10 +89,11 @@ def sensor_value(sensor):
     return np.array(sensor.get("gathered", sensor.get("frames_mean", sensor["direct"])))
 
 
-def run(scene, source, method, tol, seed):
+def run(scene, source, method, tol, seed, corner_gather=False):
     """One solve for one source: (Solution, seconds)."""
     start = time.perf_counter()
-    solution = solve(scene, method=method, tol=tol, seed=seed, importance=(source.name,))
+    solution = solve(scene, method=method, tol=tol, seed=seed, importance=(source.name,),
+                     corner_gather=corner_gather)
     return solution, time.perf_counter() - start
 
 
@@ -158,7 +161,7 @@ def measure(name, args, rows, pixels):
             continue
         for method, tol, seed in plan(args):
             ref = reference(scene, source, args, seed)
-            solution, seconds = run(scene, source, method, tol, seed)
+            solution, seconds = run(scene, source, method, tol, seed, args.corner_gather)
             sensor = solution.stats["sensors"][source.name]
             value = float(np.mean(sensor_value(sensor)))
             rows.append({"scene": name, "source": source.name, "method": method, "tol": tol,

@@ -179,11 +179,12 @@ def run_scene(name, **settings):
     return solve_fresh(view_spec(name), method="importance", **settings)
 
 
-def scaling(names, references=None, tol=None, seed=0, seen_share=None):
+def scaling(names, references=None, tol=None, seed=0, seen_share=None, corner_gather=False):
     """The table and the log-log fits of time and links against input faces."""
     rows, runs = [], {}
     for name in names:
-        r = runs[name] = run_scene(name, tol=tol, seed=seed, seen_share=seen_share)
+        r = runs[name] = run_scene(name, tol=tol, seed=seed, seen_share=seen_share,
+                                   corner_gather=corner_gather)
         sensor = r["sensors"]["view"]
         errors = (["-"] * 3 if references is None else
                   accuracy(r, Path(references) / name, emitter_pixels(name)))
@@ -197,7 +198,8 @@ def scaling(names, references=None, tol=None, seed=0, seen_share=None):
     lines = ["## MGF scenes from RenderPark's views", "",
              f"importance at tol {tol or DEFAULT_TOL['importance']:g}"
              f"{'' if tol else ' (the default)'}, seed {seed}"
-             f"{'' if seen_share is None else f', seen_share {seen_share:g}'}, each solve in a fresh process "
+             f"{'' if seen_share is None else f', seen_share {seen_share:g}'}"
+             f"{', corner_gather' if corner_gather else ''}, each solve in a fresh process "
              "(wall includes loading and preparing the scene's faces).", "",
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
@@ -306,6 +308,8 @@ def main(argv=None):
                         help="the solver's seed, or comma-separated seeds: a table for each")
     parser.add_argument("--seen-share", type=float, default=None,
                         help="SolverConfig.seen_share (default: the solver's, off)")
+    parser.add_argument("--corner-gather", action="store_true",
+                        help="SolverConfig.corner_gather (default: off)")
     parser.add_argument("--plot", metavar="PNG", help="draw time and links against faces")
     parser.add_argument("--make-references", metavar="DIR",
                         help="path-trace the references into DIR and stop")
@@ -317,7 +321,8 @@ def main(argv=None):
     out = header(sys.argv if argv is None else ["benchmarks/bench_scenes.py", *argv])
     seeds = [int(seed) for seed in args.seed.split(",")]
     for seed in seeds:
-        lines, runs = scaling(names, args.references, args.tol, seed, args.seen_share)
+        lines, runs = scaling(names, args.references, args.tol, seed, args.seen_share,
+                              args.corner_gather)
         out += lines
         if args.plot and seed == seeds[0]:
             plot(runs, args.plot, args.tol)

@@ -94,17 +94,19 @@ class Tolerances:
         mean unsmoothed, 7% at 3 pixels), 13 at 640, where 3 left the walls
         mottled.
     gather_reach : float
-        The final gather's reflected light at a pixel is averaged with its
+        With ``SolverConfig.corner_gather``, the final gather's reflected
+        light at a pixel is averaged with its
         neighbours' (``gather_blur``) no farther from its point than this
         many times the harmonic mean distance of its rays
         (``final_gather.smooth_over_surfaces``): near a corner that light
         varies on the scale of the distance to the corner.
     near_hit : float
-        An indirect ray of the final gather that hits a leaf nearer than this
-        many times the leaf's side (the square root of its area) takes the
-        radiosity gathered at its hit point over the leaf's links, not the
-        leaf's mean (``final_gather.indirect_at``): near a corner a point sees
-        a small part of the leaf across it, whose radiosity is not its mean.
+        With ``SolverConfig.corner_gather``, an indirect ray of the final
+        gather that hits a leaf nearer than this many times the leaf's side
+        (the square root of its area) takes the leaf's radiosity with its
+        direct part gathered at the hit point, not the leaf's mean
+        (``final_gather.indirect_at``): near a corner a point sees a small
+        part of the leaf across it, whose direct light is not its mean.
     edge_cells : int
         Most cells per side of a pixel an edge crosses (``final_gather.edge_cells``),
         whose stratified rays measure each surface's share of it in the gathered
@@ -260,6 +262,19 @@ class SolverConfig:
         Cosine rays from each gathered point into the leaves' reflected
         radiosity (``final_gather.indirect_at``); 0 gathers that over the
         links too.
+    corner_gather : bool
+        Gather corners at their own scale: an indirect ray of the final gather
+        that lands nearer than ``Tolerances.near_hit`` times its hit leaf's
+        side takes the direct light at its hit point, not the leaf's mean, and
+        the reflected light is smoothed over no more than
+        ``Tolerances.gather_reach`` times its rays' harmonic mean distance
+        (``final_gather.indirect_at``, ``smooth_over_surfaces``). Off by
+        default: it takes the MGF cube's block spread from 2.46-2.49x to
+        1.87-2.22x the tracers' (seeds 0-2) and the Cornell camera's per-pixel
+        RMSE from 2.03 to 1.98 times the 1024-path image's noise floor, but
+        lowers every gathered sensor measured a little (the sculpture's,
+        0.27% low, to 0.62%): the corners it darkens had hidden part of the
+        solution's low bias (docs/design.md section 13 item 8).
     subpixels : int
         A camera's pixels (a path's frames' too) are each seen through a
         jittered subpixels x subpixels grid of rays, for its importance S and
@@ -326,6 +341,7 @@ class SolverConfig:
     final_gather: bool = True
     gather_rays: int = 4
     indirect_rays: int = 16
+    corner_gather: bool = False
     subpixels: int = 2
     object_points: int = 4096
     hover: float = 0.06
@@ -387,6 +403,7 @@ _CHECKS = {
     "grey_channels": _one_of((True, False)), "clusters": _one_of((True, False), optional=True),
     "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
     "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
+    "corner_gather": _one_of((True, False)),
     "hover": _real(0, False), "seen_share": _real(0, False, optional=True),
 }
 

@@ -281,7 +281,8 @@ def gathered_image(state, T, B, hits, shape, rng, subpixels):
         def smooth(H, distance):
             # smoothed over the seen cells, read back at the cells gathered
             return on_pixels(hits, H[take], shape, h.surface[hits.node], h.normal[hits.node],
-                             max(1, s // 2), TOLERANCES.gather_reach * distance[take])[at]
+                             max(1, s // 2), TOLERANCES.gather_reach * distance[take]
+                             if state.config.corner_gather else None)[at]
         image = np.zeros((hits.n_rays, B.shape[1]))
         image[hits.ray] = gathered_at(state, T, B, leaf, hits.points[at], rng, smooth)[take]
         return image.reshape(*shape, -1)
@@ -312,10 +313,11 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
 
     The emitted light comes over the links (``final_gather.gather_at``), the
     light the leaves reflect by rays into them (``final_gather.indirect_at``,
-    then ``smooth``, when given), unless ``config.indirect_rays`` is 0. A ray
-    that lands near its origin on the scale of the leaf it hits takes the
-    leaf's radiosity with its direct part gathered at the hit point over the
-    emitters' links (as at the points themselves), not the leaf's mean.
+    then ``smooth``, when given), unless ``config.indirect_rays`` is 0. With
+    ``config.corner_gather``, a ray that lands near its origin on the scale of
+    the leaf it hits takes the leaf's radiosity with its direct part gathered
+    at the hit point over the emitters' links (as at the points themselves),
+    not the leaf's mean.
 
     Parameters
     ----------
@@ -330,7 +332,8 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     smooth : callable, optional
         ``smooth(H, distance)`` -> (k, c): applied to the reflected irradiance
         H (k, c), with the harmonic mean distance (k,) m of each point's rays
-        (``final_gather.indirect_at``).
+        (``final_gather.indirect_at``), which bounds the smoothing with
+        ``config.corner_gather``.
 
     Returns
     -------
@@ -344,7 +347,7 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     # each point once over the links, and once more by rays for the reflected light
     stages = 2 if config.indirect_rays else 1
 
-    bounced = T.irradiance(B - E) if config.indirect_rays else None
+    bounced = T.irradiance(B - E) if config.corner_gather and config.indirect_rays else None
 
     def near(hit, y):
         # the direct light at the hit points; the light they reflect, the leaf's mean
@@ -358,7 +361,8 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
         if config.indirect_rays:
             reflected, distance = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
                                               x, h.normal[leaf], rng, config.indirect_rays,
-                                              near, progress=bar.update)
+                                              near if config.corner_gather else None,
+                                              progress=bar.update)
             H += reflected if smooth is None else smooth(reflected, distance)
     return (E[row] + T.rho[row] * H) / np.pi
 

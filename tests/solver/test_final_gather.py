@@ -169,6 +169,40 @@ def test_rays_nearer_than_near_hit_sides_take_the_hit_points_value(near_hit, mon
     assert (np.linalg.norm(y, axis=1) < D * (1 + 1e-6)).all()
 
 
+
+def wall_foot(cam):
+    """A 1 m wall (x = 0, rho 0.8) lit at its foot by a small light 0.2 m in front of it,
+    facing it; behind the light a floor (rho 0.5, x from 0.2 to 1 m) that no light reaches
+    directly, between them a black strip: the floor's light is the wall's, brightest at
+    its foot, next to the floor."""
+    wall = np.array([[0, 0, 0], [0, 1, 0], [0, 1, 1], [0, 0, 1]], float)
+    floor = np.array([[0.2, 0, 0], [1, 0, 0], [1, 1, 0], [0.2, 1, 0]], float)
+    strip = np.array([[0, 0, 0], [0.2, 0, 0], [0.2, 1, 0], [0, 1, 0]], float)
+    light = np.array([[0.2, 0.4, 0.15], [0.2, 0.6, 0.15], [0.2, 0.6, 0.05], [0.2, 0.4, 0.05]],
+                     float)
+    return Scene("foot", (make_surface("light", [light], 0.0, 10.0),
+                          make_surface("wall", [wall], 0.8), make_surface("floor", [floor], 0.5),
+                          make_surface("strip", [strip], 0.0)), importance=(cam,))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_corner_gather_takes_the_wall_foot_s_light_at_the_points_seen(seed):
+    # the wall is one leaf (nothing refined): its mean radiosity is a fraction of what
+    # the floor's rays see at its foot, and the gather from leaf means misses the floor's
+    # light by a third; the corner gather takes the direct light at each ray's hit point
+    cam = Camera("camera", np.array([0.9, 0.5, 0.6]), np.array([0.35, 0.5, 0.0]),
+                 np.array([0.0, 0.0, 1.0]), 15.0, (16, 16))
+    scene = wall_foot(cam)
+    traced = trace_sensor(scene, cam, samples=256, seed=seed)
+    gathered = {corner: solve(scene, method="hr", tol=1e9, seed=seed, indirect_rays=64,
+                              corner_gather=corner).stats["sensors"]["camera"]["gathered"][0]
+                for corner in (False, True)}
+    # 64 rays a point into a bright strip a few rays wide: the gathered mean's own noise
+    # over the 256 pixels is about 3% (seeds 0-1: -1.0%, +2.6%)
+    assert abs(gathered[True] - traced.mean[0]) < SIGMAS * traced.stderr[0] + 0.03 * traced.mean[0]
+    assert gathered[False] < 0.75 * traced.mean[0], "the leaf mean misses the wall's foot"
+
+
 def test_smoothing_averages_within_a_surface_and_never_across():
     # two surfaces side by side, each a constant plus noise: smoothing keeps
     # each surface's level to the last pixel at the edge and cuts the noise
