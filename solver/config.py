@@ -270,7 +270,7 @@ class SolverConfig:
         ``Tolerances.gather_reach`` times its rays' harmonic mean distance
         (``final_gather.indirect_at``, ``smooth_over_surfaces``). Off by
         default: it takes the MGF cube's block spread from 2.46-2.49x to
-        1.87-2.22x the tracers' (seeds 0-2) and the Cornell camera's per-pixel
+        1.87-2.24x the tracers' (seeds 0-2) and the Cornell camera's per-pixel
         RMSE from 2.03 to 1.98 times the 1024-path image's noise floor, but
         lowers every gathered sensor measured a little (the sculpture's,
         0.27% low, to 0.62%): the corners it darkens had hidden part of the
