@@ -98,6 +98,8 @@ def source_variation(h, links, B, occluders=None, rng=None):
     ----------
     h : Hierarchy
     links : Links
+        Its ``F_children`` are filled in where the links' sources are split and
+        they are still NaN.
     B : (n, c) float64, W/m^2
         Radiosity of every element (pulled from the leaves).
     occluders : Occluders or None
