@@ -36,7 +36,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from . import geometry
 from .clusters import cluster_roots
@@ -44,6 +43,7 @@ from .config import TOLERANCES
 from .hierarchy import roots_from_scene
 from .importance_sources import trace_leaves
 from .path_tracing import trace_surfaces
+from .transport import face_matrix
 from .visibility import Occluders
 
 #: The mechanisms of ``power_ledger``, in the order of its arrays.
@@ -347,9 +347,7 @@ def _raw_parts(h, links, T, X):
     kind = link_kind(h, links)
     parts = [T.P @ T._clustered(pulled)]
     for k in (1, 2):
-        sub = links.take(kind == k)
-        K = sp.csr_matrix((sub.F, (sub.receiver, sub.source)), shape=(len(h), len(h)))
-        parts.append(T.P @ (K @ pulled))
+        parts.append(T.P @ (face_matrix(h, links.take(kind == k)) @ pulled))
     return np.stack(parts)
 
 

@@ -156,3 +156,29 @@ def point_factors(x, n_receiver, clipped, straddles):
         F[~s] = point_to_polygon(x[~s], n_receiver[~s], clipped[~s, :k])
         F[s] = point_to_polygon(x[s], n_receiver[s], clipped[s])
     return np.maximum(np.nan_to_num(F, nan=0.0), 0.0)
+
+
+def child_factors(h, receiver, source):
+    """Point factors from each receiver's centroid to the four children of its split source.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    receiver, source : (L,) int64
+        Face elements; every source has been split (four children, as a
+        face always is).
+
+    Returns
+    -------
+    kids : (L, 4) int64
+        The children of each source.
+    F : (L, 4) float64
+        The unoccluded point factor from the receiver's centroid to each child.
+    seen : (L * 4, 8, 3) float64, m
+        Each child clipped to the front of its receiver (``clip_to_front``).
+    """
+    kids = h.first_child[source][:, None] + np.arange(4)
+    x, n = np.repeat(h.centroid[receiver], 4, axis=0), np.repeat(h.normal[receiver], 4, axis=0)
+    seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
+    F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
+    return kids, F, seen

@@ -12,7 +12,7 @@ import numpy as np
 from .clusters import split_self_links
 from .config import TOLERANCES
 from .final_gather import gather_at
-from .form_factors import clip_to_front, point_factors
+from .form_factors import child_factors, clip_to_front
 from .links import Links, evaluate_batches
 from .sampling import cast_to
 
@@ -117,10 +117,7 @@ def source_variation(h, links, B, occluders=None, rng=None):
     if not len(split):
         return out
     r, s = r[split], s[split]
-    kids = h.first_child[s][:, None] + np.arange(4)  # faces split four ways
-    x, n = np.repeat(h.centroid[r], 4, axis=0), np.repeat(h.normal[r], 4, axis=0)
-    seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
-    F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
+    kids, F, seen = child_factors(h, r, s)
     weight = F.copy()
     partial = np.flatnonzero((links.V[split] > 0) & (links.V[split] < 1))
     if occluders is not None and len(partial):

@@ -31,6 +31,7 @@ import scipy.sparse.linalg as spla
 from .clusters import orientation_weights
 from .config import TOLERANCES
 from .errors import NonFiniteError
+from .form_factors import child_factors
 from .hierarchy import find
 from .visibility import root_cells, visible_weights
 
@@ -99,10 +100,8 @@ class Transport:
             are not scaled (``normalise``).
         """
         leaves, P = h.push_matrix()
-        n = len(h)
         clustered = links.clustered(h)
-        faces = links.take(~clustered)
-        K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
+        K = face_matrix(h, links.take(~clustered))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
                 ClusterTransfer.build(h, links.take(clustered), previous, occluders, rng))
         T.emits = np.zeros(len(leaves)) if E_surface is None else \
@@ -378,6 +377,45 @@ class ClusterTransfer:
     def index(self, links):
         """(L,) int64: each link's column here, -1 for the links between faces."""
         return find(self.key, (links.receiver << 32) | links.source)
+
+
+def face_matrix(h, links):
+    """(n, n) csr_matrix: the links between faces, ``K[receiver, source] = F``.
+
+    A link whose source has been split (for its other links) and which sees
+    all of it gathers the children rather than their mean: the children's
+    shares of its F are the receiver centroid's point factors to them
+    (``form_factors.child_factors``), so that a receiver near the bright part
+    of a source takes more of that part. Their mean would hand every receiver
+    the source's even radiosity, and the parts a receiver sees best are, near
+    it, the lit ones (a wall beside a lamp-lit ceiling): office2's links from
+    split sources handed the view's leaves 1.7% of ``<S, B>`` too little, the
+    sum of their ``refinement.source_variation``, each link under the
+    threshold (docs/design.md section 13 item 10). Partly hidden links keep
+    the mean: which children they see is unknown without rays.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+        Links between faces only.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+    """
+    n = len(h)
+    whole = np.flatnonzero((h.first_child[links.source] >= 0) & (links.V >= 1.0))
+    kids, F, _ = child_factors(h, links.receiver[whole], links.source[whole])
+    total = F.sum(axis=1)
+    spread, whole = total > 0, whole[total > 0]
+    share = links.F[whole, None] * F[spread] / total[spread, None]
+    mean = np.ones(len(links), bool)
+    mean[whole] = False
+    rows = np.concatenate([links.receiver[mean], np.repeat(links.receiver[whole], 4)])
+    columns = np.concatenate([links.source[mean], kids[spread].ravel()])
+    return sp.csr_matrix((np.concatenate([links.F[mean], share.ravel()]), (rows, columns)),
+                         shape=(n, n))
 
 
 def _ratio(target, value, low, empty=0.0):
