@@ -347,7 +347,7 @@ def _raw_parts(h, links, T, X):
     kind = link_kind(h, links)
     parts = [T.P @ T._clustered(pulled)]
     for k in (1, 2):
-        parts.append(T.P @ (face_matrix(h, links.take(kind == k)) @ pulled))
+        parts.append(T.P @ (face_matrix(h, links, np.flatnonzero(kind == k)) @ pulled))
     return np.stack(parts)
 
 

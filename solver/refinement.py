@@ -117,13 +117,15 @@ def source_variation(h, links, B, occluders=None, rng=None):
     if not len(split):
         return out
     r, s = r[split], s[split]
-    kids, F, seen = child_factors(h, r, s)
+    kids = h.first_child[s][:, None] + np.arange(4)  # faces split four ways
+    # the factors of earlier passes are kept with the links (``Links.F_children``)
+    F = links.kept_child_factors(h, split)
     weight = F.copy()
     partial = np.flatnonzero((links.V[split] > 0) & (links.V[split] < 1))
     if occluders is not None and len(partial):
-        seen = seen.reshape(len(split), 4, *seen.shape[1:])
-        reached = F[partial] * _reached(h, r[partial], kids[partial], seen[partial], occluders,
-                                        rng)
+        seen = child_factors(h, r[partial], s[partial])[2]
+        seen = seen.reshape(len(partial), 4, *seen.shape[1:])
+        reached = F[partial] * _reached(h, r[partial], kids[partial], seen, occluders, rng)
         total, whole = reached.sum(axis=1), F[partial].sum(axis=1)
         # the children the rays reach take the link's factor; none reached: they tell nothing
         weight[partial] = np.where(total[:, None] > 0, reached * (whole / np.where(

@@ -31,7 +31,6 @@ import scipy.sparse.linalg as spla
 from .clusters import orientation_weights
 from .config import TOLERANCES
 from .errors import NonFiniteError
-from .form_factors import child_factors
 from .hierarchy import find
 from .visibility import root_cells, visible_weights
 
@@ -101,7 +100,7 @@ class Transport:
         """
         leaves, P = h.push_matrix()
         clustered = links.clustered(h)
-        K = face_matrix(h, links.take(~clustered))
+        K = face_matrix(h, links, np.flatnonzero(~clustered))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
                 ClusterTransfer.build(h, links.take(clustered), previous, occluders, rng))
         T.emits = np.zeros(len(leaves)) if E_surface is None else \
@@ -379,43 +378,44 @@ class ClusterTransfer:
         return find(self.key, (links.receiver << 32) | links.source)
 
 
-def face_matrix(h, links):
-    """(n, n) csr_matrix: the links between faces, ``K[receiver, source] = F``.
+def face_matrix(h, links, rows):
+    """(n, n) csr_matrix: the links between faces ``rows``, ``K[receiver, source] = F``.
 
     A link whose source has been split (for its other links) and which sees
     all of it gathers the children rather than their mean: the children's
     shares of its F are the receiver centroid's point factors to them
-    (``form_factors.child_factors``), so that a receiver near the bright part
-    of a source takes more of that part. Their mean would hand every receiver
-    the source's even radiosity, and the parts a receiver sees best are, near
-    it, the lit ones (a wall beside a lamp-lit ceiling): office2's links from
-    split sources handed the view's leaves 1.7% of ``<S, B>`` too little, the
-    sum of their ``refinement.source_variation``, each link under the
-    threshold (docs/design.md section 13 item 10). Partly hidden links keep
-    the mean: which children they see is unknown without rays.
+    (``Links.kept_child_factors``), so that a receiver near the bright part
+    of a source takes more of that part. The mean hands every receiver the
+    source's even radiosity: office2's links from split sources handed the
+    view's leaves 1.7% of ``<S, B>`` too little, the sum of their
+    ``refinement.source_variation``, every link under the threshold and all
+    of one sign (docs/design.md section 13 item 10). Partly hidden links keep
+    the mean: which children they see, the point factors do not say.
 
     Parameters
     ----------
     h : Hierarchy
     links : Links
-        Links between faces only.
+        Their ``F_children`` are filled where asked for.
+    rows : (k,) int64
+        The links between faces to take.
 
     Returns
     -------
     scipy.sparse.csr_matrix
     """
-    n = len(h)
-    whole = np.flatnonzero((h.first_child[links.source] >= 0) & (links.V >= 1.0))
-    kids, F, _ = child_factors(h, links.receiver[whole], links.source[whole])
+    whole = rows[(h.first_child[links.source[rows]] >= 0) & (links.V[rows] >= 1.0)]
+    F = links.kept_child_factors(h, whole)
     total = F.sum(axis=1)
-    spread, whole = total > 0, whole[total > 0]
-    share = links.F[whole, None] * F[spread] / total[spread, None]
-    mean = np.ones(len(links), bool)
-    mean[whole] = False
-    rows = np.concatenate([links.receiver[mean], np.repeat(links.receiver[whole], 4)])
-    columns = np.concatenate([links.source[mean], kids[spread].ravel()])
-    return sp.csr_matrix((np.concatenate([links.F[mean], share.ravel()]), (rows, columns)),
-                         shape=(n, n))
+    spread = total > 0
+    whole, F, total = whole[spread], F[spread], total[spread]
+    mean = np.setdiff1d(rows, whole, assume_unique=True)
+    kids = h.first_child[links.source[whole]][:, None] + np.arange(4)
+    share = links.F[whole, None] * F / total[:, None]
+    receiver = np.concatenate([links.receiver[mean], np.repeat(links.receiver[whole], 4)])
+    source = np.concatenate([links.source[mean], kids.ravel()])
+    return sp.csr_matrix((np.concatenate([links.F[mean], share.ravel()]), (receiver, source)),
+                         shape=(len(h), len(h)))
 
 
 def _ratio(target, value, low, empty=0.0):
