@@ -389,7 +389,7 @@ def face_matrix(h, links, rows):
     source's even radiosity: office2's links from split sources handed the
     view's leaves 1.7% of ``<S, B>`` too little, the sum of their
     ``refinement.source_variation``, every link under the threshold and all
-    of one sign (docs/design.md section 13 item 10). Partly hidden links keep
+    of one sign (docs/design.md section 13 item 11). Partly hidden links keep
     the mean: which children they see, the point factors do not say.
 
     Parameters
