@@ -14,7 +14,7 @@ import numpy as np
 from . import geometry
 from .config import TOLERANCES
 from .errors import NonFiniteError
-from .form_factors import clip_to_front, point_factors
+from .form_factors import child_factors, clip_to_front, point_factors
 from .hierarchy import find
 from .sampling import cast_to, near_field, sample_surfaces
 
@@ -60,6 +60,14 @@ class Links:
 
     def __len__(self):
         return len(self.receiver)
+
+    def kept_child_factors(self, h, rows):
+        """(k, 4) float64: ``F_children`` of the links ``rows`` (k,) int64, links between
+        faces whose sources are split; made (``form_factors.child_factors``) where still NaN."""
+        new = rows[np.isnan(self.F_children[rows, 0])]
+        if len(new):
+            self.F_children[new] = child_factors(h, self.receiver[new], self.source[new])[1]
+        return self.F_children[rows]
 
     def take(self, index):
         """The links selected by a mask or index array."""
