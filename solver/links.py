@@ -40,9 +40,10 @@ class Links:
         Fraction of the link's rays that were not blocked.
     F_children : (L, 4) float64
         The unoccluded point factors from the receiver's centroid to the four
-        children of a split source (``refinement.source_variation``), NaN until
-        asked for: geometry no pass changes, kept with the link instead of
-        computed again every pass (13% of a Cornell box hr solve at tol 3e-4).
+        children of a split source (``refinement.source_variation``,
+        ``transport.face_matrix``), NaN until asked for: geometry no pass
+        changes, kept with the link instead of computed again every pass (13% of
+        a Cornell box hr solve at tol 3e-4).
         None at construction: all NaN.
     """
 
