@@ -383,15 +383,15 @@ def seen_response(h, links, T, B, E, frames, occluders, rng, rays):
     ``<S, B> = sum_i A_i S_i B_i`` takes each leaf's mean radiosity for the
     part of it the sensor sees, and the part seen is brighter where it is the
     lit part (office2's camera: ``<S, B>`` 4.3% below the path tracer, the
-    final gather 1.6%). To first order in the leaf's size the radiosity the
-    sensor sees is the leaf's at the mean of its seen points, and the light a
-    link brings there is the part of its source the receiver sees: ``<S, B>``
-    plus the errors the seen criterion holds to its share, ``seen_error``
-    (the leaf's links gathered at its mean seen point) and
-    ``seen_link_error`` (the source's children weighted by what the receiver
-    sees of them), summed with their signs. It is the solution's estimate,
-    from its links and leaf radiosity: no ray leaves a seen point for the
-    light the leaves reflect, as the final gather's do.
+    final gather 1.6%). ``<S, B>`` plus the errors the seen criterion holds
+    to its share, summed with their signs: ``seen_error``'s, with the leaf's
+    links gathered at its share of ``TOLERANCES.seen_points`` of the sensor's
+    hit points (``_seen_points``; at their mean, as the criterion gathers, a
+    wholly seen leaf under a light reads its peak), and ``seen_link_error``'s
+    (the source's children weighted by what the receiver sees of them). It
+    is the solution's estimate, from its links and leaf radiosity: no ray
+    leaves a seen point for the light the leaves reflect, as the final
+    gather's do.
 
     Parameters
     ----------
