@@ -386,11 +386,12 @@ def face_matrix(h, links, rows):
     shares of its F are the receiver centroid's point factors to them
     (``Links.kept_child_factors``), so that a receiver near the bright part
     of a source takes more of that part. The mean hands every receiver the
-    source's even radiosity: office2's links from split sources handed the
-    view's leaves 1.7% of ``<S, B>`` too little, the sum of their
-    ``refinement.source_variation``, every link under the threshold and all
-    of one sign (docs/design.md section 13 item 11). Partly hidden links keep
-    the mean: which children they see, the point factors do not say.
+    source's even radiosity: office2's whole-visibility links from split
+    sources handed the view's leaves 1.3-1.7% of ``<S, B>`` too little (booked
+    by rays), their ``refinement.source_variation`` summing to 1.8%, every
+    link under the threshold and all of one sign (docs/design.md section 13
+    item 11). Partly hidden links keep the mean: which children they see,
+    the point factors do not say.
 
     Parameters
     ----------
