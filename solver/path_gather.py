@@ -8,8 +8,10 @@ and 6). Gathering every cell of every frame, as a view is gathered, costs a
 camera's gather per frame (the gallery's 12 frames, 172,800 pixels, took
 106 s); the frames' mean needs far fewer points. What a frame's leaves show
 is known at every cell at no cost (``Hits.radiance``), so only the gather's
-difference from it is sampled (a control variate: the lights in view, 100
-times the frame's mean, vary between cells, their difference does not). Each
+difference from it is sampled (a control variate: the gallery's lights in
+view, 36 times its walk's mean radiance, vary between cells, their
+difference does not; 1.0% standard error at 2,048 cells a frame without it,
+0.027% with it). Each
 frame's cell grid is cut into blocks of about equal size and one cell drawn
 uniformly in each (stratified sampling), gathered at its hit point like an
 object's or a volume's points (``sensors.gathered_at``, without the image's
