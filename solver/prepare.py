@@ -23,6 +23,7 @@ import numpy as np
 
 from .config import TOLERANCES
 from .errors import SceneError
+from .footprints import footprints
 from .geometry import area_normal
 from .polygons import (Polygons, bounding_diagonal, fan_faces, hovering_pairs, imprint,
                        polygon_faces)
@@ -162,10 +163,16 @@ def imprint_hovering(surfaces, reach, tol, min_area):
     poly = np.concatenate([s.vertices[s.faces] for s in surfaces])
     surface = np.repeat(np.arange(len(surfaces)), [len(s.faces) for s in surfaces])
     pairs = hovering_pairs(poly, reach, tol)
-    if pairs is None or not len(pairs[0]):
+    base, face = pairs if pairs is not None else (np.zeros(0, np.int64),) * 2
+    # the bottoms of closed objects resting on faces hide what they cover as well
+    outline, resting = footprints(poly, tol)
+    base = np.concatenate([base, resting])
+    face = np.concatenate([face, len(poly) + np.arange(len(resting))])
+    if not len(base):
         return surfaces
-    base, face = pairs
-    owner, pieces, count = imprint(poly, base, face, tol, min_area)
+    order = np.argsort(base, kind="stable")
+    owner, pieces, count = imprint(np.concatenate([poly, outline]), base[order], face[order],
+                                   tol, min_area)
     piece, local = fan_faces(count)
     first = np.cumsum([0] + [len(s.faces) for s in surfaces])
     out = []
