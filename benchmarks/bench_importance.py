@@ -54,8 +54,12 @@ SOURCES = ("sculpture", "visitor")
 TARGET = 0.02
 ALSO = 0.01   # a second, tighter target printed beside the requested one
 
-HR_TOLS = (2e-2, 1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5, 5e-6)
-IMP_TOLS = (1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5)
+# from tol 1 (the initial links alone, 3,225 on the museum): the gathered sensors are within
+# 1% of the truth from 1e-2 on with both methods, so the 1% crossings lie at coarser
+# tolerances (docs/importance.md)
+HR_TOLS = (1.0, 1e-1, 3e-2, 2e-2, 1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4, 1e-4, 5e-5, 2e-5, 1e-5,
+           5e-6)
+IMP_TOLS = (1.0, 3e-1, 1e-1, 3e-2, 1e-2, 3e-3, 1e-3, 3e-4, 1e-4, 3e-5)
 REF_STDERR = 0.002  # the traced references' relative standard error: a tenth of TARGET
 REF_RAYS = 64   # rays per link of the check (the sweeps use the default)
 CHECK_TOL = 1e-5

@@ -189,7 +189,11 @@ def box_room(kind):
 @functools.cache
 def box_room_solution(kind, method):
     scene, _ = box_room(kind)
-    return solve(scene, method=method, **({"level": 3} if method == "uniform" else {}))
+    # uncut (hover 0): the contact lines' refinement, which a footprint that is not cut into
+    # the floor (of more than 4 sides, solver.footprints) still needs; cut, the resting
+    # box's footprint is a face of its own (tests/solver/test_footprints.py)
+    return solve(scene, method=method, hover=0.0,
+                 **({"level": 3} if method == "uniform" else {}))
 
 
 def floor_measures(kind, method):
