@@ -266,8 +266,11 @@ class SolverConfig:
         another hides the part of it behind: the scene is prepared with that
         part cut out along the face's outline (``prepare.imprint_hovering``),
         so that no leaf spreads its radiosity over it and sends that share
-        into the hovering face's back. 0: not cut. 0.06 took the gallery's walk
-        from 6.9% to 1.2% low (docs/design.md section 13 item 5); 0.1 would also
+        into the hovering face's back; the footprints of closed objects resting
+        on a face are cut into it alike (``footprints.footprints``; the museum's
+        visitor 0.80% -> 0.41% low, docs/design.md section 13 item 11). 0: not
+        cut. 0.06 took the gallery's walk from 6.9% to 1.2% low (docs/design.md
+        section 13 item 5); 0.1 would also
         cut the museum's ceiling above its lights (10 cm below it, 1.2 m wide, so
         light reaches far under them), which made its visitor 0.1-0.4% worse.
     seen_share : float or None
