@@ -6,7 +6,7 @@ straddling the footprint spreads its mean radiosity over the dark part too,
 and sends that part's share into the box's inside, onto the backs of its
 faces: the light next to the box, which its sides and the camera see, is
 too low (the museum's visitor: the floor 0.8%, the pedestals 2.7%, the
-benches 7.5% low in its image, docs/design.md section 13 item 11). The
+benches 7.5% low in its image, docs/design.md section 13 item 12). The
 contact lines of ``solver.contacts`` let refinement split leaves along the
 outline, but it runs off the elements' dyadic grid lines, so some leaf always
 straddles it. Cut into the face when the scene is prepared, like the outline

@@ -12,7 +12,7 @@ import numpy as np
 from .clusters import split_self_links
 from .config import TOLERANCES
 from .final_gather import gather_at
-from .form_factors import clip_to_front, point_factors
+from .form_factors import child_factors, clip_to_front
 from .links import Links, evaluate_batches
 from .sampling import cast_to
 
@@ -118,15 +118,14 @@ def source_variation(h, links, B, occluders=None, rng=None):
         return out
     r, s = r[split], s[split]
     kids = h.first_child[s][:, None] + np.arange(4)  # faces split four ways
-    x, n = np.repeat(h.centroid[r], 4, axis=0), np.repeat(h.normal[r], 4, axis=0)
-    seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
-    F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
+    # the factors of earlier passes are kept with the links (``Links.F_children``)
+    F = links.kept_child_factors(h, split)
     weight = F.copy()
     partial = np.flatnonzero((links.V[split] > 0) & (links.V[split] < 1))
     if occluders is not None and len(partial):
-        seen = seen.reshape(len(split), 4, *seen.shape[1:])
-        reached = F[partial] * _reached(h, r[partial], kids[partial], seen[partial], occluders,
-                                        rng)
+        seen = child_factors(h, r[partial], s[partial])[2]
+        seen = seen.reshape(len(partial), 4, *seen.shape[1:])
+        reached = F[partial] * _reached(h, r[partial], kids[partial], seen, occluders, rng)
         total, whole = reached.sum(axis=1), F[partial].sum(axis=1)
         # the children the rays reach take the link's factor; none reached: they tell nothing
         weight[partial] = np.where(total[:, None] > 0, reached * (whole / np.where(

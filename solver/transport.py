@@ -99,10 +99,8 @@ class Transport:
             are not scaled (``normalise``).
         """
         leaves, P = h.push_matrix()
-        n = len(h)
         clustered = links.clustered(h)
-        faces = links.take(~clustered)
-        K = sp.csr_matrix((faces.F, (faces.receiver, faces.source)), shape=(n, n))
+        K = face_matrix(h, links, np.flatnonzero(~clustered))
         T = cls(leaves, P, K, h.area, rho_surface[h.surface[leaves]],
                 ClusterTransfer.build(h, links.take(clustered), previous, occluders, rng))
         T.emits = np.zeros(len(leaves)) if E_surface is None else \
@@ -378,6 +376,46 @@ class ClusterTransfer:
     def index(self, links):
         """(L,) int64: each link's column here, -1 for the links between faces."""
         return find(self.key, (links.receiver << 32) | links.source)
+
+
+def face_matrix(h, links, rows):
+    """(n, n) csr_matrix: the links between faces ``rows``, ``K[receiver, source] = F``.
+
+    A link whose source has been split (for its other links) and which sees
+    all of it gathers the children rather than their mean: the children's
+    shares of its F are the receiver centroid's point factors to them
+    (``Links.kept_child_factors``), so that a receiver near the bright part
+    of a source takes more of that part. The mean hands every receiver the
+    source's even radiosity: office2's links from split sources handed the
+    view's leaves 1.7% of ``<S, B>`` too little, the sum of their
+    ``refinement.source_variation``, every link under the threshold and all
+    of one sign (docs/design.md section 13 item 11). Partly hidden links keep
+    the mean: which children they see, the point factors do not say.
+
+    Parameters
+    ----------
+    h : Hierarchy
+    links : Links
+        Their ``F_children`` are filled where asked for.
+    rows : (k,) int64
+        The links between faces to take.
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+    """
+    whole = rows[(h.first_child[links.source[rows]] >= 0) & (links.V[rows] >= 1.0)]
+    F = links.kept_child_factors(h, whole)
+    total = F.sum(axis=1)
+    spread = total > 0
+    whole, F, total = whole[spread], F[spread], total[spread]
+    mean = np.setdiff1d(rows, whole, assume_unique=True)
+    kids = h.first_child[links.source[whole]][:, None] + np.arange(4)
+    share = links.F[whole, None] * F / total[:, None]
+    receiver = np.concatenate([links.receiver[mean], np.repeat(links.receiver[whole], 4)])
+    source = np.concatenate([links.source[mean], kids.ravel()])
+    return sp.csr_matrix((np.concatenate([links.F[mean], share.ravel()]), (receiver, source)),
+                         shape=(len(h), len(h)))
 
 
 def _ratio(target, value, low, empty=0.0):
