@@ -147,7 +147,8 @@ def test_failure_while_saving_leaves_no_temporary_files(tmp_path, monkeypatch):
 
 def test_link_budget_stops_refinement_with_a_message(tmp_path, capsys):
     out = tmp_path / "out"
-    budget = 500  # Cornell's 17 roots start with 17 * 16 = 272 links
+    # Cornell's 34 roots (its floor cut along the blocks' footprints) start with 34 * 33 = 1,122
+    budget = 1500
     assert solve(CORNELL, out, "--max-links", str(budget)) == 0
     _, err = capsys.readouterr()
     mesh, stats = read(out)
