@@ -163,17 +163,45 @@ class Hits:
         All rays, misses included (they see black).
     ray : (k,) int64
         Which of the rays (in the sensor's ray order) each point belongs to.
+    weight : (k,) float64 or None
+        Each point's weight in the sensor, in rays (a point's share of it is
+        ``weight / n_rays``); None: 1 each. A camera's cells in the pixels
+        its ``edge`` rays measure weigh 0.
+    edge : Hits or None
+        The stratified rays of the pixels an emitter's edge may cross
+        (``sensors.edge_hits``), weighted to their pixel's share, over the
+        same ``n_rays``.
     """
 
     node: np.ndarray
     points: np.ndarray
     n_rays: int
     ray: np.ndarray
+    weight: np.ndarray | None = None
+    edge: Hits | None = None
 
     def density(self, h):
         """S (n_leaves,) float64, 1/(sr m^2), on the current leaves of ``h``."""
+        leaf, _, weight = self.shares(h)
+        return _density(h, leaf, self.n_rays, weight)
+
+    def shares(self, h):
+        """Every point the sensor weighs, on the current leaves of ``h``.
+
+        Returns
+        -------
+        leaf : (k,) int64
+        points : (k, 3) float64, m
+        weight : (k,) float64 or None
+            In rays, over ``n_rays`` (None: 1 each); the cells' first, then
+            the edge rays'.
+        """
         self.node = locate(h, self.node, self.points)
-        return _density(h, self.node, self.n_rays)
+        if self.edge is None:
+            return self.node, self.points, self.weight
+        leaf, points, weight = self.edge.shares(h)
+        return (np.concatenate([self.node, leaf]), np.concatenate([self.points, points]),
+                np.concatenate([self.weight, weight]))
 
     def radiance(self, h, leaves, B):
         """(n_rays, c) float64, W/(m^2 sr): B / pi of the leaf each ray sees, 0 for misses.
@@ -365,10 +393,13 @@ def direct_importance(frames, h, combine="max"):
     return combine_sources([frame.density(h) for frame in frames], combine)
 
 
-def _density(h, leaf, n_rays):
-    """S (n_leaves,) float64, 1/(sr m^2): rays per leaf over pi * n_rays * area."""
+def _density(h, leaf, n_rays, weight=None):
+    """S (n_leaves,) float64, 1/(sr m^2): rays per leaf (``weight`` (k,) each, None: 1)
+    over pi * n_rays * area."""
     leaves = h.leaves
-    counts = np.bincount(np.searchsorted(leaves, leaf[leaf >= 0]), minlength=len(leaves))
+    on = leaf >= 0
+    counts = np.bincount(np.searchsorted(leaves, leaf[on]),
+                         None if weight is None else weight[on], minlength=len(leaves))
     return counts / (np.pi * n_rays * h.area[leaves])
 
 
