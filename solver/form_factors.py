@@ -158,8 +158,8 @@ def point_factors(x, n_receiver, clipped, straddles):
     return np.maximum(np.nan_to_num(F, nan=0.0), 0.0)
 
 
-def child_factors(h, receiver, source):
-    """Point factors from each receiver's centroid to the four children of its split source.
+def clipped_children(h, receiver, source):
+    """The four children of each link's split source, clipped to the front of its receiver.
 
     Parameters
     ----------
@@ -170,15 +170,20 @@ def child_factors(h, receiver, source):
 
     Returns
     -------
-    kids : (L, 4) int64
-        The children of each source.
-    F : (L, 4) float64
-        The unoccluded point factor from the receiver's centroid to each child.
+    x, n : (L * 4, 3) float64
+        Each receiver's centroid (m) and unit normal, once per child.
     seen : (L * 4, 8, 3) float64, m
         Each child clipped to the front of its receiver (``clip_to_front``).
+    straddles : (L * 4,) bool
     """
     kids = h.first_child[source][:, None] + np.arange(4)
     x, n = np.repeat(h.centroid[receiver], 4, axis=0), np.repeat(h.normal[receiver], 4, axis=0)
     seen, straddles = clip_to_front(h.vertices[kids].reshape(-1, 4, 3), x, n)
-    F = point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)
-    return kids, F, seen
+    return x, n, seen, straddles
+
+
+def child_factors(h, receiver, source):
+    """(L, 4) float64: the unoccluded point factors from each receiver's centroid to the
+    four children of its split source (``clipped_children``'s parameters)."""
+    x, n, seen, straddles = clipped_children(h, receiver, source)
+    return point_factors(x[:, None], n, seen, straddles)[:, 0].reshape(-1, 4)

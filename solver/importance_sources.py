@@ -140,13 +140,6 @@ def trace_leaves(h, tris, occluders, origins, directions, descend=True):
     return leaf, hit, points
 
 
-def hit_leaves(h, tris, occluders, origins, directions):
-    """The leaf each ray sees first: (N,) int64, -1 for a miss or the back of a one-sided
-    surface (``trace_leaves``, whose parameters it takes, as arrays of any float type)."""
-    return trace_leaves(h, tris, occluders, np.asarray(origins, float),
-                        np.asarray(directions, float))[0]
-
-
 @dataclass
 class Hits:
     """Where a sensor's fixed rays first see a front, re-located as the leaves split.

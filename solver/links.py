@@ -67,7 +67,7 @@ class Links:
         faces whose sources are split; made (``form_factors.child_factors``) where still NaN."""
         new = rows[np.isnan(self.F_children[rows, 0])]
         if len(new):
-            self.F_children[new] = child_factors(h, self.receiver[new], self.source[new])[1]
+            self.F_children[new] = child_factors(h, self.receiver[new], self.source[new])
         return self.F_children[rows]
 
     def take(self, index):

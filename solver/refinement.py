@@ -13,7 +13,7 @@ from .clusters import split_self_links
 from .hierarchy import ranks
 from .config import TOLERANCES
 from .final_gather import gather_at
-from .form_factors import child_factors, clip_to_front
+from .form_factors import clip_to_front, clipped_children
 from .links import Links, evaluate_batches
 from .sampling import cast_to
 
@@ -126,7 +126,7 @@ def source_variation(h, links, B, occluders=None, rng=None):
     weight = F.copy()
     partial = np.flatnonzero((links.V[split] > 0) & (links.V[split] < 1))
     if occluders is not None and len(partial):
-        seen = child_factors(h, r[partial], s[partial])[2]
+        seen = clipped_children(h, r[partial], s[partial])[2]
         seen = seen.reshape(len(partial), 4, *seen.shape[1:])
         reached = F[partial] * _reached(h, r[partial], kids[partial], seen, occluders, rng)
         total, whole = reached.sum(axis=1), F[partial].sum(axis=1)
@@ -416,8 +416,6 @@ def seen_response(h, links, T, B, E, frames, occluders, rng, rays):
                                      TOLERANCES.seen_points)
     sources = _seen_link_channels(h, links, T, T.pull(B), share, occluders, rng)
     return share[T.leaves] @ B + error.sum(axis=0) + sources.sum(axis=0)
-
-
 
 
 def over_share(error, total, share):

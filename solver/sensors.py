@@ -15,9 +15,9 @@ from .cameras import pixel_cell_rays, pixel_means
 from .config import TOLERANCES
 from .final_gather import edge_cells, gather_at, indirect_at, representatives, smooth_over_surfaces
 from .hierarchy import warm_start
-from .path_gather import gathered_path
 from .importance_sources import (Hits, combine_sources, direct_importance, locate,
                                  sensor_hits, trace_leaves)
+from .path_gather import gathered_path
 from .refinement import link_error, seen_response
 from .solution import rgb
 from .timing import progress_bar

@@ -15,7 +15,7 @@ from solver.geometry import random_points
 from solver.hierarchy import roots_from_scene
 from solver.path_tracing import trace_source
 from solver.importance_sources import (
-    combine_sources, direct_importance, hit_leaves, locate, sensor_hits)
+    combine_sources, direct_importance, locate, sensor_hits, trace_leaves)
 from solver.scene import Camera, CameraPath, ObjectImportance, Scene, ViewVolume
 from solver.scene_loader import make_surface
 from solver.sensors import edge_hits
@@ -156,7 +156,7 @@ def test_back_of_a_one_sided_wall_gets_no_importance():
     scene, h, tris, occ = build([near, far])
     cam = camera((0, 0, -3.0), (0, 0, 0))
     S = direct(cam, scene, h, tris, occ)
-    leaf = hit_leaves(h, tris, occ, *camera_rays(cam))
+    leaf = trace_leaves(h, tris, occ, *camera_rays(cam))[0]
     assert (leaf == -1).any()  # the pixels on the near wall's back see black
     assert (S[leaf_surface(h) == 0] == 0).all()
     assert (S[leaf_surface(h) == 1] > 0).any()
@@ -182,7 +182,7 @@ def test_pixel_0_0_is_the_top_left():
     bottom_right = make_surface("bottom_right", [square(0.0, 0, 5, -5, 0)], 0.5)
     _, h, tris, occ = build([left, top_right, bottom_right], levels=1)
     cam = camera((0, 0, 3.0), (0, 0, 0), resolution=(8, 6))
-    leaf = hit_leaves(h, tris, occ, *camera_rays(cam)).reshape(6, 8)
+    leaf = trace_leaves(h, tris, occ, *camera_rays(cam))[0].reshape(6, 8)
     assert (leaf >= 0).all()
     names = h.surface[leaf]
     assert (names[:, 0] == 0).all()  # first column: the left surface as seen
@@ -352,7 +352,7 @@ def test_volume_outside_a_one_sided_box_is_an_error():
     volume = ViewVolume("outside", np.array([5.0, 0.0, 0.0]), np.array([6.0, 3.0, 2.5]),
                         None, None, 500)
     scene, h, tris, occ = build(room_surfaces(inward=True), levels=1)
-    leaf = hit_leaves(h, tris, occ, np.array([[5.5, 1.5, 1.0]]), np.array([[-1.0, 0, 0]]))
+    leaf = trace_leaves(h, tris, occ, np.array([[5.5, 1.5, 1.0]]), np.array([[-1.0, 0, 0]]))[0]
     assert_array_equal(leaf, [-1])  # the box's outside is the back of its walls
     with pytest.raises(SceneError, match="'outside'.*only the backs"):
         direct(volume, scene, h, tris, occ, np.random.default_rng(0))
@@ -404,7 +404,7 @@ def test_near_plane_starts_the_pixel_rays_past_a_wall_just_in_front_of_the_eye(n
     wall = make_surface("wall", [square(0.0, up=False)], 0.5)
     far = make_surface("far", [square(1.0, x0=-5, x1=5, y0=-5, y1=5, up=False)], 0.5)
     scene, h, tris, occ = build([wall, far], levels=0)
-    seen = h.surface[hit_leaves(h, tris, occ, origins, directions)]
+    seen = h.surface[trace_leaves(h, tris, occ, origins, directions)[0]]
     assert_array_equal(seen, 1 if near else 0)
 
 
