@@ -176,8 +176,9 @@ def accuracy(run, folder, emitters=None):
 
 
 def run_scene(name, **settings):
-    """One importance solve of a scene from its view, in a fresh process."""
-    return solve_fresh(view_spec(name), method="importance", **settings)
+    """One importance solve of a scene from its view, in a fresh process, with its seen
+    response (the ``seen error`` column)."""
+    return solve_fresh(view_spec(name), method="importance", seen_response=True, **settings)
 
 
 def scaling(names, references=None, tol=None, seed=0, seen_share=None, corner_gather=False):

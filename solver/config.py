@@ -317,6 +317,12 @@ class SolverConfig:
         off without) for 65-75% more links, the gathered sensor within its
         seeds' spread; on graz it had not ended at 813k links (docs/design.md
         section 13).
+    seen_response : bool
+        Report each camera's and volume's seen response
+        (``sensors[name]["seen"]``, ``refinement.seen_response``), a diagnostic
+        beside ``<S, B>``. Off by default: it cost 1.14 s of the MGF cube's
+        5.25 s solve (0.6-2.1 s on the others) and changes nothing else, as
+        it draws from the final gather's stream after every gather.
     oracle : str
         The form-factor error dF of a link in the importance error
         ``A_i I_i rho_i dF_ij B_j``: "spread" (of the visible point factors
@@ -358,6 +364,7 @@ class SolverConfig:
     path_points: int = 2048
     hover: float = 0.06
     seen_share: float | None = None
+    seen_response: bool = False
 
 
 # Defaults chosen on the Cornell box: hr keeps every surface mean within 2% of
@@ -416,7 +423,7 @@ _CHECKS = {
     "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
     "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
     "corner_gather": _one_of((True, False)), "path_points": _whole(2), "hover": _real(0, False),
-    "seen_share": _real(0, False, optional=True),
+    "seen_share": _real(0, False, optional=True), "seen_response": _one_of((True, False)),
 }
 
 

@@ -175,9 +175,10 @@ def solve_importance(state, T, S, warm=True, rtol=None):
 def add_sensors(solution, state, T, B):
     """Per source: <S, B>, <I, E>, the link error estimate and, for cameras, the image mean.
 
-    A camera's or a volume's ``seen`` is its response with each seen leaf's
-    radiosity at the points its rays see (``refinement.seen_response``); a
-    camera path's frames keep ``<S, B>`` (``frames_mean``).
+    With ``config.seen_response``, a camera's or a volume's ``seen`` is its
+    response with each seen leaf's radiosity at the points its rays see
+    (``refinement.seen_response``); a camera path's frames keep ``<S, B>``
+    (``frames_mean``).
 
     Also the cell fields ``importance`` (combined), ``direct_importance`` and
     ``error`` (the link error each leaf receives, shared by area among the
@@ -213,7 +214,7 @@ def add_sensors(solution, state, T, B):
         elif state.config.final_gather:
             sensors[src.name]["gathered"] = rgb(gathered_sensor(state, T, B, hits)).tolist()
     for src, hits in zip(state.sensors.sources, state.sensors.hits):
-        if len(hits) == 1 and isinstance(hits[0], Hits):
+        if state.config.seen_response and len(hits) == 1 and isinstance(hits[0], Hits):
             # after every gather, whose draws from its stream stay those of a solve without it
             with state.timer("seen"):
                 sensors[src.name]["seen"] = rgb(seen_response(

@@ -77,6 +77,10 @@ def add_parser(subparsers):
     parser.add_argument("--seen-share", type=positive(float, 0), default=None, metavar="S",
                         help="importance: also refine the leaves the sensor sees and the links "
                              "into them until the rest hold at most S of its <S,B> (default off)")
+    parser.add_argument("--seen-response", action="store_true",
+                        help="report each camera's and volume's seen response in stats.json "
+                             "(sensors NAME seen: <S,B> with each seen leaf's links gathered "
+                             "where the rays see it; default off)")
     parser.add_argument("--links-max", type=positive(int, 1), default=None,
                         help="links.vtp keeps only the N links of largest error")
     parser.add_argument("--views", nargs="+", default=(), metavar="NAME",
@@ -223,6 +227,7 @@ def run(args):
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
                      indirect_rays=args.indirect_rays, subpixels=args.subpixels,
                      hover=args.hover, seen_share=args.seen_share,
+                     seen_response=args.seen_response,
                      memory_budget_mb=args.memory_budget,
                      importance=None if args.importance is None else tuple(args.importance),
                      views=views)

@@ -283,6 +283,16 @@ def test_cli_camera_drives_the_importance_method_on_an_mgf(tmp_path, box_mgf, op
     assert np.load(out / f"image_{name}.npy").shape == (height, width, 3)
 
 
+@pytest.mark.parametrize("options, seen", [((), False), (("--seen-response",), True)])
+def test_seen_response_option_adds_the_seen_sensor(tmp_path, box_mgf, options, seen):
+    # the seen response is a diagnostic, reported only when asked for
+    out = tmp_path / "out"
+    assert solve(str(box_mgf), out, "--method", "importance", "--eye", *EYE, "--target", *TARGET,
+                 "--resolution", "32", "18", *options, *QUICK) == 0
+    _, stats = read(out)
+    assert ("seen" in stats["sensors"]["cli_camera"]) == seen
+
+
 @pytest.mark.parametrize("options, gathered", [((), True), (("--no-final-gather",), False),
                                               (("--gather-rays", "0"), True),
                                               (("--indirect-rays", "0"), True)])

@@ -9,6 +9,7 @@ from numpy.testing import assert_allclose
 
 from solver import make_surface, solve
 from solver.hierarchy import roots_from_scene
+from solver.errors import ConfigError
 from solver.links import Links
 from solver.path_tracing import trace_sensor
 from solver.refinement import _seen_points, over_share, source_variation
@@ -82,11 +83,30 @@ def test_seen_response_reads_the_part_of_a_leaf_the_camera_sees(tol):
     # 0-1) plus 4 of the tracer's errors
     cam = camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)
     scene = shadowed_floor(cam)
-    sensor = solve(scene, method="importance", tol=tol, seed=0).stats["sensors"]["camera"]
+    sensor = solve(scene, method="importance", tol=tol, seed=0,
+                   seen_response=True).stats["sensors"]["camera"]
     traced = trace_sensor(scene, cam, samples=64, seed=0)
     bound = 0.01 * traced.mean + 4 * traced.stderr
     assert (np.abs(np.array(sensor["seen"]) - traced.mean) < bound).all()
     assert (np.abs(np.array(sensor["direct"]) - traced.mean) > bound).all()
+
+
+def test_seen_response_is_opt_in_and_changes_nothing_else():
+    # it draws from the final gather's stream after every gather: off (the default) the
+    # solve's leaves, radiosity, image and other sensors are those of a solve with it, to the bit
+    cam = camera((1.6, 1.0, 1.5), (1.6, 1.0, 0.0), fov=30.0)
+    scene = shadowed_floor(cam)
+    off, on = (solve(scene, method="importance", tol=1.0, seed=0, seen_response=seen)
+               for seen in (False, True))
+    assert "seen" not in off.stats["sensors"]["camera"]
+    seen = on.stats["sensors"]["camera"].pop("seen")
+    assert len(seen) == 3
+    assert off.stats["sensors"] == on.stats["sensors"]
+    assert off.stats["links"] == on.stats["links"]
+    np.testing.assert_array_equal(off.B, on.B)
+    np.testing.assert_array_equal(off.images["camera"], on.images["camera"])
+    with pytest.raises(ConfigError, match="'seen_response' must be one of"):
+        solve(scene, method="importance", tol=1.0, seen_response="yes")
 
 
 def test_seen_leaves_split_below_the_minimum_area_while_their_hits_tell():
