@@ -92,14 +92,23 @@ def point_to_polygon(x, n, poly):
     # the squared length summed in einsum's order (x + z) + y: the same bits as before
     r /= np.sqrt((r[0] * r[0] + r[2] * r[2]) + r[1] * r[1])
     a, b = r[..., :-1], r[..., 1:]
-    # n . (r x r') and |r x r'| component by component: np.cross is slower here
-    c = (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-    sin = np.sqrt(c[0] ** 2 + c[1] ** 2 + c[2] ** 2)
-    cos = a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-    normal = [n[:, None, None, j] for j in range(3)]
-    projected = c[0] * normal[0] + c[1] * normal[1] + c[2] * normal[2]
-    scale = np.divide(np.arctan2(sin, cos), sin, out=np.zeros_like(sin), where=sin > 1e-300)
-    return -(projected * scale).sum(axis=2) / (2.0 * np.pi)
+    # n . (r x r') and |r x r'| component by component (np.cross is slower here), each
+    # sum and difference accumulated in place in the same order as written out
+    c = [a[i] * b[j] for i, j in ((1, 2), (2, 0), (0, 1))]
+    for c_i, (i, j) in zip(c, ((2, 1), (0, 2), (1, 0))):
+        c_i -= a[i] * b[j]
+    sin, cos, projected = c[0] * c[0], a[0] * b[0], c[0] * n[:, None, None, 0]
+    for j in (1, 2):
+        sin += c[j] * c[j]
+        cos += a[j] * b[j]
+        projected += c[j] * n[:, None, None, j]
+    np.sqrt(sin, out=sin)
+    scale = np.arctan2(sin, cos, out=cos)
+    some = sin > 1e-300
+    np.divide(scale, sin, out=scale, where=some)
+    scale[~some] = 0.0
+    projected *= scale
+    return -projected.sum(axis=2) / (2.0 * np.pi)
 
 
 def clip_to_front(poly, point, normal):

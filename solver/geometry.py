@@ -230,12 +230,22 @@ def points_in_fans(v0, edges, cumulative, rows, u, v, pick, shrink):
     u, v = np.where(flip, 1 - u, u), np.where(flip, 1 - v, v)
     shrink = shrink[:, None]
     u, v = (1 - shrink) * u + shrink / 3, (1 - shrink) * v + shrink / 3
-    # fan triangle t = (v0, v_t+1, v_t+2), picked with its share of the area
+    # fan triangle t = (v0, v_t+1, v_t+2), picked with its share of the area: the
+    # running sums it passes, counted a column at a time (no (m, count, k - 2) temporary)
     c = cumulative[rows]
-    t = (pick[..., None] * c[:, None, -1:] > c[:, None, :]).sum(axis=2)
-    t = np.minimum(t, cumulative.shape[1] - 1)
-    r = rows[:, None]
-    return v0[r] + u[..., None] * edges[r, t] + v[..., None] * edges[r, t + 1]
+    x = pick * c[:, -1:]
+    t = np.zeros(u.shape, np.intp)
+    for j in range(c.shape[1]):
+        t += x > c[:, j:j + 1]
+    np.minimum(t, cumulative.shape[1] - 1, out=t)
+    # edges t and t + 1 of each point's polygon by flat row: one gather each
+    t += (edges.shape[1] * rows)[:, None]
+    flat = edges.reshape(-1, 3)
+    out = u[..., None] * flat[t]
+    out += v0[rows][:, None]
+    t += 1
+    out += v[..., None] * flat[t]
+    return out
 
 
 def distance_to_polygon(points, poly):
