@@ -378,22 +378,24 @@ def smooth_over_surfaces(H, key, normal, radius, points=None, reach=None):
     -------
     (height, width, c) float64
     """
-    if reach is None:
-        points, reach = np.zeros(normal.shape), np.full(key.shape, np.inf)
     for axis in (1, 0):
         H = _smooth_along(H, key, normal, points, reach, radius, axis)
     return H
 
 
 def _smooth_along(H, key, normal, points, reach, radius, axis):
-    """One pass of ``smooth_over_surfaces`` along image axis 0 (columns) or 1 (rows)."""
+    """One pass of ``smooth_over_surfaces`` along image axis 0 (columns) or 1 (rows);
+    ``points`` and ``reach`` None: no cut by distance, and none of its arithmetic."""
     loops = compiled_loops(key.size * (2 * radius + 1), COMPILED_SMOOTH,
                            COMPILED_SMOOTH // 100)
     if loops is not None:
+        if reach is None:
+            points, reach = np.zeros(normal.shape), np.full(key.shape, np.inf)
         return loops.smooth_along(H, key, normal, points, reach, radius, axis, _ALIKE)
     if axis == 0:
-        return _smooth_along(*(a.swapaxes(0, 1) for a in (H, key, normal, points, reach)),
-                             radius, 1).swapaxes(0, 1)
+        turned = (None if a is None else a.swapaxes(0, 1) for a in (H, key, normal, points,
+                                                                     reach))
+        return _smooth_along(*turned, radius, 1).swapaxes(0, 1)
     total, count = np.zeros_like(H), np.zeros(key.shape)
     width = key.shape[1]
     for shift in range(-radius, radius + 1):
@@ -401,11 +403,12 @@ def _smooth_along(H, key, normal, points, reach, radius, axis):
         # not np.roll's wrapped copies of all three arrays
         to = slice(max(shift, 0), width + min(shift, 0))
         fro = slice(max(-shift, 0), width + min(-shift, 0))
-        apart = points[:, fro] - points[:, to]
         alike = ((key[:, fro] == key[:, to]) & (key[:, to] >= 0)
-                 & (np.einsum("ijk,ijk->ij", normal[:, fro], normal[:, to]) > _ALIKE)
-                 & (np.einsum("ijk,ijk->ij", apart, apart)
-                    <= np.minimum(reach[:, fro], reach[:, to]) ** 2))
+                 & (np.einsum("ijk,ijk->ij", normal[:, fro], normal[:, to]) > _ALIKE))
+        if reach is not None:
+            apart = points[:, fro] - points[:, to]
+            alike &= (np.einsum("ijk,ijk->ij", apart, apart)
+                      <= np.minimum(reach[:, fro], reach[:, to]) ** 2)
         total[:, to] += np.where(alike[..., None], H[:, fro], 0.0)
         count[:, to] += alike
     return np.where(count[..., None] > 0, total / np.maximum(count, 1)[..., None], H)

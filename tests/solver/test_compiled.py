@@ -170,10 +170,11 @@ def test_locate_descends_as_the_numpy_reference(monkeypatch):
     assert calls == [len(points)]
 
 
-@pytest.mark.parametrize("radius", [1, 4])
-def test_smoothing_equals_the_numpy_reference(radius, monkeypatch):
+@pytest.mark.parametrize("radius, cut", [(1, True), (4, True), (4, False)])
+def test_smoothing_equals_the_numpy_reference(radius, cut, monkeypatch):
     # surfaces in runs along the rows, normals turned at random about two directions
-    # so that some pairs fall either side of the alike threshold: the same bits
+    # so that some pairs fall either side of the alike threshold: the same bits; without
+    # a cut by distance (no points and reaches) as with one that never cuts
     from solver import final_gather
 
     rng = np.random.default_rng(9)
@@ -186,7 +187,13 @@ def test_smoothing_equals_the_numpy_reference(radius, monkeypatch):
     points = np.stack([*np.meshgrid(np.arange(17.0), np.arange(12.0)), np.zeros((12, 17))], -1)
     reach = rng.uniform(0.5, 3.0, key.shape)
     monkeypatch.setattr(final_gather, "COMPILED_SMOOTH", np.inf)
+    if not cut:
+        uncut = final_gather.smooth_over_surfaces(H, key, normal, radius, points,
+                                                  np.full(key.shape, np.inf))
+        points, reach = None, None
     expected = final_gather.smooth_over_surfaces(H, key, normal, radius, points, reach)
+    if not cut:
+        assert_array_equal(expected, uncut)
     calls, kernel = [], compiled.smooth_along
 
     def counted(*args):
