@@ -50,7 +50,12 @@ def clip_above_plane(poly, point, normal):
         The clipped polygons; dropped rows repeat the previous kept vertex
         (zero-length edges), a polygon wholly behind collapses to one point.
     """
-    d = np.einsum("lkj,lj->lk", poly - point[:, None, :], normal)
+    return _clip_at_heights(poly, np.einsum("lkj,lj->lk", poly - point[:, None, :], normal))
+
+
+def _clip_at_heights(poly, d):
+    """``clip_above_plane`` given each vertex's height ``d`` (L, k) float64, m, above the
+    plane (``clip_to_front`` has them already)."""
     nxt, d_next = np.roll(poly, -1, axis=1), np.roll(d, -1, axis=1)
     keep, crosses = d > 0, (d > 0) != (d_next > 0)
     denom = np.where(crosses, d - d_next, 1.0)
@@ -134,8 +139,9 @@ def clip_to_front(poly, point, normal):
     height = np.einsum("lkj,lj->lk", poly - point[:, None, :], normal)
     straddles = (height <= 0).any(axis=1)
     k = poly.shape[1]
-    clipped = np.concatenate([poly, np.repeat(poly[:, -1:, :], k, axis=1)], axis=1)
-    clipped[straddles] = clip_above_plane(poly[straddles], point[straddles], normal[straddles])
+    clipped = np.empty((len(poly), 2 * k, 3), poly.dtype)
+    clipped[:, :k], clipped[:, k:] = poly, poly[:, -1:]
+    clipped[straddles] = _clip_at_heights(poly[straddles], height[straddles])
     return clipped, straddles
 
 

@@ -263,7 +263,7 @@ def _cell_factors(h, receiver, source, seen, straddles, quadrature_level, m):
     the lights 0.1 m below the ceiling, at 16 points per link within 2%.
     """
     level = quadrature_level + TOLERANCES.factor_level
-    x, w, _, _, _ = _integration_domain(h, receiver, source, level)
+    x, w, _ = _lit_cells(h, receiver, source, level)
     F = np.where(w > 0, point_factors(x, h.normal[receiver], seen, straddles), 0.0)
     # the finer cells of each cell are consecutive (geometry.quadrature)
     w, F = w.reshape(len(w), m, -1), F.reshape(len(w), m, -1)
@@ -291,6 +291,15 @@ def _integration_domain(h, receiver, source, quadrature_level):
     straddles : (L,) bool
         The source was clipped.
     """
+    x, w, lit = _lit_cells(h, receiver, source, quadrature_level)
+    seen, straddles = clip_to_front(h.vertices[source], h.vertices[receiver, 0],
+                                    h.normal[receiver])
+    return x, w, lit, seen, straddles
+
+
+def _lit_cells(h, receiver, source, quadrature_level):
+    """``_integration_domain``'s receiver points, weights and lit cells, without the
+    seen sources (``_cell_factors`` takes them from the coarser level's)."""
     # quadrature depends on the receiver alone: once per distinct receiver
     ids, inverse = np.unique(receiver, return_inverse=True)
     x, w, cells = (a[inverse] for a in geometry.quadrature(h.vertices[ids], h.is_tri[ids],
@@ -301,12 +310,11 @@ def _integration_domain(h, receiver, source, quadrature_level):
                              np.repeat(h.normal[source], m, axis=0))
     lit_area, _ = geometry.area_normal(lit[cut])
     cell_area, _ = geometry.area_normal(cells[cut])
-    w, x = w.reshape(-1).copy(), x.reshape(-1, 3).copy()
+    # views of the gathered (new) arrays: changed in place
+    w, x = w.reshape(-1), x.reshape(-1, 3)
     w[cut] *= lit_area / np.where(cell_area > 0, cell_area, 1.0)
     x[cut] = geometry.centroid(lit[cut])
-    seen, straddles = clip_to_front(h.vertices[source], h.vertices[receiver, 0],
-                                    h.normal[receiver])
-    return x.reshape(L, m, 3), w.reshape(L, m), lit, seen, straddles
+    return x.reshape(L, m, 3), w.reshape(L, m), lit
 
 
 def check_finite_links(links):
