@@ -263,7 +263,8 @@ def _cell_factors(h, receiver, source, seen, straddles, quadrature_level, m):
     the lights 0.1 m below the ceiling, at 16 points per link within 2%.
     """
     level = quadrature_level + TOLERANCES.factor_level
-    x, w, _ = _lit_cells(h, receiver, source, level)
+    # the finer lit cells are not kept: at 16 cells a link they are the largest array here
+    x, w = _lit_cells(h, receiver, source, level)[:2]
     F = np.where(w > 0, point_factors(x, h.normal[receiver], seen, straddles), 0.0)
     # the finer cells of each cell are consecutive (geometry.quadrature)
     w, F = w.reshape(len(w), m, -1), F.reshape(len(w), m, -1)
