@@ -279,6 +279,12 @@ class SolverConfig:
         lowers every gathered sensor measured a little (the sculpture's,
         0.27% low, to 0.62%): the corners it darkens had hidden part of the
         solution's low bias (docs/design.md section 13 item 8).
+    near_rays : int
+        With ``corner_gather``, cosine rays from each near hit's point into
+        the leaves' reflected radiosity, for the light the hit point reflects
+        (a second level of the gather, ``sensors.gathered_at``); 0 takes the
+        hit leaf's mean for it. The cube's block spread at 4: 2.03, 2.04,
+        2.14x -> 1.72, 1.72, 1.82x (seeds 0-2), 8 and 16 rays no better.
     subpixels : int
         A camera's pixels (a path's frames' too) are each seen through a
         jittered subpixels x subpixels grid of rays, for its importance S and
@@ -353,6 +359,7 @@ class SolverConfig:
     gather_rays: int = 4
     indirect_rays: int = 16
     corner_gather: bool = False
+    near_rays: int = 4
     subpixels: int = 2
     object_points: int = 4096
     path_points: int = 2048
@@ -415,7 +422,7 @@ _CHECKS = {
     "grey_channels": _one_of((True, False)), "clusters": _one_of((True, False), optional=True),
     "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
     "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
-    "corner_gather": _one_of((True, False)), "path_points": _whole(2), "hover": _real(0, False),
+    "corner_gather": _one_of((True, False)), "near_rays": _whole(0), "path_points": _whole(2), "hover": _real(0, False),
     "seen_share": _real(0, False, optional=True),
 }
 

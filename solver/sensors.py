@@ -403,9 +403,10 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     light the leaves reflect by rays into them (``final_gather.indirect_at``,
     then ``smooth``, when given), unless ``config.indirect_rays`` is 0. With
     ``config.corner_gather``, a ray that lands near its origin on the scale of
-    the leaf it hits takes the leaf's radiosity with its direct part gathered
-    at the hit point over the emitters' links (as at the points themselves),
-    not the leaf's mean.
+    the leaf it hits takes the radiosity of its hit point, not the leaf's
+    mean: the direct part gathered there over the emitters' links (as at the
+    points themselves), the reflected part by ``config.near_rays`` rays into
+    the leaves (the leaf's mean with none).
 
     Parameters
     ----------
@@ -435,13 +436,18 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     # each point once over the links, and once more by rays for the reflected light
     stages = 2 if config.indirect_rays else 1
 
-    bounced = T.irradiance(B - E) if config.corner_gather and config.indirect_rays else None
+    bounced = (T.irradiance(B - E) if config.corner_gather and config.indirect_rays
+               and not config.near_rays else None)
 
     def near(hit, y):
-        # the direct light at the hit points; the light they reflect, the leaf's mean
+        # the direct light at the hit points; the light they reflect by a few rays of
+        # their own (a corner's strip sees the dark strip across it), or the leaf's mean
         at = np.searchsorted(T.leaves, hit)
+        reflected = (indirect_at(h, state.tris, state.occluders, B - E, T.leaves, y,
+                                 h.normal[hit], rng, config.near_rays)[0]
+                     if config.near_rays else bounced[at])
         return T.rho[at] * (gather_at(h, state.links, T, E, hit, y, state.occluders, rng,
-                                      config.gather_rays, cluster_points=True) + bounced[at])
+                                      config.gather_rays, cluster_points=True) + reflected)
     with progress_bar(config.progress, stages * len(x), "final gather", "point") as bar:
         H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
                       state.occluders, rng, config.gather_rays,
