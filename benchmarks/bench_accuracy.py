@@ -46,7 +46,7 @@ sys.path.insert(0, str(ROOT))
 
 from hradviz.reference import around, emitter_pixels, pixel_error, traced_reference  # noqa: E402
 from solver import load_scene, solve  # noqa: E402
-from solver.config import DEFAULT_TOL  # noqa: E402
+from solver.config import DEFAULT_TOL, SolverConfig  # noqa: E402
 from solver.path_tracing import trace_sensor  # noqa: E402
 from solver.solution import write_atomically  # noqa: E402
 
@@ -71,8 +71,9 @@ def parse(argv):
     parser.add_argument("--pixels", action="store_true",
                         help="the Cornell camera's per-pixel RMSE against a traced image")
     parser.add_argument("--pixel-paths", type=int, default=1024)
-    parser.add_argument("--corner-gather", action="store_true",
-                        help="SolverConfig.corner_gather (default: off)")
+    parser.add_argument("--corner-gather", action=argparse.BooleanOptionalAction,
+                        default=SolverConfig.corner_gather,
+                        help="SolverConfig.corner_gather (default: the solver's, on)")
     parser.add_argument("--references-only", action="store_true",
                         help="trace the missing references and stop")
     parser.add_argument("--json", type=Path, help="write the rows here too")
@@ -91,7 +92,7 @@ def sensor_value(sensor):
     return np.array(sensor.get("gathered", sensor.get("frames_mean", sensor["direct"])))
 
 
-def run(scene, source, method, tol, seed, corner_gather=False):
+def run(scene, source, method, tol, seed, corner_gather=SolverConfig.corner_gather):
     """One solve for one source: (Solution, seconds)."""
     start = time.perf_counter()
     solution = solve(scene, method=method, tol=tol, seed=seed, importance=(source.name,),

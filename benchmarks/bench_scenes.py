@@ -37,7 +37,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_solver import header, solve_fresh, table  # noqa: E402
 
-from solver.config import DEFAULT_TOL  # noqa: E402
+from solver.config import DEFAULT_TOL, SolverConfig  # noqa: E402
 
 MGF = Path(__file__).resolve().parents[2] / "shared" / "scenes" / "mgf"
 # eye, look-at point (up +z, 45 degrees vertical, 16:9) from ../shared/scenes/mgf/README.md;
@@ -180,7 +180,8 @@ def run_scene(name, **settings):
     return solve_fresh(view_spec(name), method="importance", **settings)
 
 
-def scaling(names, references=None, tol=None, seed=0, seen_share=None, corner_gather=False):
+def scaling(names, references=None, tol=None, seed=0, seen_share=None,
+            corner_gather=SolverConfig.corner_gather):
     """The table and the log-log fits of time and links against input faces."""
     rows, runs = [], {}
     for name in names:
@@ -200,7 +201,7 @@ def scaling(names, references=None, tol=None, seed=0, seen_share=None, corner_ga
              f"importance at tol {tol or DEFAULT_TOL['importance']:g}"
              f"{'' if tol else ' (the default)'}, seed {seed}"
              f"{'' if seen_share is None else f', seen_share {seen_share:g}'}"
-             f"{', corner_gather' if corner_gather else ''}, each solve in a fresh process "
+             f"{'' if corner_gather else ', no corner_gather'}, each solve in a fresh process "
              "(wall includes loading and preparing the scene's faces).", "",
              table(["scene", "input faces", "roots", "links", "leaves", "rays", "passes",
                     "wall s", "peak MB (VmHWM)", "bytes/link", "sensor <S,B>",
@@ -309,8 +310,9 @@ def main(argv=None):
                         help="the solver's seed, or comma-separated seeds: a table for each")
     parser.add_argument("--seen-share", type=float, default=None,
                         help="SolverConfig.seen_share (default: the solver's, off)")
-    parser.add_argument("--corner-gather", action="store_true",
-                        help="SolverConfig.corner_gather (default: off)")
+    parser.add_argument("--corner-gather", action=argparse.BooleanOptionalAction,
+                        default=SolverConfig.corner_gather,
+                        help="SolverConfig.corner_gather (default: the solver's, on)")
     parser.add_argument("--plot", metavar="PNG", help="draw time and links against faces")
     parser.add_argument("--make-references", metavar="DIR",
                         help="path-trace the references into DIR and stop")

@@ -269,16 +269,16 @@ class SolverConfig:
     corner_gather : bool
         Gather corners at their own scale: an indirect ray of the final gather
         that lands nearer than ``Tolerances.near_hit`` times its hit leaf's
-        side takes the direct light at its hit point, not the leaf's mean, and
-        the reflected light is smoothed over no more than
+        side takes the radiosity of its hit point, its direct light gathered
+        there and the light it reflects by ``near_rays`` rays of its own, not
+        the leaf's mean, and the reflected light is smoothed over no more than
         ``Tolerances.gather_reach`` times its rays' harmonic mean distance
-        (``final_gather.indirect_at``, ``smooth_over_surfaces``). Off by
-        default: it takes the MGF cube's block spread from 2.46-2.49x to
-        1.87-2.24x the tracers' (seeds 0-2) and the Cornell camera's per-pixel
-        RMSE from 2.03 to 1.98 times the 1024-path image's noise floor, but
-        lowers every gathered sensor measured a little (the sculpture's,
-        0.27% low, to 0.62%): the corners it darkens had hidden part of the
-        solution's low bias (docs/design.md section 13 item 8).
+        (``sensors.gathered_at``, ``final_gather.indirect_at``,
+        ``smooth_over_surfaces``). On by default: the MGF cube's block spread
+        2.65, 2.58, 2.83x -> 1.76, 1.67, 1.89x the tracers' (seeds 0-2), the
+        Cornell camera 0.17% -> 0.01% off, every other sensor measured a little
+        lower (the sculpture's, 0.21% off, 0.78%; docs/design.md section 13
+        item 8).
     near_rays : int
         With ``corner_gather``, cosine rays from each near hit's point into
         the leaves' reflected radiosity, for the light the hit point reflects
@@ -358,7 +358,7 @@ class SolverConfig:
     final_gather: bool = True
     gather_rays: int = 4
     indirect_rays: int = 16
-    corner_gather: bool = False
+    corner_gather: bool = True
     near_rays: int = 4
     subpixels: int = 2
     object_points: int = 4096

@@ -14,6 +14,7 @@ from solver.form_factors import point_to_polygon
 from solver.hierarchy import roots_from_scene
 from solver.path_tracing import trace_sensor
 from solver.scene import Camera, ObjectImportance, Scene
+from solver.sensors import gathered_at
 from solver.visibility import Occluders
 
 # The gathered sensor must land within this many standard errors of the path
@@ -168,6 +169,48 @@ def test_rays_nearer_than_near_hit_sides_take_the_hit_points_value(near_hit, mon
     assert_allclose(y[:, 2], height, rtol=1e-6)  # handed the hit points themselves
     assert (np.linalg.norm(y, axis=1) < D * (1 + 1e-6)).all()
 
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_near_hits_reflect_the_light_their_own_rays_find(seed):
+    # a 1 m patch that alone reflects (radiosity 1) under a wide ceiling 0.5 m above it,
+    # one leaf each: every ray from the patch's centre lands on the ceiling nearer than
+    # the ceiling's side, and with near_rays the hit point reflects rho F(y -> patch),
+    # its own point factor to the patch (above the centre about 0.5); the ceiling leaf's
+    # mean irradiance is the patch's light spread over 40,000 m^2
+    a, half = 0.5, 100.0
+    patch = np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]], float)
+    ceiling = np.array([[-half, -half, a], [-half, half, a], [half, half, a],
+                        [half, -half, a]], float)
+    light = np.array([[0, 0, 10], [1, 0, 10], [1, 1, 10], [0, 1, 10]], float)  # faces away
+    cam = camera([0.0, -2.0, 0.25], [0.0, 0.0, 0.0], (4, 4))
+    scene = Scene("patch", (make_surface("light", [light], 0.0, 1.0),
+                            make_surface("patch", [patch], 0.5),
+                            make_surface("ceiling", [ceiling], 0.5)), importance=(cam,))
+    solution = solve(scene, method="hr", tol=1e9, seed=seed, corner_gather=True, near_rays=64,
+                     indirect_rays=256)
+    state, T, h = solution.state, solution.transport, solution.state.h
+    leaf = T.leaves[h.surface[T.leaves] == 1]
+    B = np.where(h.surface[T.leaves] == 1, 1.0, 0.0)[:, None]
+    # the expected irradiance: the mean of rho F(y -> patch) over cosine directions
+    # from the centre, y where each meets the ceiling (200,000 stratified directions)
+    u, v = (np.arange(200_000) + 0.5) / 200_000, np.random.default_rng(seed).random(200_000)
+    d = np.stack([np.sqrt(u) * np.cos(2 * np.pi * v), np.sqrt(u) * np.sin(2 * np.pi * v),
+                  np.sqrt(1 - u)], axis=1)
+    y = d * (a / d[:, 2:])
+    y = y[(np.abs(y[:, :2]) < half).all(axis=1)]
+    F = point_to_polygon(y[:, None], np.tile([0.0, 0.0, -1.0], (len(y), 1)),
+                         np.repeat(patch[None], len(y), axis=0))[:, 0]
+    expected = 0.5 * F.sum() / len(u)
+
+    def gathered(rays):
+        state.config = replace(state.config, near_rays=rays)
+        x = np.zeros((1, 3))
+        return gathered_at(state, T, B, leaf, x, np.random.default_rng(seed))[0, 0] * np.pi / 0.5
+    # 64 rays from each of 256 hit points, each reaching the patch with a chance of about
+    # 0.3: a binomial standard error of 1.2% of the mean, 4% is over three of them
+    assert_allclose(gathered(64), expected, rtol=0.04)
+    assert gathered(0) < 0.01 * expected, "the ceiling leaf's mean hardly sees the patch"
 
 
 def wall_foot(cam):
