@@ -406,7 +406,7 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     the leaf it hits takes the radiosity of its hit point, not the leaf's
     mean: the direct part gathered there over the emitters' links (as at the
     points themselves), the reflected part by ``config.near_rays`` rays into
-    the leaves (the leaf's mean with none).
+    the leaves (``_near_hits``).
 
     Parameters
     ----------
@@ -436,18 +436,8 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     # each point once over the links, and once more by rays for the reflected light
     stages = 2 if config.indirect_rays else 1
 
-    bounced = (T.irradiance(B - E) if config.corner_gather and config.indirect_rays
-               and not config.near_rays else None)
-
-    def near(hit, y):
-        # the direct light at the hit points; the light they reflect by a few rays of
-        # their own (a corner's strip sees the dark strip across it), or the leaf's mean
-        at = np.searchsorted(T.leaves, hit)
-        reflected = (indirect_at(h, state.tris, state.occluders, B - E, T.leaves, y,
-                                 h.normal[hit], rng, config.near_rays)[0]
-                     if config.near_rays else bounced[at])
-        return T.rho[at] * (gather_at(h, state.links, T, E, hit, y, state.occluders, rng,
-                                      config.gather_rays, cluster_points=True) + reflected)
+    near = (_near_hits(state, T, B, E, rng) if config.corner_gather and config.indirect_rays
+            else None)
     with progress_bar(config.progress, stages * len(x), "final gather", "point") as bar:
         H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
                       state.occluders, rng, config.gather_rays,
@@ -455,10 +445,37 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
         if config.indirect_rays:
             reflected, distance = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
                                               x, h.normal[leaf], rng, config.indirect_rays,
-                                              near if config.corner_gather else None,
-                                              progress=bar.update)
+                                              near, progress=bar.update)
             H += reflected if smooth is None else smooth(reflected, distance)
     return (E[row] + T.rho[row] * H) / np.pi
+
+
+def _near_hits(state, T, B, E, rng):
+    """``near(leaf, y)`` of ``final_gather.indirect_at``: the reflected radiosity at the
+    points its rays hit near their start, a gather level of their own.
+
+    At each hit point y (m, 3) m on leaves ``leaf`` (m,) int64, the direct part is
+    gathered over the emitters' links; the reflected part by ``config.near_rays`` rays
+    from y into the leaves, whose own near hits take their direct light at their points
+    and the leaf's mean for the rest (with no ``near_rays``, y takes that). A near hit's
+    rays land near again: the strip of a wall under a ceiling sees the strip of the
+    ceiling beside it, as dark as itself (the MGF cube's block spread at seeds 0-2 with
+    the leaves' means there 2.03, 2.04, 2.14x, one level of rays 1.76, 1.67, 1.89x, its
+    near hits' direct light too 1.67, 1.62, 1.68x). Returns (m, c) float64, W/m^2.
+    """
+    config, h = state.config, state.h
+    mean = T.irradiance(B - E)
+
+    def level(rays):
+        def near(hit, y):
+            at = np.searchsorted(T.leaves, hit)
+            reflected = (indirect_at(h, state.tris, state.occluders, B - E, T.leaves, y,
+                                     h.normal[hit], rng, rays, level(0))[0]
+                         if rays else mean[at])
+            return T.rho[at] * (gather_at(h, state.links, T, E, hit, y, state.occluders, rng,
+                                          config.gather_rays, cluster_points=True) + reflected)
+        return near
+    return level(config.near_rays)
 
 
 def on_pixels(hits, H, shape, surface, normal, stride=1, reach=None):

@@ -172,12 +172,18 @@ def test_rays_nearer_than_near_hit_sides_take_the_hit_points_value(near_hit, mon
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-def test_near_hits_reflect_the_light_their_own_rays_find(seed):
+def test_near_hits_reflect_the_light_their_own_rays_find(seed, monkeypatch):
     # a 1 m patch that alone reflects (radiosity 1) under a wide ceiling 0.5 m above it,
-    # one leaf each: every ray from the patch's centre lands on the ceiling nearer than
-    # the ceiling's side, and with near_rays the hit point reflects rho F(y -> patch),
-    # its own point factor to the patch (above the centre about 0.5); the ceiling leaf's
-    # mean irradiance is the patch's light spread over 40,000 m^2
+    # one leaf each: at near_hit 0.4 every ray from the patch's centre lands on the
+    # ceiling nearer than 0.4 of its side (all but those within 0.4 degrees of the
+    # horizon), and none of the hit points' rays on the patch (0.5 m away, its side 1 m);
+    # with near_rays the hit point reflects rho F(y -> patch), its own point factor to
+    # the patch (above the centre about 0.5); the ceiling leaf's mean irradiance is the
+    # patch's light spread over 40,000 m^2
+    from solver import final_gather
+
+    monkeypatch.setattr(final_gather, "TOLERANCES",
+                        replace(final_gather.TOLERANCES, near_hit=0.4))
     a, half = 0.5, 100.0
     patch = np.array([[-0.5, -0.5, 0], [0.5, -0.5, 0], [0.5, 0.5, 0], [-0.5, 0.5, 0]], float)
     ceiling = np.array([[-half, -half, a], [-half, half, a], [half, half, a],
