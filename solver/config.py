@@ -106,10 +106,10 @@ class Tolerances:
     near_hit : float
         With ``SolverConfig.corner_gather``, an indirect ray of the final
         gather that hits a leaf nearer than this many times the leaf's side
-        (the square root of its area) takes the leaf's radiosity with its
-        direct part gathered at the hit point, not the leaf's mean
-        (``final_gather.indirect_at``): near a corner a point sees a small
-        part of the leaf across it, whose direct light is not its mean.
+        (the square root of its area) takes the radiosity of its hit point,
+        not the leaf's mean (``final_gather.indirect_at``,
+        ``sensors._near_hits``): near a corner a point sees a small part of
+        the leaf across it, whose light is not its mean.
     edge_cells : int
         Most cells per side of a pixel an edge crosses (``final_gather.edge_cells``),
         whose stratified rays measure each surface's share of it in the gathered
@@ -275,16 +275,18 @@ class SolverConfig:
         ``Tolerances.gather_reach`` times its rays' harmonic mean distance
         (``sensors.gathered_at``, ``final_gather.indirect_at``,
         ``smooth_over_surfaces``). On by default: the MGF cube's block spread
-        2.65, 2.58, 2.83x -> 1.76, 1.67, 1.89x the tracers' (seeds 0-2), the
-        Cornell camera 0.17% -> 0.01% off, every other sensor measured a little
-        lower (the sculpture's, 0.21% off, 0.78%; docs/design.md section 13
-        item 8).
+        2.65, 2.58, 2.83x -> 1.67, 1.62, 1.68x the tracers' (seeds 0-2), the
+        Cornell camera +0.17% -> -0.03% off and its per-pixel RMSE 1.75 -> 1.58
+        times the 1024-path image's noise floor; the other data/ sensors move
+        down (the sculpture +0.21% -> -0.79%), where the leaf means' excess at
+        the near hits had hidden a deficit (docs/design.md section 13 item 8).
     near_rays : int
         With ``corner_gather``, cosine rays from each near hit's point into
         the leaves' reflected radiosity, for the light the hit point reflects
-        (a second level of the gather, ``sensors.gathered_at``); 0 takes the
+        (a second level of the gather, ``sensors._near_hits``); 0 takes the
         hit leaf's mean for it. The cube's block spread at 4: 2.03, 2.04,
-        2.14x -> 1.72, 1.72, 1.82x (seeds 0-2), 8 and 16 rays no better.
+        2.14x -> 1.67, 1.62, 1.68x (seeds 0-2); 8 and 16 were no better
+        with one level of near hits.
     subpixels : int
         A camera's pixels (a path's frames' too) are each seen through a
         jittered subpixels x subpixels grid of rays, for its importance S and
