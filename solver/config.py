@@ -424,7 +424,8 @@ _CHECKS = {
     "grey_channels": _one_of((True, False)), "clusters": _one_of((True, False), optional=True),
     "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
     "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
-    "corner_gather": _one_of((True, False)), "near_rays": _whole(0), "path_points": _whole(2), "hover": _real(0, False),
+    "corner_gather": _one_of((True, False)), "near_rays": _whole(0), "path_points": _whole(2),
+    "hover": _real(0, False),
     "seen_share": _real(0, False, optional=True),
 }
 

@@ -451,17 +451,32 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
 
 
 def _near_hits(state, T, B, E, rng):
-    """``near(leaf, y)`` of ``final_gather.indirect_at``: the reflected radiosity at the
-    points its rays hit near their start, a gather level of their own.
+    """The ``near`` of ``final_gather.indirect_at``: the reflected radiosity at the points
+    its rays hit near their start, gathered as a level of its own.
 
-    At each hit point y (m, 3) m on leaves ``leaf`` (m,) int64, the direct part is
-    gathered over the emitters' links; the reflected part by ``config.near_rays`` rays
-    from y into the leaves, whose own near hits take their direct light at their points
-    and the leaf's mean for the rest (with no ``near_rays``, y takes that). A near hit's
-    rays land near again: the strip of a wall under a ceiling sees the strip of the
-    ceiling beside it, as dark as itself (the MGF cube's block spread at seeds 0-2 with
-    the leaves' means there 2.03, 2.04, 2.14x, one level of rays 1.76, 1.67, 1.89x, its
-    near hits' direct light too 1.67, 1.62, 1.68x). Returns (m, c) float64, W/m^2.
+    At each hit point the direct part is gathered over the emitters' links; the
+    reflected part by ``config.near_rays`` rays from it into the leaves, whose own near
+    hits take their direct light at their points and the leaf's mean for the rest (with
+    no ``near_rays`` the hit point takes that). A near hit's rays land near again: the
+    strip of a wall under a ceiling sees the strip of the ceiling beside it, as dark as
+    itself (the MGF cube's block spread at seeds 0-2 with the leaves' means there 2.03,
+    2.04, 2.14x, one level of rays 1.76, 1.67, 1.89x, its near hits' direct light too
+    1.67, 1.62, 1.68x).
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+    B, E : (n_l, c) float64, W/m^2
+        Radiosity and emission of the leaves ``T.leaves``.
+    rng : numpy.random.Generator
+        The final gather's stream.
+
+    Returns
+    -------
+    callable
+        ``near(leaf, y)``: leaves (m,) int64 and points on them (m, 3) float64, m, to
+        the reflected radiosity there, (m, c) float64, W/m^2.
     """
     config, h = state.config, state.h
     mean = T.irradiance(B - E)
