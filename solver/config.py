@@ -106,10 +106,10 @@ class Tolerances:
     near_hit : float
         With ``SolverConfig.corner_gather``, an indirect ray of the final
         gather that hits a leaf nearer than this many times the leaf's side
-        (the square root of its area) takes the leaf's radiosity with its
-        direct part gathered at the hit point, not the leaf's mean
-        (``final_gather.indirect_at``): near a corner a point sees a small
-        part of the leaf across it, whose direct light is not its mean.
+        (the square root of its area) takes the radiosity of its hit point,
+        not the leaf's mean (``final_gather.indirect_at``,
+        ``sensors._near_hits``): near a corner a point sees a small part of
+        the leaf across it, whose light is not its mean.
     edge_cells : int
         Most cells per side of a pixel an edge crosses (``final_gather.edge_cells``),
         whose stratified rays measure each surface's share of it in the gathered
@@ -269,16 +269,24 @@ class SolverConfig:
     corner_gather : bool
         Gather corners at their own scale: an indirect ray of the final gather
         that lands nearer than ``Tolerances.near_hit`` times its hit leaf's
-        side takes the direct light at its hit point, not the leaf's mean, and
-        the reflected light is smoothed over no more than
+        side takes the radiosity of its hit point, its direct light gathered
+        there and the light it reflects by ``near_rays`` rays of its own, not
+        the leaf's mean, and the reflected light is smoothed over no more than
         ``Tolerances.gather_reach`` times its rays' harmonic mean distance
-        (``final_gather.indirect_at``, ``smooth_over_surfaces``). Off by
-        default: it takes the MGF cube's block spread from 2.46-2.49x to
-        1.87-2.24x the tracers' (seeds 0-2) and the Cornell camera's per-pixel
-        RMSE from 2.03 to 1.98 times the 1024-path image's noise floor, but
-        lowers every gathered sensor measured a little (the sculpture's,
-        0.27% low, to 0.62%): the corners it darkens had hidden part of the
-        solution's low bias (docs/design.md section 13 item 8).
+        (``sensors.gathered_at``, ``final_gather.indirect_at``,
+        ``smooth_over_surfaces``). On by default: the MGF cube's block spread
+        2.65, 2.58, 2.83x -> 1.67, 1.62, 1.68x the tracers' (seeds 0-2), the
+        Cornell camera +0.17% -> -0.03% off and its per-pixel RMSE 1.75 -> 1.58
+        times the 1024-path image's noise floor; the other data/ sensors move
+        down (the sculpture +0.21% -> -0.79%), where the leaf means' excess at
+        the near hits had hidden a deficit (docs/design.md section 13 item 8).
+    near_rays : int
+        With ``corner_gather``, cosine rays from each near hit's point into
+        the leaves' reflected radiosity, for the light the hit point reflects
+        (a second level of the gather, ``sensors._near_hits``); 0 takes the
+        hit leaf's mean for it. The cube's block spread at 4: 2.03, 2.04,
+        2.14x -> 1.67, 1.62, 1.68x (seeds 0-2); 8 and 16 were no better
+        with one level of near hits.
     subpixels : int
         A camera's pixels (a path's frames' too) are each seen through a
         jittered subpixels x subpixels grid of rays, for its importance S and
@@ -358,7 +366,8 @@ class SolverConfig:
     final_gather: bool = True
     gather_rays: int = 4
     indirect_rays: int = 16
-    corner_gather: bool = False
+    corner_gather: bool = True
+    near_rays: int = 4
     subpixels: int = 2
     object_points: int = 4096
     path_points: int = 2048
@@ -422,8 +431,9 @@ _CHECKS = {
     "grey_channels": _one_of((True, False)), "clusters": _one_of((True, False), optional=True),
     "cluster_roots": _whole(0), "cluster_small": _real(0, False), "cluster_points": _whole(1),
     "final_gather": _one_of((True, False)), "gather_rays": _whole(0), "indirect_rays": _whole(0),
-    "corner_gather": _one_of((True, False)), "path_points": _whole(2), "hover": _real(0, False),
-    "seen_share": _real(0, False, optional=True), "seen_response": _one_of((True, False)),
+    "corner_gather": _one_of((True, False)), "near_rays": _whole(0), "path_points": _whole(2),
+    "hover": _real(0, False), "seen_share": _real(0, False, optional=True),
+    "seen_response": _one_of((True, False)),
 }
 
 

@@ -404,9 +404,10 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     light the leaves reflect by rays into them (``final_gather.indirect_at``,
     then ``smooth``, when given), unless ``config.indirect_rays`` is 0. With
     ``config.corner_gather``, a ray that lands near its origin on the scale of
-    the leaf it hits takes the leaf's radiosity with its direct part gathered
-    at the hit point over the emitters' links (as at the points themselves),
-    not the leaf's mean.
+    the leaf it hits takes the radiosity of its hit point, not the leaf's
+    mean: the direct part gathered there over the emitters' links (as at the
+    points themselves), the reflected part by ``config.near_rays`` rays into
+    the leaves (``_near_hits``).
 
     Parameters
     ----------
@@ -436,13 +437,8 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
     # each point once over the links, and once more by rays for the reflected light
     stages = 2 if config.indirect_rays else 1
 
-    bounced = T.irradiance(B - E) if config.corner_gather and config.indirect_rays else None
-
-    def near(hit, y):
-        # the direct light at the hit points; the light they reflect, the leaf's mean
-        at = np.searchsorted(T.leaves, hit)
-        return T.rho[at] * (gather_at(h, state.links, T, E, hit, y, state.occluders, rng,
-                                      config.gather_rays, cluster_points=True) + bounced[at])
+    near = (_near_hits(state, T, B, E, rng) if config.corner_gather and config.indirect_rays
+            else None)
     with progress_bar(config.progress, stages * len(x), "final gather", "point") as bar:
         H = gather_at(h, state.links, T, E if config.indirect_rays else B, leaf, x,
                       state.occluders, rng, config.gather_rays,
@@ -450,10 +446,52 @@ def gathered_at(state, T, B, leaf, x, rng, smooth=None):
         if config.indirect_rays:
             reflected, distance = indirect_at(h, state.tris, state.occluders, B - E, T.leaves,
                                               x, h.normal[leaf], rng, config.indirect_rays,
-                                              near if config.corner_gather else None,
-                                              progress=bar.update)
+                                              near, progress=bar.update)
             H += reflected if smooth is None else smooth(reflected, distance)
     return (E[row] + T.rho[row] * H) / np.pi
+
+
+def _near_hits(state, T, B, E, rng):
+    """The ``near`` of ``final_gather.indirect_at``: the reflected radiosity at the points
+    its rays hit near their start, gathered as a level of its own.
+
+    At each hit point the direct part is gathered over the emitters' links; the
+    reflected part by ``config.near_rays`` rays from it into the leaves, whose own near
+    hits take their direct light at their points and the leaf's mean for the rest (with
+    no ``near_rays`` the hit point takes that). A near hit's rays land near again: the
+    strip of a wall under a ceiling sees the strip of the ceiling beside it, as dark as
+    itself (the MGF cube's block spread at seeds 0-2 with the leaves' means there 2.03,
+    2.04, 2.14x, one level of rays 1.76, 1.67, 1.89x, its near hits' direct light too
+    1.67, 1.62, 1.68x).
+
+    Parameters
+    ----------
+    state : SolverState
+    T : Transport
+    B, E : (n_l, c) float64, W/m^2
+        Radiosity and emission of the leaves ``T.leaves``.
+    rng : numpy.random.Generator
+        The final gather's stream.
+
+    Returns
+    -------
+    callable
+        ``near(leaf, y)``: leaves (m,) int64 and points on them (m, 3) float64, m, to
+        the reflected radiosity there, (m, c) float64, W/m^2.
+    """
+    config, h = state.config, state.h
+    mean = T.irradiance(B - E)
+
+    def level(rays):
+        def near(hit, y):
+            at = np.searchsorted(T.leaves, hit)
+            reflected = (indirect_at(h, state.tris, state.occluders, B - E, T.leaves, y,
+                                     h.normal[hit], rng, rays, level(0))[0]
+                         if rays else mean[at])
+            return T.rho[at] * (gather_at(h, state.links, T, E, hit, y, state.occluders, rng,
+                                          config.gather_rays, cluster_points=True) + reflected)
+        return near
+    return level(config.near_rays)
 
 
 def on_pixels(hits, H, shape, surface, normal, stride=1, reach=None):
