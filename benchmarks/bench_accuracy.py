@@ -73,7 +73,7 @@ def parse(argv):
     parser.add_argument("--pixel-paths", type=int, default=1024)
     parser.add_argument("--corner-gather", action=argparse.BooleanOptionalAction,
                         default=SolverConfig.corner_gather,
-                        help="SolverConfig.corner_gather (default: the solver's, on)")
+                        help="SolverConfig.corner_gather (default: the solver's, off)")
     parser.add_argument("--references-only", action="store_true",
                         help="trace the missing references and stop")
     parser.add_argument("--json", type=Path, help="write the rows here too")

@@ -313,7 +313,7 @@ def main(argv=None):
                         help="SolverConfig.seen_share (default: the solver's, off)")
     parser.add_argument("--corner-gather", action=argparse.BooleanOptionalAction,
                         default=SolverConfig.corner_gather,
-                        help="SolverConfig.corner_gather (default: the solver's, on)")
+                        help="SolverConfig.corner_gather (default: the solver's, off)")
     parser.add_argument("--plot", metavar="PNG", help="draw time and links against faces")
     parser.add_argument("--make-references", metavar="DIR",
                         help="path-trace the references into DIR and stop")

@@ -274,12 +274,13 @@ class SolverConfig:
         the leaf's mean, and the reflected light is smoothed over no more than
         ``Tolerances.gather_reach`` times its rays' harmonic mean distance
         (``sensors.gathered_at``, ``final_gather.indirect_at``,
-        ``smooth_over_surfaces``). On by default: the MGF cube's block spread
-        2.65, 2.58, 2.83x -> 1.67, 1.62, 1.68x the tracers' (seeds 0-2), the
-        Cornell camera +0.17% -> -0.03% off and its per-pixel RMSE 1.75 -> 1.58
-        times the 1024-path image's noise floor; the other data/ sensors move
-        down (the sculpture +0.21% -> -0.79%), where the leaf means' excess at
-        the near hits had hidden a deficit (docs/design.md section 13 item 8).
+        ``smooth_over_surfaces``). Off by default: it takes the MGF cube's block
+        spread 2.65, 2.58, 2.83x -> 1.67, 1.62, 1.68x the tracers' (seeds 0-2)
+        and the Cornell camera's per-pixel RMSE 1.75 -> 1.58 times the
+        1024-path image's noise floor, but the other data/ sensors move down,
+        where the leaf means' excess at the near hits had hidden a deficit:
+        against references traced to 0.05%, the sculpture at a tenth of the
+        default tolerance 0.05% -> 0.71% off (docs/design.md section 13 item 8).
     near_rays : int
         With ``corner_gather``, cosine rays from each near hit's point into
         the leaves' reflected radiosity, for the light the hit point reflects
@@ -366,7 +367,7 @@ class SolverConfig:
     final_gather: bool = True
     gather_rays: int = 4
     indirect_rays: int = 16
-    corner_gather: bool = True
+    corner_gather: bool = False
     near_rays: int = 4
     subpixels: int = 2
     object_points: int = 4096

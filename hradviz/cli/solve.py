@@ -77,6 +77,9 @@ def add_parser(subparsers):
     parser.add_argument("--seen-share", type=positive(float, 0), default=None, metavar="S",
                         help="importance: also refine the leaves the sensor sees and the links "
                              "into them until the rest hold at most S of its <S,B> (default off)")
+    parser.add_argument("--corner-gather", action="store_true",
+                        help="final gather: near hits take the radiosity of their own point, "
+                             "not their leaf's mean (docs/design.md section 9; default off)")
     parser.add_argument("--seen-response", action="store_true",
                         help="report each camera's and volume's seen response in stats.json "
                              "(sensors NAME seen: <S,B> with each seen leaf's links gathered "
@@ -226,7 +229,7 @@ def run(args):
                      progress=not args.quiet, clusters=CLUSTERS[args.clusters],
                      final_gather=args.final_gather, gather_rays=args.gather_rays,
                      indirect_rays=args.indirect_rays, subpixels=args.subpixels,
-                     hover=args.hover, seen_share=args.seen_share,
+                     hover=args.hover, seen_share=args.seen_share, corner_gather=args.corner_gather,
                      seen_response=args.seen_response,
                      memory_budget_mb=args.memory_budget,
                      importance=None if args.importance is None else tuple(args.importance),

@@ -293,6 +293,19 @@ def test_seen_response_option_adds_the_seen_sensor(tmp_path, box_mgf, options, s
     assert ("seen" in stats["sensors"]["cli_camera"]) == seen
 
 
+def test_corner_gather_option_reaches_the_final_gather(tmp_path, box_mgf):
+    # off by default (docs/design.md section 13 item 8): the flag must change the gathered
+    # image, which takes the near hits' own radiosity only with it
+    images = []
+    for options in ((), ("--corner-gather",)):
+        out = tmp_path / f"out{len(options)}"
+        assert solve(str(box_mgf), out, "--method", "importance", "--eye", *EYE, "--target",
+                     *TARGET, "--resolution", "32", "18", *options, *QUICK) == 0
+        images.append(np.load(out / "image_cli_camera.npy"))
+    assert np.all(np.isfinite(images[1])) and images[1].min() >= 0
+    assert not np.array_equal(images[0], images[1])
+
+
 @pytest.mark.parametrize("options, gathered", [((), True), (("--no-final-gather",), False),
                                               (("--gather-rays", "0"), True),
                                               (("--indirect-rays", "0"), True)])
