@@ -218,7 +218,7 @@ def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays, near=None, progr
     for c in np.array_split(np.arange(len(x)), max(1, len(x) * rays // _RAY_CHUNK)):
         u = np.stack(spherical.stratified(len(c), 1, rays, rng)).reshape(2, -1)
         normal = np.repeat(n[c], rays, axis=0)
-        d = geometry.cosine_directions(rng, normal, u)
+        d = geometry.cosine_directions(rng, n[c], u, rays)
         origin = np.repeat(x[c], rays, axis=0)
         seen, _, y = trace_leaves(h, tris, occluders, origin + occluders.offset * normal, d)
         value = np.where((seen >= 0)[:, None], R[np.searchsorted(leaves, seen)], 0.0)

@@ -274,27 +274,34 @@ def distance_to_polygon(points, poly):
     return np.where(inside, np.abs(height), to_edge)
 
 
-def cosine_directions(rng, normal, u=None):
+def cosine_directions(rng, normal, u=None, rays=1):
     """Unit directions about normals with density cos / pi (Malley's method).
 
     Parameters
     ----------
     rng : numpy.random.Generator
     normal : (k, 3) float64
-        Unit normals.
-    u : (2, k) float64, optional
+        Unit normals, each the axis of ``rays`` consecutive directions.
+    u : (2, k rays) float64, optional
         The uniform numbers in [0, 1) to map (stratified ones, say); drawn
         from ``rng`` when omitted.
+    rays : int
+        Directions per normal: the tangent frame is made once per normal,
+        not once per direction (the final gather's 16-64 rays a point), with
+        the bits of a frame made for each of the normal's repeats.
 
     Returns
     -------
-    (k, 3) float64
+    (k rays, 3) float64
     """
-    u1, u2 = rng.random((2, len(normal))) if u is None else u
+    u1, u2 = rng.random((2, len(normal) * rays)) if u is None else u
     r, phi = np.sqrt(u1), 2 * np.pi * u2
     a = np.where(np.abs(normal[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
     s = cross(normal, a)
     s /= np.linalg.norm(s, axis=1, keepdims=True)
     b = cross(normal, s)
     z = np.sqrt(np.maximum(1 - u1, 0.0))
-    return (r * np.cos(phi))[:, None] * s + (r * np.sin(phi))[:, None] * b + z[:, None] * normal
+    shape = (len(normal), rays, 1)
+    d = ((r * np.cos(phi)).reshape(shape) * s[:, None] + (r * np.sin(phi)).reshape(shape)
+         * b[:, None] + z.reshape(shape) * normal[:, None])
+    return d.reshape(-1, 3)

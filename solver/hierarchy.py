@@ -8,6 +8,7 @@ may sit clusters (``solver.clusters``): rows with ``surface`` -1 whose
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.sparse as sp
@@ -217,6 +218,13 @@ class SceneTriangles:
     front: np.ndarray
     back: np.ndarray
 
+    @cached_property
+    def normal(self):
+        """(t, 3) float64, m^2: each triangle's unnormalised normal, made once: the rays of
+        a solve hit the few triangles of a scene millions of times (``seen_root``)."""
+        tri = self.triangles
+        return geometry.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+
     def seen_root(self, prim, directions):
         """The root whose side rays see on the triangles they hit.
 
@@ -233,9 +241,7 @@ class SceneTriangles:
             A ray against the triangle's normal sees its front; else the
             reversed copy, or -1 for the black back of a one-sided surface.
         """
-        tri = self.triangles[prim]
-        normal = geometry.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        front = np.einsum("ij,ij->i", directions, normal) < 0
+        front = np.einsum("ij,ij->i", directions, self.normal[prim]) < 0
         return np.where(front, self.front[prim], self.back[prim])
 
     def twins(self, n_roots):

@@ -239,7 +239,7 @@ def enclosed(h, tris, occluders, elements, rays, rng):
     start = geometry.random_points(h.vertices[elements], rays, rng,
                                    TOLERANCES.sample_shrink).reshape(-1, 3)
     normal = np.repeat(h.normal[elements], rays, axis=0)
-    direction = geometry.cosine_directions(rng, normal)
+    direction = geometry.cosine_directions(rng, h.normal[elements], rays=rays)
     prim, _ = occluders.first_hits(start + occluders.offset * normal, direction)
     reflects = prim >= 0
     reflects[reflects] = tris.seen_root(prim[reflects], direction[reflects]) >= 0
