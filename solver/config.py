@@ -37,8 +37,8 @@ class Tolerances:
         The same inside refinement passes, whose solutions only rank the
         links' errors (the solve after the last pass uses ``solve_rtol``).
     enclosure_rays : int
-        Cosine rays per leaf that decide whether its hemisphere is closed
-        (``visibility.enclosed``, ``Transport.normalise``).
+        Cosine rays per leaf that estimate the share of its hemisphere surfaces
+        fill (``visibility.covered``), its row's target in ``Transport.normalise``.
     shaft_test_size : int
         Largest roots x triangles for which ``visibility.unoccluded_roots`` looks
         for pairs of roots no occluder can come between (its memory is ~12

@@ -25,7 +25,7 @@ from .solution import Solution
 from .timing import PhaseTimer, peak_memory_mb, progress_bar
 from .transport import ClusterTransfer, Transport, solve_fixed_point
 from .views import gather_views, view_cameras
-from .visibility import Occluders, enclosed, unoccluded_roots
+from .visibility import Occluders, covered, unoccluded_roots
 
 @dataclass
 class Progress:
@@ -44,7 +44,7 @@ class SolverState:
     """What changes during a solve (the config does not).
 
     The scene and its geometry, the links and what each pass keeps for the
-    next (cluster transfers, enclosure, contacts, element values), the
+    next (cluster transfers, hemisphere cover, contacts, element values), the
     sensors (``sensors.Sensors``) and the counts (``Progress``).
     """
 
@@ -62,7 +62,7 @@ class SolverState:
     progress: Progress = field(default_factory=Progress)
     links: Links | None = None
     clusters: ClusterTransfer | None = None
-    enclosed_elements: np.ndarray | None = None
+    covered_elements: np.ndarray | None = None
     B_elements: np.ndarray | None = None
     I_elements: np.ndarray | None = None
     contacts: ContactSegments | None = None
@@ -85,17 +85,17 @@ def all_pairs(ids):
     return r[off], s[off]
 
 
-def leaf_enclosure(state):
-    """(n_l,) bool: ``visibility.enclosed`` of every leaf, cast once per element."""
-    h, known = state.h, state.enclosed_elements
-    known = np.full(len(h), -1, np.int8) if known is None else np.concatenate(
-        [known, np.full(len(h) - len(known), -1, np.int8)])
+def leaf_cover(state):
+    """(n_l,) float64: ``visibility.covered`` of every leaf, cast once per element."""
+    h, known = state.h, state.covered_elements
+    known = np.full(len(h), np.nan) if known is None else np.concatenate(
+        [known, np.full(len(h) - len(known), np.nan)])
     leaves = h.leaves
-    new = leaves[known[leaves] < 0]
-    known[new] = enclosed(h, state.tris, state.occluders, new, TOLERANCES.enclosure_rays,
-                          state.rng)
-    state.enclosed_elements = known
-    return known[leaves] == 1
+    new = leaves[np.isnan(known[leaves])]
+    known[new] = covered(h, state.tris, state.occluders, new, TOLERANCES.enclosure_rays,
+                         state.rng)
+    state.covered_elements = known
+    return known[leaves]
 
 
 def solve_radiosity(state, rtol=None):
@@ -115,7 +115,7 @@ def solve_radiosity(state, rtol=None):
     """
     h = state.h
     with state.timer("transport"):
-        T = Transport.build(h, state.links, state.rho, enclosed=leaf_enclosure(state),
+        T = Transport.build(h, state.links, state.rho, covered=leaf_cover(state),
                             previous=state.clusters, occluders=state.occluders, rng=state.rng,
                             E_surface=state.E)
     state.clusters = T.clusters

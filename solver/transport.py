@@ -58,6 +58,9 @@ class Transport:
         1 on the leaves that emit, whose links ``normalise`` leaves unscaled.
     tau_e : (n_l,) float64
         Scaling of each leaf's row of links from emitting leaves (at most 1).
+    covered : (n_l,) float64 or None
+        The share of each leaf's hemisphere surfaces fill, its row's target
+        (``normalise``); None where it was not given.
     """
 
     leaves: np.ndarray
@@ -70,9 +73,10 @@ class Transport:
     sigma: np.ndarray | None = None
     emits: np.ndarray | None = None
     tau_e: np.ndarray | None = None
+    covered: np.ndarray | None = None
 
     @classmethod
-    def build(cls, h, links, rho_surface, enclosed=None, normalise=True, previous=None,
+    def build(cls, h, links, rho_surface, covered=None, normalise=True, previous=None,
               occluders=None, rng=None, E_surface=None):
         """Operators for hierarchy ``h`` and its links.
 
@@ -82,9 +86,9 @@ class Transport:
         links : Links
         rho_surface : (s, c) float64
             Reflectance of each scene surface.
-        enclosed : (n_l,) bool, optional
-            Leaves whose whole hemisphere sees reflecting surfaces
-            (``visibility.enclosed``); see ``normalise``.
+        covered : (n_l,) float64, optional
+            The share of each leaf's hemisphere that fronts of surfaces fill
+            (``visibility.covered``); see ``normalise``.
         normalise : bool
             Scale rows and columns (``normalise``); False leaves the operator
             as the links give it.
@@ -105,7 +109,8 @@ class Transport:
                 ClusterTransfer.build(h, links.take(clustered), previous, occluders, rng))
         T.emits = np.zeros(len(leaves)) if E_surface is None else \
             (E_surface[h.surface[leaves]] > 0).any(axis=1).astype(float)
-        T.tau, T.sigma, T.tau_e = (T.normalise(enclosed) if normalise else
+        T.covered = covered
+        T.tau, T.sigma, T.tau_e = (T.normalise(covered) if normalise else
                                    (np.ones(len(leaves)), 1.0 - T.emits, np.ones(len(leaves))))
         return T
 
@@ -212,21 +217,24 @@ class Transport:
         clustered = c.Ws.T @ (c.F.reshape(shape) * (c.Wr.T @ W))
         return self.P @ ((self.K.T @ W + clustered) / self.area.reshape(shape))
 
-    def normalise(self, enclosed=None):
-        """Row and column scalings that make each leaf's form factors sum to its hemisphere.
+    def normalise(self, covered=None):
+        """Row and column scalings that make each leaf's form factors sum to what it sees.
 
-        A leaf whose hemisphere is closed (``enclosed``) sees a surface in
-        every direction: its form factors sum to 1 (the row sum property,
-        Cohen and Wallace 1993), and by reciprocity all the power it sends
-        lands somewhere (its column). Its links miss that by their errors:
-        the quadrature near a close source, Monte Carlo cluster factors, the
-        share of a cluster link a face is handed, a link held at an ancestor
-        split evenly over the leaves. Scaling rows keeps the relative weights
-        of a leaf's links and corrects their total, which a reflectance near
-        1 amplifies; a few alternating column sweeps then restore the power
-        balance. Any other leaf is only capped at 1: no leaf sees more than
-        its hemisphere (where undersampled visibility lets a leaf gather both
-        an occluder and what it hides, the excess goes). Every scaling is
+        The form factors of a leaf sum to the share of its hemisphere that
+        surfaces fill (the row sum property, Cohen and Wallace 1993: 1 for a
+        closed hemisphere), estimated by ``covered``'s rays, and by reciprocity
+        the same share of the power it sends lands somewhere (its column). Its
+        links miss that by their errors: the quadrature near a close source,
+        Monte Carlo cluster factors, the share of a cluster link a face is
+        handed, a link held at an ancestor split evenly over the leaves.
+        Scaling rows keeps the relative weights of a leaf's links and corrects
+        their total, which a reflectance near 1 amplifies; a few alternating
+        column sweeps then restore the power balance. A hemisphere that is
+        all but closed is scaled as a closed one: only scaling the leaves
+        whose every ray met a surface, and capping the others at 1, left the
+        classroom's leaves that see a crack by the door or the floor's edge or
+        the black back of a one-sided face (38% of its area) 2.8% short of
+        their rays' share (``docs/design.md`` section 13 item 13). Every scaling is
         bounded by ``TOLERANCES.max_scale``.
 
         The links from emitting leaves are left out of the scaling: refinement
@@ -237,13 +245,14 @@ class Transport:
         6%). A row is made up from its other links, its emitted part only
         capped at the row's target, unless it has no other links (a furnace,
         where every leaf emits). A leaf that does not reflect takes its
-        target from its column, the rows of the leaves it sends to: its own
-        row is never refined.
+        target from its column, the rows of the leaves it sends to (its own
+        row is never refined), capped at 1, or 1 if its hemisphere is closed.
 
         Parameters
         ----------
-        enclosed : (n_l,) bool, optional
-            None: cap every row at 1.
+        covered : (n_l,) float64, optional
+            The share of each leaf's hemisphere that surfaces fill
+            (``visibility.covered``). None: cap every row at 1.
 
         Returns
         -------
@@ -253,10 +262,11 @@ class Transport:
         """
         emitted = self._gather_emitted(self.emits)
         other = self._gather(1.0 - self.emits)
-        closed = np.zeros(len(other), bool) if enclosed is None else np.asarray(enclosed, bool)
-        share = np.where((self.rho > 0).any(axis=1), emitted + other,
-                         self._scatter(np.ones_like(other)))
-        target = np.where(closed, 1.0, np.minimum(share, 1.0))
+        reflects = (self.rho > 0).any(axis=1)
+        share = np.minimum(np.where(reflects, emitted + other,
+                                    self._scatter(np.ones_like(other))), 1.0)
+        target = share if covered is None else np.where(
+            reflects, covered, np.where(np.asarray(covered) >= 1.0, 1.0, share))
         tau_e = _ratio(np.where(other > 0, np.minimum(target, emitted), target), emitted, 0.0, 1.0)
         rest = target - tau_e * emitted
         tau = _ratio(rest, other, 0.0)

@@ -1,7 +1,7 @@
 """The one owner of the embree scene: float32 conversion, scale-aware offsets, batching.
 
-Also the ray queries built on it: whether an element's hemisphere is closed
-(``enclosed``) and which faces of a cluster see the other end of a link
+Also the ray queries built on it: how much of an element's hemisphere surfaces
+fill (``covered``) and which faces of a cluster see the other end of a link
 (``visible_weights``).
 """
 from __future__ import annotations
@@ -13,7 +13,7 @@ import numpy as np
 from embreex import rtcore_scene
 from embreex.mesh_construction import TriangleMesh
 
-from . import geometry
+from . import geometry, spherical
 from .budget import batches
 from .config import TOLERANCES
 from .hierarchy import find, ranks
@@ -213,12 +213,15 @@ class Occluders:
             return list(pool.map(query, parts))
 
 
-def enclosed(h, tris, occluders, elements, rays, rng):
-    """Whether surfaces a front of which reflects fill each element's whole hemisphere.
+def covered(h, tris, occluders, elements, rays, rng):
+    """The share of each element's hemisphere that fronts of surfaces fill.
 
-    Rays from random points of each element, cosine-distributed, must all
-    hit a front, or a side of a two-sided surface: not the sky, nor the
-    black back of a one-sided surface.
+    The share of rays from random points of each element, cosine-distributed
+    and stratified over the hemisphere, that hit a front, or a side of a
+    two-sided surface: not the sky, nor the black back of a one-sided
+    surface. It estimates, without bias, the sum of the element's form
+    factors to everything it can receive light from (1: a closed
+    hemisphere), which ``Transport.normalise`` scales its row to.
 
     Parameters
     ----------
@@ -234,16 +237,20 @@ def enclosed(h, tris, occluders, elements, rays, rng):
 
     Returns
     -------
-    (n,) bool
+    (n,) float64
+        In [0, 1], a multiple of 1 / ``rays``.
     """
     start = geometry.random_points(h.vertices[elements], rays, rng,
                                    TOLERANCES.sample_shrink).reshape(-1, 3)
     normal = np.repeat(h.normal[elements], rays, axis=0)
-    direction = geometry.cosine_directions(rng, normal)
+    # stratified: a leaf's share is a mean of 0s and 1s, whose noise the
+    # scaling would carry into its row
+    u = np.stack(spherical.stratified(len(elements), 1, rays, rng)).reshape(2, -1)
+    direction = geometry.cosine_directions(rng, normal, u)
     prim, _ = occluders.first_hits(start + occluders.offset * normal, direction)
-    reflects = prim >= 0
-    reflects[reflects] = tris.seen_root(prim[reflects], direction[reflects]) >= 0
-    return reflects.reshape(len(elements), rays).all(axis=1)
+    front = prim >= 0
+    front[front] = tris.seen_root(prim[front], direction[front]) >= 0
+    return front.reshape(len(elements), rays).mean(axis=1)
 
 
 def visible_weights(h, weights, ends, others, other_weights, occluders, rng, cells):

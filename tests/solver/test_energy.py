@@ -80,11 +80,11 @@ def test_links_from_the_light_are_not_scaled_with_the_rest_of_a_row(cornell):
     capped = T.tau_e < 1
     assert capped.mean() < 0.05, "the light's links rarely exceed a row"
     assert_allclose(T.irradiance(E)[~capped], raw[~capped], rtol=1e-12)
-    # the rest makes up each enclosed row: 1 to the rounding of the sweeps that
-    # balance the columns; a leaf that also sees the light's black back (the
-    # ceiling around it) or a gap at an edge is not enclosed and keeps its links'
+    # the rest makes up each row to the share of its hemisphere that its rays
+    # found filled (visibility.covered), to the rounding of the sweeps that
+    # balance the columns: 1 for most leaves, less for those that also see the
+    # light's black back (the ceiling around it) or a gap at an edge
     row = T.row_sums()
-    one = np.isclose(row, 1.0, rtol=1e-3)
-    assert (one | np.isclose(row, T.coverage(), rtol=1e-9)).all()
-    assert one.mean() > 0.9
+    assert_allclose(row, T.covered, rtol=1e-3)
+    assert (T.covered == 1).mean() > 0.9 and (T.covered < 1).any()
     assert (np.abs(T.tau - 1) > 1e-3).any(), "the rows were scaled"
