@@ -39,6 +39,13 @@ class Tolerances:
     enclosure_rays : int
         Cosine rays per leaf that estimate the share of its hemisphere surfaces
         fill (``visibility.covered``), its row's target in ``Transport.normalise``.
+    closed_share : float
+        Least share of a leaf's rays that meet a surface for ``Transport.normalise``
+        to scale its row to that share: a hemisphere all but closed (a crack,
+        a black back in view), where the links' errors are those of a closed
+        one. Below it the row's links stand (capped at 1): 64 rays' share of
+        a hemisphere half open has a standard error of 0.06, and a leaf in an
+        open scene sees few surfaces, whose links are accurate.
     shaft_test_size : int
         Largest roots x triangles for which ``visibility.unoccluded_roots`` looks
         for pairs of roots no occluder can come between (its memory is ~12
@@ -156,6 +163,7 @@ class Tolerances:
     solve_rtol: float = 1e-6
     pass_rtol: float = 1e-4
     enclosure_rays: int = 64
+    closed_share: float = 0.9
     sample_shrink: float = 1e-4
     shaft_test_size: int = 20_000_000
     min_solid_angle: float = 1e-10

@@ -230,8 +230,9 @@ class Transport:
         Scaling rows keeps the relative weights of a leaf's links and corrects
         their total, which a reflectance near 1 amplifies; a few alternating
         column sweeps then restore the power balance. A hemisphere that is
-        all but closed is scaled as a closed one: only scaling the leaves
-        whose every ray met a surface, and capping the others at 1, left the
+        all but closed (``TOLERANCES.closed_share``) is scaled as a closed
+        one; any other row keeps its links, capped at 1. Only scaling the
+        leaves whose every ray met a surface, and capping the others, left the
         classroom's leaves that see a crack by the door or the floor's edge or
         the black back of a one-sided face (38% of its area) 2.8% short of
         their rays' share (``docs/design.md`` section 13 item 13). Every scaling is
@@ -265,8 +266,9 @@ class Transport:
         reflects = (self.rho > 0).any(axis=1)
         share = np.minimum(np.where(reflects, emitted + other,
                                     self._scatter(np.ones_like(other))), 1.0)
-        target = share if covered is None else np.where(
-            reflects, covered, np.where(np.asarray(covered) >= 1.0, 1.0, share))
+        covered = np.zeros(len(other)) if covered is None else np.asarray(covered)
+        target = np.where(reflects & (covered >= TOLERANCES.closed_share), covered,
+                          np.where(covered >= 1.0, 1.0, share))
         tau_e = _ratio(np.where(other > 0, np.minimum(target, emitted), target), emitted, 0.0, 1.0)
         rest = target - tau_e * emitted
         tau = _ratio(rest, other, 0.0)

@@ -9,6 +9,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import load_scene, make_surface, solve
+from solver.config import TOLERANCES
 
 CORNELL = Path(__file__).parents[2] / "data" / "cornell.toml"
 WHITE = (0.725, 0.71, 0.68)
@@ -82,9 +83,12 @@ def test_links_from_the_light_are_not_scaled_with_the_rest_of_a_row(cornell):
     assert_allclose(T.irradiance(E)[~capped], raw[~capped], rtol=1e-12)
     # the rest makes up each row to the share of its hemisphere that its rays
     # found filled (visibility.covered), to the rounding of the sweeps that
-    # balance the columns: 1 for most leaves, less for those that also see the
-    # light's black back (the ceiling around it) or a gap at an edge
+    # balance the columns, where that share is near 1: 1 for most leaves, less
+    # for those that also see the light's black back (the ceiling around it) or
+    # a gap at an edge; a leaf that sees more of the opening keeps its links'
     row = T.row_sums()
-    assert_allclose(row, T.covered, rtol=1e-3)
-    assert (T.covered == 1).mean() > 0.9 and (T.covered < 1).any()
+    near = T.covered >= TOLERANCES.closed_share
+    assert_allclose(row[near], T.covered[near], rtol=1e-3)
+    assert_allclose(row[~near], T.coverage()[~near], rtol=1e-9)
+    assert (T.covered == 1).mean() > 0.9 and (T.covered[near] < 1).any()
     assert (np.abs(T.tau - 1) > 1e-3).any(), "the rows were scaled"
