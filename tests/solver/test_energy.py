@@ -9,6 +9,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from solver import load_scene, make_surface, solve
+from solver.config import TOLERANCES
 
 CORNELL = Path(__file__).parents[2] / "data" / "cornell.toml"
 WHITE = (0.725, 0.71, 0.68)
@@ -80,11 +81,14 @@ def test_links_from_the_light_are_not_scaled_with_the_rest_of_a_row(cornell):
     capped = T.tau_e < 1
     assert capped.mean() < 0.05, "the light's links rarely exceed a row"
     assert_allclose(T.irradiance(E)[~capped], raw[~capped], rtol=1e-12)
-    # the rest makes up each enclosed row: 1 to the rounding of the sweeps that
-    # balance the columns; a leaf that also sees the light's black back (the
-    # ceiling around it) or a gap at an edge is not enclosed and keeps its links'
+    # the rest makes up each row to the share of its hemisphere that its rays
+    # found filled (visibility.covered), to the rounding of the sweeps that
+    # balance the columns, where that share is near 1: 1 for most leaves, less
+    # for those that also see the light's black back (the ceiling around it) or
+    # a gap at an edge; a leaf that sees more of the opening keeps its links'
     row = T.row_sums()
-    one = np.isclose(row, 1.0, rtol=1e-3)
-    assert (one | np.isclose(row, T.coverage(), rtol=1e-9)).all()
-    assert one.mean() > 0.9
+    near = T.covered >= TOLERANCES.closed_share
+    assert_allclose(row[near], T.covered[near], rtol=1e-3)
+    assert_allclose(row[~near], T.coverage()[~near], rtol=1e-9)
+    assert (T.covered == 1).mean() > 0.9 and (T.covered[near] < 1).any()
     assert (np.abs(T.tau - 1) > 1e-3).any(), "the rows were scaled"
