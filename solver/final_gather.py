@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import geometry, spherical
+from . import spherical
 from .budget import batches
 from .config import TOLERANCES
 from .form_factors import clip_to_front, point_factors
@@ -216,9 +216,8 @@ def indirect_at(h, tris, occluders, R, leaves, x, n, rng, rays, near=None, progr
     H = np.zeros((len(x), R.shape[1]))
     inverse = np.zeros(len(x))
     for c in np.array_split(np.arange(len(x)), max(1, len(x) * rays // _RAY_CHUNK)):
-        u = np.stack(spherical.stratified(len(c), 1, rays, rng)).reshape(2, -1)
+        d = spherical.stratified_cosine(n[c], rays, rng)
         normal = np.repeat(n[c], rays, axis=0)
-        d = geometry.cosine_directions(rng, n[c], u, rays)
         origin = np.repeat(x[c], rays, axis=0)
         seen, _, y = trace_leaves(h, tris, occluders, origin + occluders.offset * normal, d)
         value = np.where((seen >= 0)[:, None], R[np.searchsorted(leaves, seen)], 0.0)

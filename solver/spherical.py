@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import TOLERANCES
-from .geometry import cross
+from .geometry import cosine_directions, cross
 
 
 def _dot(a, b):
@@ -208,6 +208,31 @@ def _uniform_barycentric(u1, u2):
     """(3, ...) float64: barycentric coordinates uniform in area, from two uniforms."""
     root = np.sqrt(u1)
     return np.stack([1.0 - root, root * (1.0 - u2), root * u2])
+
+
+def stratified_cosine(normal, rays, rng):
+    """Cosine-distributed directions about each normal, jittered over a grid of its rays.
+
+    The unit square's ``stratified`` grid (one cell a normal) mapped by
+    ``geometry.cosine_directions``: a mean over the rays (a hemisphere's
+    covered share, a gathered irradiance) has less noise than with
+    independent rays.
+
+    Parameters
+    ----------
+    normal : (n, 3) float64
+        Unit normals.
+    rays : int
+        Directions per normal.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (n rays, 3) float64
+        Normal i's directions at rows [i rays, (i + 1) rays).
+    """
+    u = np.stack(stratified(len(normal), 1, rays, rng)).reshape(2, -1)
+    return cosine_directions(rng, normal, u, rays)
 
 
 def stratified(n, m, k, rng):

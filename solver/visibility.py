@@ -245,8 +245,7 @@ def covered(h, tris, occluders, elements, rays, rng):
     normal = np.repeat(h.normal[elements], rays, axis=0)
     # stratified: a leaf's share is a mean of 0s and 1s, whose noise the
     # scaling would carry into its row
-    u = np.stack(spherical.stratified(len(elements), 1, rays, rng)).reshape(2, -1)
-    direction = geometry.cosine_directions(rng, h.normal[elements], u, rays)
+    direction = spherical.stratified_cosine(h.normal[elements], rays, rng)
     prim, _ = occluders.first_hits(start + occluders.offset * normal, direction)
     front = prim >= 0
     front[front] = tris.seen_root(prim[front], direction[front]) >= 0
